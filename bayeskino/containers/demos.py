@@ -1,0 +1,155 @@
+"""Demonstration containers (numpy only)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+
+from bayeskino.containers._validate import check, frozen_array, frozen_mapping
+from bayeskino.errors import ValidationError
+
+__all__ = ["SLICE_GOALS", "SLICE_NAMES", "Demonstration", "DemoSet"]
+
+#: The bartender task's slices, in order, as the paper fits them (one HSMM each).
+SLICE_NAMES: tuple[str, ...] = ("pick", "place", "reset")
+#: The goal point at the end of each slice.
+SLICE_GOALS: Mapping[str, str] = MappingProxyType({"pick": "bottle", "place": "tray", "reset": "rest"})
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Demonstration:
+    """One recorded demonstration in joint space.
+
+    Attributes:
+        t: (T,) time stamps, s, strictly increasing.
+        q: (T, J) joint angles, rad.
+        qd: (T, J) joint velocities, rad/s.
+        phase: (T,) int ground-truth phase labels (index into ``DemoSet.phase_names``) or None.
+        demo_id: free identifier.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    phase: np.ndarray | None = None
+    demo_id: str = ""
+
+    def __post_init__(self) -> None:
+        t = frozen_array(self, "t", self.t, ndim=1)
+        check(t.size >= 2, self, f"{self.demo_id!r}: needs at least 2 samples, got {t.size}.")
+        check(bool(np.all(np.diff(t) > 0)), self, f"{self.demo_id!r}: time stamps must be strictly increasing.")
+        q = frozen_array(self, "q", self.q, ndim=2)
+        check(q.shape[0] == t.size, self, f"{self.demo_id!r}: q has {q.shape[0]} rows but t has {t.size}.")
+        frozen_array(self, "qd", self.qd, shape=q.shape)
+        if self.phase is not None:
+            p = frozen_array(self, "phase", self.phase, shape=(t.size,), dtype=np.int64)
+            check(bool(np.all(p >= 0)), self, "phase labels must be non-negative.")
+
+    @property
+    def num_samples(self) -> int:
+        """Number of samples T."""
+        return int(self.t.size)
+
+    @property
+    def num_joints(self) -> int:
+        """Number of joints J."""
+        return int(self.q.shape[1])
+
+    @property
+    def dt(self) -> float:
+        """Median sample period, s."""
+        return float(np.median(np.diff(self.t)))
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class DemoSet:
+    """A set of demonstrations of one task, with its task slices and goal points.
+
+    Attributes:
+        demos: the demonstrations (same joint count).
+        joint_names: (J,) joint names, as in the robot's URDF.
+        slices: slice name -> one half-open ``(start, stop)`` sample range per demonstration.
+            The slices of a demonstration tile it: every sample lies in exactly one slice.
+        phase_names: names of the ground-truth phase labels (empty when unlabelled).
+        goals: goal name -> (N, 3) goal point of each demonstration in the robot base frame, m.
+        robot: robot name.
+    """
+
+    demos: tuple[Demonstration, ...]
+    joint_names: tuple[str, ...]
+    slices: Mapping[str, tuple[tuple[int, int], ...]] = field(default_factory=dict)
+    phase_names: tuple[str, ...] = ()
+    goals: Mapping[str, np.ndarray] = field(default_factory=dict)
+    robot: str = "kinova_gen3"
+
+    def __post_init__(self) -> None:
+        demos = tuple(self.demos)
+        check(len(demos) >= 1, self, "needs at least one demonstration.")
+        object.__setattr__(self, "demos", demos)
+        object.__setattr__(self, "joint_names", tuple(self.joint_names))
+        object.__setattr__(self, "phase_names", tuple(self.phase_names))
+        j = len(self.joint_names)
+        for d in demos:
+            check(isinstance(d, Demonstration), self, "demos must be Demonstration values.")
+            check(d.num_joints == j, self, f"demo {d.demo_id!r} has {d.num_joints} joints, joint_names has {j}.")
+            if d.phase is not None and self.phase_names:
+                check(int(d.phase.max()) < len(self.phase_names), self, "a phase label exceeds phase_names.")
+        slices: dict[str, tuple[tuple[int, int], ...]] = {}
+        for name, ranges in dict(self.slices).items():
+            rr = tuple((int(a), int(b)) for a, b in ranges)
+            check(len(rr) == len(demos), self, f"slice {name!r} needs one range per demonstration.")
+            for (a, b), d in zip(rr, demos, strict=True):
+                check(0 <= a < b <= d.num_samples, self, f"slice {name!r} range {(a, b)} is outside demo {d.demo_id!r}.")
+            slices[name] = rr
+        if slices:
+            for n, d in enumerate(demos):
+                cover = np.zeros(d.num_samples, int)
+                for rr in slices.values():
+                    cover[rr[n][0] : rr[n][1]] += 1
+                if not np.all(cover == 1):
+                    raise ValidationError(
+                        f"DemoSet: the slices of demo {d.demo_id!r} must cover every sample exactly once."
+                    )
+        object.__setattr__(self, "slices", MappingProxyType(slices))
+        goals = {k: np.asarray(v, float) for k, v in dict(self.goals).items()}
+        for k, v in goals.items():
+            check(v.shape == (len(demos), 3), self, f"goal {k!r} must have shape ({len(demos)}, 3), got {v.shape}.")
+            check(bool(np.all(np.isfinite(v))), self, f"goal {k!r} contains NaN or inf.")
+        frozen_mapping(self, "goals", goals)
+
+    def __len__(self) -> int:
+        return len(self.demos)
+
+    @property
+    def num_joints(self) -> int:
+        """Number of joints J."""
+        return len(self.joint_names)
+
+    def slice_arrays(self, name: str) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]:
+        """Per demonstration, ``(t, q, qd)`` restricted to slice ``name``."""
+        if name not in self.slices:
+            raise ValidationError(f"DemoSet has no slice {name!r}; it has {sorted(self.slices)}.")
+        return tuple(
+            (d.t[a:b], d.q[a:b], d.qd[a:b]) for d, (a, b) in zip(self.demos, self.slices[name], strict=True)
+        )
+
+    def save(self, path: str) -> None:
+        """Save atomically to ``path`` (``.npz``) through :mod:`bayeskino.io`."""
+        from bayeskino.io import save
+
+        save(self, path)
+
+    @staticmethod
+    def load(path: str) -> DemoSet:
+        """Load a DemoSet saved by :meth:`save`."""
+        from bayeskino.io import load
+
+        obj = load(path)
+        if not isinstance(obj, DemoSet):
+            from bayeskino.errors import ArtifactError
+
+            raise ArtifactError(f"{path}: holds a {type(obj).__name__}, not a DemoSet.")
+        return obj

@@ -1,0 +1,212 @@
+"""Segmentation containers: the HSMM configuration and posterior (numpy only)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from bayeskino.containers._validate import check, frozen_array, frozen_mapping
+from bayeskino.errors import ConfigError
+
+__all__ = ["HSMMConfig", "HSMMPosterior", "Segment"]
+
+
+@dataclass(frozen=True, slots=True)
+class HSMMConfig:
+    """Hyperparameters and sampler settings of the sticky HDP-HSMM (weak limit).
+
+    Hashable, so it can be a static argument of jitted functions.
+
+    Attributes:
+        max_states: weak-limit truncation L (potential states).
+        duration: duration family; ``"geometric"`` with ``kappa > 0`` is the sticky HDP-HMM.
+        max_duration: D_max, longest segment in samples.
+        alpha, gamma: HDP concentrations (rows ~ Dir(alpha beta + kappa e_i), beta ~ Dir(gamma/L)).
+        kappa: sticky self-transition bias (only meaningful for geometric durations).
+        init_concentration: Dirichlet concentration of the initial-state distribution.
+        emission: ``"full"`` or ``"diag"`` Gaussian covariance.
+        niw_kappa0, niw_nu0_extra: NIW prior strength; nu0 = F + niw_nu0_extra.
+        duration_shape, duration_rate: Gamma prior on the Poisson / NB rate (prior mean
+            shape / rate samples).
+        nb_r_max: largest NB shape r considered by its discrete update.
+        features: ``"q"``, ``"qd"`` or ``"q+qd"`` (standardised).
+        velocity_weight: multiplies standardised velocities (``q+qd``), to weight position vs speed.
+        num_chains, num_warmup, num_samples, thinning: MCMC layout.
+        sampler: ``"gibbs"`` (default) or ``"nuts"`` (small data / cross-check).
+        float64: run message passing in float64 (tests) instead of float32.
+        min_length: shortest accepted sequence in samples.
+    """
+
+    max_states: int = 20
+    duration: Literal["poisson", "negbin", "geometric"] = "poisson"
+    max_duration: int = 250
+    alpha: float = 6.0
+    gamma: float = 6.0
+    kappa: float = 0.0
+    init_concentration: float = 6.0
+    emission: Literal["full", "diag"] = "full"
+    niw_kappa0: float = 0.25
+    niw_nu0_extra: float = 2.0
+    duration_shape: float = 2.0
+    duration_rate: float = 0.04
+    nb_r_max: int = 30
+    features: Literal["q", "qd", "q+qd"] = "q+qd"
+    velocity_weight: float = 1.0
+    num_chains: int = 4
+    num_warmup: int = 100
+    num_samples: int = 100
+    thinning: int = 1
+    sampler: Literal["gibbs", "nuts"] = "gibbs"
+    float64: bool = False
+    min_length: int = 4
+
+    def __post_init__(self) -> None:
+        if self.max_states < 2:
+            raise ConfigError(f"HSMMConfig.max_states must be >= 2, got {self.max_states}.")
+        if self.max_duration < 1:
+            raise ConfigError(f"HSMMConfig.max_duration must be >= 1, got {self.max_duration}.")
+        for n in ("alpha", "gamma", "init_concentration", "niw_kappa0", "duration_shape", "duration_rate"):
+            if not getattr(self, n) > 0:
+                raise ConfigError(f"HSMMConfig.{n} must be > 0, got {getattr(self, n)}.")
+        if self.kappa < 0:
+            raise ConfigError(f"HSMMConfig.kappa must be >= 0, got {self.kappa}.")
+        if self.niw_nu0_extra <= 0:
+            raise ConfigError("HSMMConfig.niw_nu0_extra must be > 0 (nu0 > F - 1 + 1 keeps the mean finite).")
+        if self.duration not in ("poisson", "negbin", "geometric"):
+            raise ConfigError(f"HSMMConfig.duration must be poisson, negbin or geometric, got {self.duration!r}.")
+        if self.emission not in ("full", "diag"):
+            raise ConfigError(f"HSMMConfig.emission must be full or diag, got {self.emission!r}.")
+        if self.features not in ("q", "qd", "q+qd"):
+            raise ConfigError(f"HSMMConfig.features must be q, qd or q+qd, got {self.features!r}.")
+        if self.sampler not in ("gibbs", "nuts"):
+            raise ConfigError(f"HSMMConfig.sampler must be gibbs or nuts, got {self.sampler!r}.")
+        for n in ("num_chains", "num_samples", "thinning", "min_length"):
+            if getattr(self, n) < 1:
+                raise ConfigError(f"HSMMConfig.{n} must be >= 1, got {getattr(self, n)}.")
+        if self.num_warmup < 0:
+            raise ConfigError("HSMMConfig.num_warmup must be >= 0.")
+
+
+@dataclass(frozen=True, slots=True)
+class Segment:
+    """One segment of the reference segmentation: samples ``[start, stop)`` of sequence ``demo``.
+
+    ``start``/``stop`` index the *slice* sequence the HSMM was fitted on; add
+    ``HSMMPosterior.offsets[demo]`` for the index in the full demonstration.
+    """
+
+    demo: int
+    start: int
+    stop: int
+    state: int
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class HSMMPosterior:
+    """Posterior draws of the HSMM of one task slice, relabelled to a reference segmentation.
+
+    Layout ``(chain, draw, ...)`` = numpyro ``group_by_chain=True`` = arviz. K = max_states.
+
+    Attributes:
+        slice_name: the task slice ("pick", "place", "reset", or free for ``fit_arrays``).
+        config: the fit's configuration.
+        transition: (C, D, K, K) transition matrices, zero diagonal for HSMM durations, rows sum to 1.
+        initial: (C, D, K) initial-state distributions.
+        duration_family: "poisson", "negbin" or "geometric".
+        duration_params: (C, D, K, P) duration parameters: poisson (rate,) of ``1 + Poisson``,
+            negbin (r, p), geometric (p_stay,).
+        emission_mean: (C, D, K, F) Gaussian means in standardised feature units.
+        emission_cov: (C, D, K, F, F) covariances in standardised feature units.
+        state_draws: per sequence, (C, D, T_n) int state labels.
+        log_likelihood: (C, D, N) marginal log-likelihood of each sequence per draw.
+        log_joint: (C, D) log joint density (for choosing the reference draw).
+        reference: the reference segmentation, every segment of every sequence.
+        reference_states: per sequence, (T_n,) int labels of the reference segmentation.
+        used_states: (K_used,) labels occurring in the reference segmentation.
+        feature_mean, feature_scale: (F,) standardisation applied before fitting.
+        offsets: (N,) start sample of each fitted sequence in its demonstration.
+        dt: sample period, s (durations in samples x dt = seconds).
+        diagnostics: free scalar diagnostics (R-hat, time...).
+    """
+
+    slice_name: str
+    config: HSMMConfig
+    transition: np.ndarray
+    initial: np.ndarray
+    duration_family: str
+    duration_params: np.ndarray
+    emission_mean: np.ndarray
+    emission_cov: np.ndarray
+    state_draws: tuple[np.ndarray, ...]
+    log_likelihood: np.ndarray
+    log_joint: np.ndarray
+    reference: tuple[Segment, ...]
+    reference_states: tuple[np.ndarray, ...]
+    used_states: np.ndarray
+    feature_mean: np.ndarray
+    feature_scale: np.ndarray
+    offsets: np.ndarray
+    dt: float = 0.02
+    diagnostics: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        tr = frozen_array(self, "transition", self.transition, ndim=4)
+        c, d, k, _ = tr.shape
+        check(tr.shape == (c, d, k, k), self, f"transition must be (C, D, K, K), got {tr.shape}.")
+        check(bool(np.allclose(tr.sum(-1), 1.0, atol=1e-6)), self, "every transition row must sum to 1.")
+        frozen_array(self, "initial", self.initial, shape=(c, d, k))
+        check(self.duration_family in ("poisson", "negbin", "geometric"), self, "unknown duration_family.")
+        frozen_array(self, "duration_params", self.duration_params, shape=(c, d, k, None))
+        m = frozen_array(self, "emission_mean", self.emission_mean, shape=(c, d, k, None))
+        f = m.shape[-1]
+        frozen_array(self, "emission_cov", self.emission_cov, shape=(c, d, k, f, f))
+        draws = []
+        for s in self.state_draws:
+            arr = np.array(s, dtype=np.int16 if k < 32000 else np.int32, copy=True)
+            check(arr.ndim == 3 and arr.shape[:2] == (c, d), self, "state_draws must be (C, D, T_n) per sequence.")
+            arr.setflags(write=False)
+            draws.append(arr)
+        object.__setattr__(self, "state_draws", tuple(draws))
+        n = len(draws)
+        frozen_array(self, "log_likelihood", self.log_likelihood, shape=(c, d, n), finite=False)
+        frozen_array(self, "log_joint", self.log_joint, shape=(c, d), finite=False)
+        object.__setattr__(self, "reference", tuple(Segment(*map(int, s)) if not isinstance(s, Segment) else s
+                                                    for s in self.reference))
+        refs = []
+        for i, s in enumerate(self.reference_states):
+            arr = np.array(s, dtype=np.int64, copy=True)
+            check(arr.shape == (draws[i].shape[2],), self, "reference_states must match the sequence lengths.")
+            arr.setflags(write=False)
+            refs.append(arr)
+        object.__setattr__(self, "reference_states", tuple(refs))
+        frozen_array(self, "used_states", self.used_states, ndim=1, dtype=np.int64)
+        frozen_array(self, "feature_mean", self.feature_mean, shape=(f,))
+        frozen_array(self, "feature_scale", self.feature_scale, shape=(f,))
+        frozen_array(self, "offsets", self.offsets, shape=(n,), dtype=np.int64)
+        frozen_mapping(self, "diagnostics", self.diagnostics)
+
+    @property
+    def num_states(self) -> int:
+        """Weak-limit truncation K."""
+        return int(self.transition.shape[-1])
+
+    @property
+    def num_sequences(self) -> int:
+        """Number of fitted sequences N."""
+        return len(self.state_draws)
+
+    def flat(self, name: str) -> np.ndarray:
+        """Field ``name`` with chain and draw merged: (C*D, ...)."""
+        arr = getattr(self, name)
+        return arr.reshape((-1,) + arr.shape[2:])
+
+    def start_states(self) -> np.ndarray:
+        """(S,) states that begin some sequence in the reference segmentation (valid start set π)."""
+        return np.unique([int(r[0]) for r in self.reference_states])
+
+    def finishing_states(self) -> np.ndarray:
+        """(F,) states that end some sequence in the reference segmentation (valid finishing states)."""
+        return np.unique([int(r[-1]) for r in self.reference_states])

@@ -1,0 +1,259 @@
+"""Planning containers: sample space, problem, planner config, tree and plan (numpy only)."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from bayeskino.containers._validate import check, frozen_array
+from bayeskino.containers.robot import Scene
+from bayeskino.errors import ConfigError
+
+__all__ = ["Plan", "PlanStatus", "PlannerConfig", "PlanningProblem", "SampleSpace", "SearchTree", "TaskPlan"]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SampleSpace:
+    """The discrete sample space P(k, j | i) of one task slice.
+
+    Flattened over (type k, variant j) into V = n_m * n_e columns. R posterior draws of T give
+    R versions of the table (R = 1 for a point estimate).
+
+    Attributes:
+        slice_name: task slice.
+        states: (K,) the state labels i (= primitive types k), in row/column order.
+        variant_state: (V,) column -> index into ``states`` of its type k.
+        variant_index: (V,) column -> variant index j within its type.
+        p_next: (R, K, V) P(k, j | i) per posterior draw; every row sums to 1 (or is all zero
+            for a state with no allowed successor, flagged in ``dead_end``).
+        p_start: (K,) start-state distribution π over ``states``.
+        p_variant: (K, n_e) P(j | k), the normalised scores.
+        finishing_states: (F,) labels of the valid finishing states.
+        p_min: the pruning threshold used.
+        dead_end: (K,) bool, states whose pruned row is empty.
+    """
+
+    slice_name: str
+    states: np.ndarray
+    variant_state: np.ndarray
+    variant_index: np.ndarray
+    p_next: np.ndarray
+    p_start: np.ndarray
+    p_variant: np.ndarray
+    finishing_states: np.ndarray
+    p_min: float
+    dead_end: np.ndarray
+
+    def __post_init__(self) -> None:
+        s = frozen_array(self, "states", self.states, ndim=1, dtype=np.int64)
+        k = s.size
+        vs = frozen_array(self, "variant_state", self.variant_state, ndim=1, dtype=np.int64)
+        v = vs.size
+        frozen_array(self, "variant_index", self.variant_index, shape=(v,), dtype=np.int64)
+        p = frozen_array(self, "p_next", self.p_next, shape=(None, k, v))
+        frozen_array(self, "p_start", self.p_start, shape=(k,))
+        frozen_array(self, "p_variant", self.p_variant, shape=(k, None))
+        frozen_array(self, "finishing_states", self.finishing_states, ndim=1, dtype=np.int64)
+        dead = frozen_array(self, "dead_end", self.dead_end, shape=(k,), dtype=bool)
+        sums = p.sum(-1)
+        ok = np.where(dead[None, :], np.isclose(sums, 0.0) | np.isclose(sums, 1.0), np.isclose(sums, 1.0))
+        check(bool(np.all(ok)), self, "every row of p_next must sum to 1.")
+        check(bool(np.isclose(self.p_start.sum(), 1.0)), self, "p_start must sum to 1.")
+        check(bool(np.all(p >= 0)), self, "probabilities must be non-negative.")
+
+    @property
+    def num_draws(self) -> int:
+        """Number R of posterior draws of the table."""
+        return int(self.p_next.shape[0])
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PlanningProblem:
+    """One planning query: from a start configuration to a goal point.
+
+    Attributes:
+        start_q: (J,) start configuration, rad.
+        goal_position: (3,) goal point of the end effector, m (2-D worlds may pad with 0).
+        goal_tolerance: δ, m.
+        start_state: HSMM state to start in, or None to draw it from π.
+        scene: the scene (for the record and the figures; the planner uses the callables).
+        name: free label.
+    """
+
+    start_q: np.ndarray
+    goal_position: np.ndarray
+    goal_tolerance: float = 0.05
+    start_state: int | None = None
+    scene: Scene | None = None
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        frozen_array(self, "start_q", self.start_q, ndim=1)
+        frozen_array(self, "goal_position", self.goal_position, shape=(3,))
+        check(self.goal_tolerance > 0, self, "goal_tolerance must be positive.")
+
+
+@dataclass(frozen=True, slots=True)
+class PlannerConfig:
+    """Settings of Algorithm 1 and its optional improvements.
+
+    Attributes:
+        max_children: K, most children of a node.
+        max_depth: D, deepest node.
+        max_iterations: N_max.
+        time_limit_s: wall-clock limit, s (None: unlimited).
+        waypoint_step: densification step of motion checks, rad (max-norm).
+        node_selection: ``"uniform"`` (Algorithm 1) or ``"informed"`` (bias to goal progress).
+        informed_bias: weight of goal progress in informed node selection.
+        draws: how posterior draws of T are used: ``"per_tree"`` (one draw per plan) or
+            ``"per_extension"`` (a fresh draw at every extension).
+        postprocess: ``"none"`` or ``"shortcut"`` (drop detours while keeping primitives).
+        batch_children: check several candidate children of a node in one validity call.
+    """
+
+    max_children: int = 10
+    max_depth: int = 12
+    max_iterations: int = 2000
+    time_limit_s: float | None = 30.0
+    waypoint_step: float = 0.02
+    node_selection: str = "uniform"
+    informed_bias: float = 4.0
+    draws: str = "per_tree"
+    postprocess: str = "none"
+    batch_children: int = 1
+
+    def __post_init__(self) -> None:
+        for n in ("max_children", "max_depth", "max_iterations", "batch_children"):
+            if getattr(self, n) < 1:
+                raise ConfigError(f"PlannerConfig.{n} must be >= 1, got {getattr(self, n)}.")
+        if not self.waypoint_step > 0:
+            raise ConfigError("PlannerConfig.waypoint_step must be > 0.")
+        if self.time_limit_s is not None and not self.time_limit_s > 0:
+            raise ConfigError("PlannerConfig.time_limit_s must be > 0 or None.")
+        if self.node_selection not in ("uniform", "informed"):
+            raise ConfigError("PlannerConfig.node_selection must be 'uniform' or 'informed'.")
+        if self.draws not in ("per_tree", "per_extension"):
+            raise ConfigError("PlannerConfig.draws must be 'per_tree' or 'per_extension'.")
+        if self.postprocess not in ("none", "shortcut"):
+            raise ConfigError("PlannerConfig.postprocess must be 'none' or 'shortcut'.")
+
+
+class PlanStatus(enum.Enum):
+    """Outcome of a planning query (OMPL's PlannerStatus idea)."""
+
+    EXACT = "exact"
+    APPROXIMATE = "approximate"
+    TIMEOUT = "timeout"
+    INVALID_START = "invalid_start"
+    GOAL_UNREACHABLE = "goal_unreachable"
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SearchTree:
+    """The random tree of Algorithm 1 (OMPL PlannerData), node 0 is the root.
+
+    Attributes:
+        parent: (N,) parent node index (-1 for the root).
+        state: (N,) HSMM state of the primitive that produced the node.
+        variant: (N,) variant index j of that primitive.
+        q_end: (N, J) configuration at the node, rad.
+        depth: (N,) depth in the tree.
+    """
+
+    parent: np.ndarray
+    state: np.ndarray
+    variant: np.ndarray
+    q_end: np.ndarray
+    depth: np.ndarray
+
+    def __post_init__(self) -> None:
+        p = frozen_array(self, "parent", self.parent, ndim=1, dtype=np.int64)
+        n = p.size
+        frozen_array(self, "state", self.state, shape=(n,), dtype=np.int64)
+        frozen_array(self, "variant", self.variant, shape=(n,), dtype=np.int64)
+        frozen_array(self, "q_end", self.q_end, shape=(n, None))
+        frozen_array(self, "depth", self.depth, shape=(n,), dtype=np.int64)
+
+    @property
+    def size(self) -> int:
+        """Number of nodes."""
+        return int(self.parent.size)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Plan:
+    """Result of one planning query, returned as a value.
+
+    Attributes:
+        status: outcome.
+        nodes: (M,) tree nodes of the path, root first.
+        states: (M,) state (primitive type) of each node's primitive.
+        variants: (M,) variant index of each node's primitive.
+        q: (T, J) stitched joint trajectory over all primitives (common phase grid each), rad.
+        segment_bounds: (M + 1,) row of ``q`` where each primitive starts (the last is T).
+        log_prob: log probability of the path under the sample space.
+        tree: the search tree.
+        num_state_checks: configurations passed to the validity checker.
+        num_iterations: iterations of the main loop.
+        time_s: planning wall time, s.
+        slice_name: task slice.
+        goal_distance: end-effector distance to the goal at the returned node, m.
+    """
+
+    status: PlanStatus
+    nodes: np.ndarray
+    states: np.ndarray
+    variants: np.ndarray
+    q: np.ndarray
+    segment_bounds: np.ndarray
+    log_prob: float
+    tree: SearchTree
+    num_state_checks: int
+    num_iterations: int
+    time_s: float
+    slice_name: str = ""
+    goal_distance: float = float("nan")
+
+    def __post_init__(self) -> None:
+        check(isinstance(self.status, PlanStatus), self, "status must be a PlanStatus.")
+        nodes = frozen_array(self, "nodes", self.nodes, ndim=1, dtype=np.int64)
+        m = nodes.size
+        frozen_array(self, "states", self.states, shape=(m,), dtype=np.int64)
+        frozen_array(self, "variants", self.variants, shape=(m,), dtype=np.int64)
+        frozen_array(self, "q", self.q, ndim=2)
+        frozen_array(self, "segment_bounds", self.segment_bounds, shape=(m + 1,), dtype=np.int64)
+
+    @property
+    def success(self) -> bool:
+        """True for an exact solution."""
+        return self.status is PlanStatus.EXACT
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class TaskPlan:
+    """The multi-goal task: one plan per slice, chained.
+
+    Attributes:
+        plans: the slice plans in task order (fewer than the slices when one failed).
+        slice_names: the task's slices in order.
+    """
+
+    plans: tuple[Plan, ...]
+    slice_names: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "plans", tuple(self.plans))
+        object.__setattr__(self, "slice_names", tuple(self.slice_names))
+
+    @property
+    def success(self) -> bool:
+        """True when every slice was planned exactly."""
+        return len(self.plans) == len(self.slice_names) and all(p.success for p in self.plans)
+
+    @property
+    def q(self) -> np.ndarray:
+        """(T, J) the stitched joint path of all slices."""
+        parts = [p.q if i == 0 else p.q[1:] for i, p in enumerate(self.plans)]
+        return np.concatenate(parts, axis=0)

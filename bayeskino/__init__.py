@@ -9,16 +9,16 @@ from bayeskino import errors as errors
 from bayeskino.containers import SLICE_GOALS as SLICE_GOALS
 from bayeskino.containers import SLICE_NAMES as SLICE_NAMES
 from bayeskino.containers import CNMPConfig as CNMPConfig
-from bayeskino.containers import DemoSet as DemoSet
 from bayeskino.containers import Demonstration as Demonstration
+from bayeskino.containers import DemoSet as DemoSet
 from bayeskino.containers import HSMMConfig as HSMMConfig
 from bayeskino.containers import HSMMPosterior as HSMMPosterior
 from bayeskino.containers import JointTrajectory as JointTrajectory
 from bayeskino.containers import Obstacle as Obstacle
 from bayeskino.containers import Plan as Plan
-from bayeskino.containers import PlanStatus as PlanStatus
 from bayeskino.containers import PlannerConfig as PlannerConfig
 from bayeskino.containers import PlanningProblem as PlanningProblem
+from bayeskino.containers import PlanStatus as PlanStatus
 from bayeskino.containers import PrimitiveInstance as PrimitiveInstance
 from bayeskino.containers import PrimitiveLibrary as PrimitiveLibrary
 from bayeskino.containers import RobotSpec as RobotSpec
@@ -33,4 +33,31 @@ from bayeskino.io import save as save
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "errors", "load", "save", "SLICE_GOALS", "SLICE_NAMES", "CNMPConfig", "DemoSet", "Demonstration", "HSMMConfig", "HSMMPosterior", "JointTrajectory", "Obstacle", "Plan", "PlanStatus", "PlannerConfig", "PlanningProblem", "PrimitiveInstance", "PrimitiveLibrary", "RobotSpec", "SampleSpace", "Scene", "SearchTree", "Segment", "TaskPlan", "Variant"]
+__all__ = [
+    "__version__",
+    "errors",
+    "load",
+    "save",
+    "SLICE_GOALS",
+    "SLICE_NAMES",
+    "CNMPConfig",
+    "DemoSet",
+    "Demonstration",
+    "HSMMConfig",
+    "HSMMPosterior",
+    "JointTrajectory",
+    "Obstacle",
+    "Plan",
+    "PlanStatus",
+    "PlannerConfig",
+    "PlanningProblem",
+    "PrimitiveInstance",
+    "PrimitiveLibrary",
+    "RobotSpec",
+    "SampleSpace",
+    "Scene",
+    "SearchTree",
+    "Segment",
+    "TaskPlan",
+    "Variant",
+]

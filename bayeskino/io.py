@@ -81,7 +81,9 @@ def _resolve(qualname: str) -> Any:
         for part in name.split("."):
             obj = getattr(obj, part)
     except (ImportError, AttributeError) as exc:
-        raise ArtifactError(f"artifact refers to unknown type {qualname!r}; was it written by another version?") from exc
+        raise ArtifactError(
+            f"artifact refers to unknown type {qualname!r}; was it written by another version?"
+        ) from exc
     return obj
 
 
@@ -191,7 +193,9 @@ def load(path: str | os.PathLike[str], expected_type: type | None = None) -> Any
     try:
         with np.load(path, allow_pickle=False) as npz:
             if _HEADER not in npz.files:
-                raise ArtifactError(f"{path}: not a bayeskino artifact (no header); was it written by bayeskino.io.save?")
+                raise ArtifactError(
+                    f"{path}: not a bayeskino artifact (no header); was it written by bayeskino.io.save?"
+                )
             header = json.loads(npz[_HEADER].tobytes().decode("utf-8"))
             if header.get("format") != _FORMAT:
                 raise ArtifactError(f"{path}: not a bayeskino artifact (format {header.get('format')!r}).")
@@ -205,7 +209,9 @@ def load(path: str | os.PathLike[str], expected_type: type | None = None) -> Any
     except ArtifactError:
         raise
     except (zipfile.BadZipFile, zlib.error, EOFError, ValueError, OSError, KeyError, UnicodeDecodeError) as exc:
-        raise ArtifactError(f"{path}: truncated or corrupt artifact ({type(exc).__name__}: {exc}); delete and re-create it.") from exc
+        raise ArtifactError(
+            f"{path}: truncated or corrupt artifact ({type(exc).__name__}: {exc}); delete and re-create it."
+        ) from exc
     obj = _decode(header["root"], arrays)
     if expected_type is not None and not isinstance(obj, expected_type):
         raise ArtifactError(f"{path}: holds a {type(obj).__name__}, expected {expected_type.__name__}.")

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 
-def pytest_configure(config: pytest.Config) -> None:  # noqa: D103
+def pytest_configure(config: pytest.Config) -> None:
     try:  # only if torch is already importable; never import it for numpy-only tests' sake
         import importlib.util
 

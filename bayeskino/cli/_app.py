@@ -15,6 +15,20 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
+
+@app.callback()
+def _root() -> None:
+    """Bayesian learning from demonstration with kinodynamic motion planning."""
+
+
+@app.command()
+def version() -> None:
+    """Print the bayeskino version."""
+    from bayeskino import __version__
+
+    typer.echo(__version__)
+
+
 #: Subcommand modules of this package; each defines commands on ``app``.
 _COMMAND_MODULES = ("demos", "fit", "train", "plan", "export", "run")
 

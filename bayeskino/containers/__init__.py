@@ -5,8 +5,8 @@ demos -> hsmm -> primitives -> planning -> timing; robot/scene values are shared
 
 from bayeskino.containers.demos import SLICE_GOALS as SLICE_GOALS
 from bayeskino.containers.demos import SLICE_NAMES as SLICE_NAMES
-from bayeskino.containers.demos import DemoSet as DemoSet
 from bayeskino.containers.demos import Demonstration as Demonstration
+from bayeskino.containers.demos import DemoSet as DemoSet
 from bayeskino.containers.hsmm import HSMMConfig as HSMMConfig
 from bayeskino.containers.hsmm import HSMMPosterior as HSMMPosterior
 from bayeskino.containers.hsmm import Segment as Segment

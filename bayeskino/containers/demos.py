@@ -102,7 +102,9 @@ class DemoSet:
             rr = tuple((int(a), int(b)) for a, b in ranges)
             check(len(rr) == len(demos), self, f"slice {name!r} needs one range per demonstration.")
             for (a, b), d in zip(rr, demos, strict=True):
-                check(0 <= a < b <= d.num_samples, self, f"slice {name!r} range {(a, b)} is outside demo {d.demo_id!r}.")
+                check(
+                    0 <= a < b <= d.num_samples, self, f"slice {name!r} range {(a, b)} is outside demo {d.demo_id!r}."
+                )
             slices[name] = rr
         if slices:
             for n, d in enumerate(demos):
@@ -132,9 +134,7 @@ class DemoSet:
         """Per demonstration, ``(t, q, qd)`` restricted to slice ``name``."""
         if name not in self.slices:
             raise ValidationError(f"DemoSet has no slice {name!r}; it has {sorted(self.slices)}.")
-        return tuple(
-            (d.t[a:b], d.q[a:b], d.qd[a:b]) for d, (a, b) in zip(self.demos, self.slices[name], strict=True)
-        )
+        return tuple((d.t[a:b], d.q[a:b], d.qd[a:b]) for d, (a, b) in zip(self.demos, self.slices[name], strict=True))
 
     def save(self, path: str) -> None:
         """Save atomically to ``path`` (``.npz``) through :mod:`bayeskino.io`."""

@@ -173,8 +173,9 @@ class HSMMPosterior:
         n = len(draws)
         frozen_array(self, "log_likelihood", self.log_likelihood, shape=(c, d, n), finite=False)
         frozen_array(self, "log_joint", self.log_joint, shape=(c, d), finite=False)
-        object.__setattr__(self, "reference", tuple(Segment(*map(int, s)) if not isinstance(s, Segment) else s
-                                                    for s in self.reference))
+        object.__setattr__(
+            self, "reference", tuple(Segment(*map(int, s)) if not isinstance(s, Segment) else s for s in self.reference)
+        )
         refs = []
         for i, s in enumerate(self.reference_states):
             arr = np.array(s, dtype=np.int64, copy=True)
@@ -201,7 +202,7 @@ class HSMMPosterior:
     def flat(self, name: str) -> np.ndarray:
         """Field ``name`` with chain and draw merged: (C*D, ...)."""
         arr = getattr(self, name)
-        return arr.reshape((-1,) + arr.shape[2:])
+        return arr.reshape((-1, *arr.shape[2:]))
 
     def start_states(self) -> np.ndarray:
         """(S,) states that begin some sequence in the reference segmentation (valid start set π)."""

@@ -37,6 +37,8 @@ class RobotSpec:
         capsule_a, capsule_b: (C, 3) capsule segment end points in the link frame, m.
         capsule_radius: (C,) capsule radii, m.
         ee_link: name of the tool frame used as end effector.
+        joint_axes: (J, 3) unit rotation axis of each joint in its child link frame; None means
+            +z for every joint (the Gen3 convention).
     """
 
     name: str
@@ -56,6 +58,7 @@ class RobotSpec:
     capsule_b: np.ndarray
     capsule_radius: np.ndarray
     ee_link: str
+    joint_axes: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "joint_names", tuple(self.joint_names))
@@ -80,6 +83,9 @@ class RobotSpec:
         r = frozen_array(self, "capsule_radius", self.capsule_radius, shape=(c,))
         check(bool(np.all(r > 0)), self, "capsule radii must be positive.")
         check(self.ee_link in self.link_names, self, f"ee_link {self.ee_link!r} is not one of link_names.")
+        axes = np.tile([0.0, 0.0, 1.0], (j, 1)) if self.joint_axes is None else self.joint_axes
+        axes = frozen_array(self, "joint_axes", axes, shape=(j, 3))
+        check(bool(np.allclose(np.linalg.norm(axes, axis=1), 1.0)), self, "joint_axes must be unit vectors.")
 
     @property
     def num_joints(self) -> int:

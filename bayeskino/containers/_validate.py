@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -57,6 +56,24 @@ def frozen_array(
     return arr
 
 
+class FrozenDict(dict):
+    """A read-only ``dict`` that still pickles (``MappingProxyType`` does not), for worker processes."""
+
+    __slots__ = ()
+
+    def _readonly(self, *args: object, **kwargs: object) -> None:
+        raise TypeError("this mapping belongs to a frozen container and is read-only")
+
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = _readonly  # type: ignore[assignment]
+    __ior__ = _readonly  # type: ignore[assignment]
+
+    def __reduce__(self) -> tuple[type, tuple[dict]]:
+        return (FrozenDict, (dict(self),))
+
+    def __hash__(self) -> int:  # type: ignore[override]
+        return hash(tuple(sorted(self.items(), key=lambda kv: str(kv[0]))))
+
+
 def frozen_mapping(obj: object, name: str, value: Mapping[str, Any]) -> Mapping[str, Any]:
     """Store a read-only copy of a ``str``-keyed mapping on ``obj`` (arrays made read-only)."""
     out: dict[str, Any] = {}
@@ -67,9 +84,9 @@ def frozen_mapping(obj: object, name: str, value: Mapping[str, Any]) -> Mapping[
             v = np.array(v, copy=True)
             v.setflags(write=False)
         out[k] = v
-    proxy = MappingProxyType(out)
-    object.__setattr__(obj, name, proxy)
-    return proxy
+    frozen = FrozenDict(out)
+    object.__setattr__(obj, name, frozen)
+    return frozen
 
 
 def check(cond: bool, obj: object, message: str) -> None:

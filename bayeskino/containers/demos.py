@@ -4,11 +4,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from types import MappingProxyType
 
 import numpy as np
 
-from bayeskino.containers._validate import check, frozen_array, frozen_mapping
+from bayeskino.containers._validate import FrozenDict, check, frozen_array, frozen_mapping
 from bayeskino.errors import ValidationError
 
 __all__ = ["SLICE_GOALS", "SLICE_NAMES", "Demonstration", "DemoSet"]
@@ -16,7 +15,7 @@ __all__ = ["SLICE_GOALS", "SLICE_NAMES", "Demonstration", "DemoSet"]
 #: The bartender task's slices, in order, as the paper fits them (one HSMM each).
 SLICE_NAMES: tuple[str, ...] = ("pick", "place", "reset")
 #: The goal point at the end of each slice.
-SLICE_GOALS: Mapping[str, str] = MappingProxyType({"pick": "bottle", "place": "tray", "reset": "rest"})
+SLICE_GOALS: Mapping[str, str] = FrozenDict({"pick": "bottle", "place": "tray", "reset": "rest"})
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -115,7 +114,7 @@ class DemoSet:
                     raise ValidationError(
                         f"DemoSet: the slices of demo {d.demo_id!r} must cover every sample exactly once."
                     )
-        object.__setattr__(self, "slices", MappingProxyType(slices))
+        object.__setattr__(self, "slices", FrozenDict(slices))
         goals = {k: np.asarray(v, float) for k, v in dict(self.goals).items()}
         for k, v in goals.items():
             check(v.shape == (len(demos), 3), self, f"goal {k!r} must have shape ({len(demos)}, 3), got {v.shape}.")

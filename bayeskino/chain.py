@@ -166,8 +166,12 @@ def _link_capsules(link: ET.Element) -> list[tuple[np.ndarray, np.ndarray, float
     name = link.get("name")
     by_name: dict[str, ET.Element] = {}
     for col in link.findall("collision"):
-        if col.get("name") in ("capsule", "capsule_cap_a", "capsule_cap_b"):
-            by_name[col.get("name", "")] = col
+        cname = col.get("name", "")
+        for role in ("capsule_cap_a", "capsule_cap_b", "capsule"):
+            # "capsule" or "<link>_capsule" (MuJoCo wants geom names unique across links).
+            if cname == role or cname.endswith("_" + role):
+                by_name[role] = col
+                break
     if "capsule_cap_a" in by_name and "capsule_cap_b" in by_name:
         ends = []
         for key in ("capsule_cap_a", "capsule_cap_b"):
@@ -202,7 +206,7 @@ def parse_urdf(text: str, *, ee_link: str = "tool_frame", default_acceleration: 
     Continuous joints get ``q_min = -inf``, ``q_max = inf`` and ``continuous = True``.
     Collision capsules come from ``<collision>`` elements named ``capsule_cap_a`` and
     ``capsule_cap_b`` (spheres at the segment ends) or, failing those, ``capsule`` (a cylinder
-    whose axis is the segment). Acceleration limits come from a
+    whose axis is the segment); a ``<link>_`` prefix on these names is allowed. Acceleration limits come from a
     ``<bayeskino:acceleration value=...>`` child of each joint (namespace
     ``https://bayeskino.invalid/urdf``), else from ``default_acceleration``.
 

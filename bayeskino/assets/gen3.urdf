@@ -6,8 +6,8 @@
   (+-2.24 / +-2.57 / +-2.09 rad; J1/J3/J5/J7 continuous), velocity limits 1.3963 / 1.2218 rad/s,
   effort 39 / 9 N m, inertials of section 5 (no-vision bracelet), tool frame 0.120 m beyond the
   flange (section 2.2). No meshes: every link carries one collision capsule (section 6.2, the
-  "tight" variant), written as a cylinder plus two end spheres named capsule / capsule_cap_a /
-  capsule_cap_b; the gripper is the bounding capsule of the open 2F-85.
+  "tight" variant), written as a cylinder plus two end spheres named <link>_capsule / <link>_capsule_cap_a /
+  <link>_capsule_cap_b (unique names, as MuJoCo wants); the gripper is the bounding capsule of the open 2F-85.
   Acceleration limits (not in URDF): 4.94 / 9.5 rad/s^2, the R1 MoveIt "hard" set, flagged in
   the fact sheet as a configuration choice, not a manufacturer figure. They are read by
   bayeskino.chain from the bayeskino:acceleration attributes below.
@@ -20,15 +20,15 @@
       <mass value="1.697"/>
       <inertia ixx="0.004622" iyy="0.004495" izz="0.002079" ixy="9e-06" ixz="6e-05" iyz="9e-06"/>
     </inertial>
-    <collision name="capsule">
+    <collision name="base_link_capsule">
       <origin xyz="0.0 0.0 0.0705" rpy="0.0 -0.0 0.0"/>
       <geometry><cylinder radius="0.055" length="0.141"/></geometry>
     </collision>
-    <collision name="capsule_cap_a">
+    <collision name="base_link_capsule_cap_a">
       <origin xyz="0.0 0.0 0.0" rpy="0 0 0"/>
       <geometry><sphere radius="0.055"/></geometry>
     </collision>
-    <collision name="capsule_cap_b">
+    <collision name="base_link_capsule_cap_b">
       <origin xyz="0.0 0.0 0.141" rpy="0 0 0"/>
       <geometry><sphere radius="0.055"/></geometry>
     </collision>
@@ -39,15 +39,15 @@
       <mass value="1.3773"/>
       <inertia ixx="0.00457" iyy="0.004831" izz="0.001409" ixy="1e-06" ixz="2e-06" iyz="0.000448"/>
     </inertial>
-    <collision name="capsule">
+    <collision name="shoulder_link_capsule">
       <origin xyz="0.0 0.004 -0.087" rpy="-3.097177438343 -0.0 0.0"/>
       <geometry><cylinder radius="0.061" length="0.090088845"/></geometry>
     </collision>
-    <collision name="capsule_cap_a">
+    <collision name="shoulder_link_capsule_cap_a">
       <origin xyz="0.0 0.002 -0.042" rpy="0 0 0"/>
       <geometry><sphere radius="0.061"/></geometry>
     </collision>
-    <collision name="capsule_cap_b">
+    <collision name="shoulder_link_capsule_cap_b">
       <origin xyz="0.0 0.006 -0.132" rpy="0 0 0"/>
       <geometry><sphere radius="0.061"/></geometry>
     </collision>
@@ -67,15 +67,15 @@
       <mass value="1.1636"/>
       <inertia ixx="0.011088" iyy="0.001072" izz="0.011255" ixy="5e-06" ixz="0" iyz="-0.000691"/>
     </inertial>
-    <collision name="capsule">
+    <collision name="half_arm_1_link_capsule">
       <origin xyz="0.0 -0.103 -0.0165" rpy="1.451177827319 -0.0 0.0"/>
       <geometry><cylinder radius="0.052" length="0.209497017"/></geometry>
     </collision>
-    <collision name="capsule_cap_a">
+    <collision name="half_arm_1_link_capsule_cap_a">
       <origin xyz="0.0 0.001 -0.029" rpy="0 0 0"/>
       <geometry><sphere radius="0.052"/></geometry>
     </collision>
-    <collision name="capsule_cap_b">
+    <collision name="half_arm_1_link_capsule_cap_b">
       <origin xyz="0.0 -0.207 -0.004" rpy="0 0 0"/>
       <geometry><sphere radius="0.052"/></geometry>
     </collision>
@@ -95,15 +95,15 @@
       <mass value="1.1636"/>
       <inertia ixx="0.010932" iyy="0.011127" izz="0.001043" ixy="0" ixz="-7e-06" iyz="0.000606"/>
     </inertial>
-    <collision name="capsule">
+    <collision name="half_arm_2_link_capsule">
       <origin xyz="0.0 0.004 -0.129" rpy="-3.107897546244 -0.0 0.0"/>
       <geometry><cylinder radius="0.06" length="0.178101095"/></geometry>
     </collision>
-    <collision name="capsule_cap_a">
+    <collision name="half_arm_2_link_capsule_cap_a">
       <origin xyz="0.0 0.001 -0.04" rpy="0 0 0"/>
       <geometry><sphere radius="0.06"/></geometry>
     </collision>
-    <collision name="capsule_cap_b">
+    <collision name="half_arm_2_link_capsule_cap_b">
       <origin xyz="0.0 0.007 -0.218" rpy="0 0 0"/>
       <geometry><sphere radius="0.06"/></geometry>
     </collision>
@@ -123,15 +123,15 @@
       <mass value="0.9302"/>
       <inertia ixx="0.008147" iyy="0.000631" izz="0.008316" ixy="-1e-06" ixz="0" iyz="-0.0005"/>
     </inertial>
-    <collision name="capsule">
+    <collision name="forearm_link_capsule">
       <origin xyz="0.0 -0.108 -0.02" rpy="1.570796326795 -0.0 0.0"/>
       <geometry><cylinder radius="0.049" length="0.22"/></geometry>
     </collision>
-    <collision name="capsule_cap_a">
+    <collision name="forearm_link_capsule_cap_a">
       <origin xyz="0.0 0.002 -0.02" rpy="0 0 0"/>
       <geometry><sphere radius="0.049"/></geometry>
     </collision>
-    <collision name="capsule_cap_b">
+    <collision name="forearm_link_capsule_cap_b">
       <origin xyz="0.0 -0.218 -0.02" rpy="0 0 0"/>
       <geometry><sphere radius="0.049"/></geometry>
     </collision>
@@ -151,15 +151,15 @@
       <mass value="0.6781"/>
       <inertia ixx="0.001596" iyy="0.001607" izz="0.000399" ixy="0" ixz="0" iyz="0.000256"/>
     </inertial>
-    <collision name="capsule">
+    <collision name="spherical_wrist_1_link_capsule">
       <origin xyz="0.0 -0.0155 -0.0725" rpy="2.846151816446 -0.0 0.0"/>
       <geometry><cylinder radius="0.053" length="0.072124892"/></geometry>
     </collision>
-    <collision name="capsule_cap_a">
+    <collision name="spherical_wrist_1_link_capsule_cap_a">
       <origin xyz="0.0 -0.005 -0.038" rpy="0 0 0"/>
       <geometry><sphere radius="0.053"/></geometry>
     </collision>
-    <collision name="capsule_cap_b">
+    <collision name="spherical_wrist_1_link_capsule_cap_b">
       <origin xyz="0.0 -0.026 -0.107" rpy="0 0 0"/>
       <geometry><sphere radius="0.053"/></geometry>
     </collision>
@@ -179,15 +179,15 @@
       <mass value="0.6781"/>
       <inertia ixx="0.001641" iyy="0.00041" izz="0.001641" ixy="0" ixz="0" iyz="-0.000278"/>
     </inertial>
-    <collision name="capsule">
+    <collision name="spherical_wrist_2_link_capsule">
       <origin xyz="0.0 -0.0525 -0.0115" rpy="1.237212005295 -0.0 0.0"/>
       <geometry><cylinder radius="0.045" length="0.106892469"/></geometry>
     </collision>
-    <collision name="capsule_cap_a">
+    <collision name="spherical_wrist_2_link_capsule_cap_a">
       <origin xyz="0.0 -0.002 -0.029" rpy="0 0 0"/>
       <geometry><sphere radius="0.045"/></geometry>
     </collision>
-    <collision name="capsule_cap_b">
+    <collision name="spherical_wrist_2_link_capsule_cap_b">
       <origin xyz="0.0 -0.103 0.006" rpy="0 0 0"/>
       <geometry><sphere radius="0.045"/></geometry>
     </collision>
@@ -207,15 +207,15 @@
       <mass value="0.364"/>
       <inertia ixx="0.000214" iyy="0.000223" izz="0.00024" ixy="0" ixz="1e-06" iyz="-2e-06"/>
     </inertial>
-    <collision name="capsule">
+    <collision name="bracelet_link_capsule">
       <origin xyz="0.0 0.0 -0.0385" rpy="3.14159265359 -0.0 0.0"/>
       <geometry><cylinder radius="0.039" length="0.033"/></geometry>
     </collision>
-    <collision name="capsule_cap_a">
+    <collision name="bracelet_link_capsule_cap_a">
       <origin xyz="0.0 0.0 -0.022" rpy="0 0 0"/>
       <geometry><sphere radius="0.039"/></geometry>
     </collision>
-    <collision name="capsule_cap_b">
+    <collision name="bracelet_link_capsule_cap_b">
       <origin xyz="0.0 0.0 -0.055" rpy="0 0 0"/>
       <geometry><sphere radius="0.039"/></geometry>
     </collision>
@@ -230,15 +230,15 @@
     <bayeskino:acceleration value="9.5"/>
   </joint>
   <link name="end_effector_link">
-    <collision name="capsule">
+    <collision name="end_effector_link_capsule">
       <origin xyz="0.0 0.0 0.0815" rpy="0.0 -0.0 0.0"/>
       <geometry><cylinder radius="0.076" length="0.033"/></geometry>
     </collision>
-    <collision name="capsule_cap_a">
+    <collision name="end_effector_link_capsule_cap_a">
       <origin xyz="0.0 0.0 0.065" rpy="0 0 0"/>
       <geometry><sphere radius="0.076"/></geometry>
     </collision>
-    <collision name="capsule_cap_b">
+    <collision name="end_effector_link_capsule_cap_b">
       <origin xyz="0.0 0.0 0.098" rpy="0 0 0"/>
       <geometry><sphere radius="0.076"/></geometry>
     </collision>

@@ -7,6 +7,8 @@ from bayeskino.containers.demos import SLICE_GOALS as SLICE_GOALS
 from bayeskino.containers.demos import SLICE_NAMES as SLICE_NAMES
 from bayeskino.containers.demos import Demonstration as Demonstration
 from bayeskino.containers.demos import DemoSet as DemoSet
+from bayeskino.containers.evaluation import TrialResult as TrialResult
+from bayeskino.containers.evaluation import TrialResults as TrialResults
 from bayeskino.containers.hsmm import HSMMConfig as HSMMConfig
 from bayeskino.containers.hsmm import HSMMPosterior as HSMMPosterior
 from bayeskino.containers.hsmm import Segment as Segment
@@ -24,6 +26,8 @@ from bayeskino.containers.primitives import Variant as Variant
 from bayeskino.containers.robot import Obstacle as Obstacle
 from bayeskino.containers.robot import RobotSpec as RobotSpec
 from bayeskino.containers.robot import Scene as Scene
+from bayeskino.containers.sim import SimConfig as SimConfig
+from bayeskino.containers.sim import SimResult as SimResult
 from bayeskino.containers.timing import JointTrajectory as JointTrajectory
 
 __all__ = [
@@ -47,6 +51,10 @@ __all__ = [
     "Scene",
     "SearchTree",
     "Segment",
+    "SimConfig",
+    "SimResult",
     "TaskPlan",
+    "TrialResult",
+    "TrialResults",
     "Variant",
 ]

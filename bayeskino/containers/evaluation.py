@@ -1,0 +1,116 @@
+"""Evaluation containers: one trial's outcome and the table of all trials (numpy only)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bayeskino.containers._validate import frozen_array, frozen_mapping
+from bayeskino.errors import ValidationError
+
+__all__ = ["TrialResult", "TrialResults", "wilson_interval"]
+
+
+def wilson_interval(successes: int, n: int, *, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (default 95 %).
+
+    Args:
+        successes: number of successes k.
+        n: number of trials (> 0).
+        z: normal quantile of the two-sided level.
+
+    Returns:
+        (lower, upper) bounds in [0, 1].
+    """
+    if n <= 0 or not 0 <= successes <= n:
+        raise ValidationError(f"wilson_interval: needs 0 <= successes <= n and n > 0, got {successes}/{n}.")
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return float(max(0.0, centre - half)), float(min(1.0, centre + half))
+
+
+@dataclass(frozen=True, slots=True)
+class TrialResult:
+    """Outcome of one method in one trial.
+
+    Attributes:
+        trial: trial index.
+        method: method name (e.g. ``"bayeskino"``, ``"replay"``, ``"rrtconnect"``).
+        seed: the trial's seed.
+        obstacles: (2,) indices of the candidate obstacles used.
+        success: the whole task succeeded.
+        failure: ``""`` on success, else ``"<slice>:<cause>"``.
+        time_s: planning wall time, s (all slices).
+        slice_times: (S,) planning time per slice, s (NaN when not reached).
+        iterations: planner iterations, all slices.
+        tree_size: nodes in the trees, all slices.
+        state_checks: configurations checked, all slices.
+        shake_present: the placing trajectory has a 2–4 Hz spectral peak.
+        shake_peak_hz: frequency of the strongest peak of the shake segment (NaN if none).
+        shake_amplitude_ratio: shake amplitude relative to the demonstrations (NaN if none).
+        dtw_to_demo: DTW distance of the end-effector path to the nearest demonstration, m per sample.
+        duration_s: duration of the timed trajectory, s (NaN when not timed).
+    """
+
+    trial: int
+    method: str
+    seed: int
+    obstacles: np.ndarray
+    success: bool
+    failure: str
+    time_s: float
+    slice_times: np.ndarray
+    iterations: int = 0
+    tree_size: int = 0
+    state_checks: int = 0
+    shake_present: bool = False
+    shake_peak_hz: float = float("nan")
+    shake_amplitude_ratio: float = float("nan")
+    dtw_to_demo: float = float("nan")
+    duration_s: float = float("nan")
+
+    def __post_init__(self) -> None:
+        frozen_array(self, "obstacles", self.obstacles, ndim=1, dtype=np.int64)
+        frozen_array(self, "slice_times", self.slice_times, ndim=1, finite=False)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class TrialResults:
+    """All trials of an evaluation run.
+
+    Attributes:
+        results: one TrialResult per (trial, method).
+        methods: the methods in table order.
+        num_trials: trials per method.
+        seed: the evaluation's seed.
+        candidate_obstacles: (M, 4) candidate spheres (x, y, z, radius), m.
+        config: free scalar settings of the run.
+    """
+
+    results: tuple[TrialResult, ...]
+    methods: tuple[str, ...]
+    num_trials: int
+    seed: int
+    candidate_obstacles: np.ndarray
+    config: Mapping[str, float | int | str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "results", tuple(self.results))
+        object.__setattr__(self, "methods", tuple(self.methods))
+        frozen_array(self, "candidate_obstacles", self.candidate_obstacles, shape=(None, 4))
+        frozen_mapping(self, "config", self.config)
+
+    def of(self, method: str) -> tuple[TrialResult, ...]:
+        """The results of one method, in trial order."""
+        return tuple(sorted((r for r in self.results if r.method == method), key=lambda r: r.trial))
+
+    def success_rate(self, method: str) -> tuple[float, float, float]:
+        """(rate, wilson_low, wilson_high) of one method."""
+        rs = self.of(method)
+        k = sum(r.success for r in rs)
+        lo, hi = wilson_interval(k, len(rs))
+        return k / len(rs), lo, hi

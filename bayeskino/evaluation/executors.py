@@ -1,0 +1,115 @@
+"""Executors that run independent trials: inline, local processes, or a Dask cluster.
+
+Every executor maps ``fn(context, task)`` over tasks and returns the results in task order.
+Results do not depend on the executor: each task carries its own seed, and the workers run
+with one BLAS/torch thread.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, TypeVar
+
+from bayeskino.errors import ConfigError
+
+__all__ = ["map_tasks", "parse_executor"]
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+_CONTEXT: Any = None
+
+
+def _init_worker(context: Any) -> None:
+    global _CONTEXT
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+    os.environ.setdefault("JAX_PLATFORMS", "cpu")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover - torch is an optional extra
+        pass
+    _CONTEXT = context
+
+
+def _call(fn: Callable[[Any, Any], Any], task: Any) -> Any:
+    return fn(_CONTEXT, task)
+
+
+def parse_executor(spec: str) -> tuple[str, str | int | None]:
+    """Parse an executor spec: ``"inline"``, ``"local"``, ``"local:N"`` or ``"dask://HOST:PORT"``.
+
+    Returns:
+        (kind, argument): ("inline", None), ("local", workers or None), ("dask", address).
+
+    Raises:
+        ConfigError: for any other spec.
+    """
+    if spec == "inline":
+        return "inline", None
+    if spec == "local":
+        return "local", None
+    if spec.startswith("local:"):
+        try:
+            n = int(spec.split(":", 1)[1])
+        except ValueError as exc:
+            raise ConfigError(f"executor {spec!r}: 'local:N' needs an integer N.") from exc
+        if n < 1:
+            raise ConfigError(f"executor {spec!r}: N must be >= 1.")
+        return "local", n
+    if spec.startswith("dask://"):
+        return "dask", "tcp://" + spec[len("dask://") :]
+    raise ConfigError(f"unknown executor {spec!r}; use 'inline', 'local', 'local:N' or 'dask://HOST:PORT'.")
+
+
+def map_tasks(
+    fn: Callable[[Any, T], R],
+    context: Any,
+    tasks: Sequence[T],
+    *,
+    executor: str = "local",
+    progress: Callable[[int], None] | None = None,
+) -> list[R]:
+    """Run ``fn(context, task)`` for every task and return the results in task order.
+
+    Args:
+        fn: a module-level (picklable) function.
+        context: read-only data shared by all tasks; sent once per worker.
+        tasks: the task descriptions (picklable).
+        executor: see :func:`parse_executor`.
+        progress: called with the number of finished tasks after each one.
+    """
+    kind, arg = parse_executor(executor)
+    results: list[Any] = [None] * len(tasks)
+    if kind == "inline" or len(tasks) <= 1:
+        for i, task in enumerate(tasks):
+            results[i] = fn(context, task)
+            if progress:
+                progress(i + 1)
+        return results
+    if kind == "local":
+        workers = int(arg) if arg else max(1, min(len(tasks), os.cpu_count() or 1))
+        with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(context,)) as pool:
+            futures = {pool.submit(_call, fn, t): i for i, t in enumerate(tasks)}
+            from concurrent.futures import as_completed
+
+            for done, fut in enumerate(as_completed(futures), start=1):
+                results[futures[fut]] = fut.result()
+                if progress:
+                    progress(done)
+        return results
+    from distributed import Client, as_completed as dask_completed
+
+    with Client(str(arg), set_as_default=False) as client:
+        ctx = client.scatter(context, broadcast=True)
+        futures = [client.submit(fn, ctx, t, pure=False) for t in tasks]
+        index = {f.key: i for i, f in enumerate(futures)}
+        for done, fut in enumerate(dask_completed(futures), start=1):
+            results[index[fut.key]] = fut.result()
+            if progress:
+                progress(done)
+    return results

@@ -17,6 +17,7 @@ __all__ = [
     "HSMMError",
     "IKError",
     "InsufficientDataError",
+    "InsufficientDataWarning",
     "InvalidStartError",
     "PlanningError",
     "RobotError",
@@ -80,6 +81,10 @@ class ArtifactError(BayeskinoError, OSError):
 
 class InsufficientDataError(ValidationError):
     """Too little data for the requested fit (too few instances, too short sequences...)."""
+
+
+class InsufficientDataWarning(UserWarning):
+    """Data were dropped because there was too little of it (e.g. a primitive type with one instance)."""
 
 
 class HSMMError(BayeskinoError):

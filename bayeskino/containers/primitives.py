@@ -11,7 +11,7 @@ import numpy as np
 from bayeskino.containers._validate import check, frozen_array, frozen_mapping
 from bayeskino.errors import ConfigError
 
-__all__ = ["CNMPConfig", "PrimitiveInstance", "PrimitiveLibrary", "Variant"]
+__all__ = ["CNMPConfig", "PrimitiveInstance", "PrimitiveLibrary", "PrimitivePrediction", "Variant"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -26,6 +26,8 @@ class PrimitiveInstance:
         dq: (T_k, J) Δθ(t) = θ(t) − θ(start), rad.
         q0: (J,) θ(start), rad.
         duration: segment duration, s.
+        warp: (T_k,) after DTW alignment, the instance's own (uniform) normalised phase at each
+            point of the common grid ``phase``; None before alignment.
     """
 
     state: int
@@ -36,12 +38,26 @@ class PrimitiveInstance:
     dq: np.ndarray
     q0: np.ndarray
     duration: float
+    warp: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         p = frozen_array(self, "phase", self.phase, ndim=1)
+        check(p.size >= 2, self, f"needs at least 2 samples, got {p.size}.")
         frozen_array(self, "dq", self.dq, shape=(p.size, None))
         frozen_array(self, "q0", self.q0, shape=(self.dq.shape[1],))
         check(self.duration > 0, self, "duration must be positive.")
+        if self.warp is not None:
+            frozen_array(self, "warp", self.warp, shape=(p.size,))
+
+    @property
+    def num_joints(self) -> int:
+        """Number of joints J."""
+        return int(self.dq.shape[1])
+
+    @property
+    def endpoint(self) -> np.ndarray:
+        """(J,) Δθ at the end of the segment, rad."""
+        return self.dq[-1]
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,8 +68,13 @@ class CNMPConfig:
         encoder_widths: hidden widths of the encoder MLP over (phase, Δθ) observations.
         decoder_widths: hidden widths of the query network.
         latent_size: size of the aggregated representation r.
-        sigma_floor: floor added to softplus σ, in scaled target units.
-        num_extra_context: up to this many random context points besides the endpoint.
+        sigma_floor: floor added to softplus σ, in scaled target units (per-joint residual
+            standard deviations), so a value of 0.05 is 5 % of the residual spread.
+        num_extra_context: up to this many random context points besides the start and the
+            endpoint (which are always observed, as at test time).
+        context_noise: standard deviation of Gaussian noise added to the encoder's observed
+            Δθ during training, in scaled units (0 turns it off); discourages memorising
+            the few training instances by their exact endpoint.
         num_targets: target points per training instance per step.
         batch_size: instances per step.
         steps: optimisation steps per type.
@@ -62,6 +83,14 @@ class CNMPConfig:
         verification_fraction: share of instances held out as V_i (at least one when >= 3).
         min_instances: fewer instances than this is an error for a type.
         device: torch device.
+        weight_decay: Adam L2 weight decay.
+        eval_every: steps between verification checks; the weights with the best
+            verification NLL are kept per type (the original CNMP's model selection).
+        dtw_window: Sakoe-Chiba band of the DTW alignment as a fraction of ``num_phase``.
+        calibration: ``"pooled"`` (one variance scale per library, fitted on all V_i),
+            ``"per_type"`` or ``"none"``.
+        window_power: p of the residual window w(t) = 1 − |1 − 2t|^p that pins the mean to
+            0 at t = 0 and to the endpoint at t = 1.
     """
 
     encoder_widths: tuple[int, ...] = (64, 64)
@@ -77,6 +106,12 @@ class CNMPConfig:
     verification_fraction: float = 0.2
     min_instances: int = 2
     device: str = "cpu"
+    context_noise: float = 0.1
+    weight_decay: float = 0.0
+    eval_every: int = 50
+    dtw_window: float = 0.2
+    calibration: Literal["pooled", "per_type", "none"] = "pooled"
+    window_power: float = 4.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "encoder_widths", tuple(int(w) for w in self.encoder_widths))
@@ -90,6 +125,24 @@ class CNMPConfig:
             raise ConfigError("CNMPConfig.verification_fraction must be in [0, 1).")
         if not self.lr > 0:
             raise ConfigError("CNMPConfig.lr must be > 0.")
+        if self.num_phase < 3:
+            raise ConfigError(f"CNMPConfig.num_phase must be >= 3, got {self.num_phase}.")
+        if self.min_instances < 2:
+            raise ConfigError(
+                f"CNMPConfig.min_instances must be >= 2 (an endpoint distribution needs two), got {self.min_instances}."
+            )
+        if self.num_extra_context < 0 or self.context_noise < 0 or self.weight_decay < 0:
+            raise ConfigError("CNMPConfig.num_extra_context, context_noise and weight_decay must be >= 0.")
+        if self.eval_every < 1:
+            raise ConfigError(f"CNMPConfig.eval_every must be >= 1, got {self.eval_every}.")
+        if not 0 < self.dtw_window <= 1:
+            raise ConfigError(f"CNMPConfig.dtw_window must be in (0, 1], got {self.dtw_window}.")
+        if self.calibration not in ("pooled", "per_type", "none"):
+            raise ConfigError(
+                f"CNMPConfig.calibration must be 'pooled', 'per_type' or 'none', got {self.calibration!r}."
+            )
+        if not self.window_power >= 1:
+            raise ConfigError(f"CNMPConfig.window_power must be >= 1, got {self.window_power}.")
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,8 +188,14 @@ class PrimitiveLibrary:
         endpoint_cov: (K_m, J, J) endpoint covariance per type (shrunk), rad².
         variants: all variants, ``num_variants`` per type in ``states`` order.
         score_rule: name of the score rule used.
-        calibration: free scalar calibration report (coverage...).
+        calibration: free scalar calibration report: ``"<state>/raw_cov90"``,
+            ``"<state>/cal_cov90"`` ... (coverage of central intervals on V_i before and after
+            the variance scale), ``"<state>/n_train"``, ``"<state>/n_verify"``.
         mean_duration: (K_m,) mean demonstrated duration of each type, s.
+        obs_scale: (K_m, J) per-joint scaling of the encoder's observed Δθ per type.
+        duration_std: (K_m,) standard deviation of the demonstrated durations, s.
+        num_instances: (K_m,) number of extracted instances per type.
+        dropped_states: types that had too few instances and were left out (reported).
     """
 
     slice_name: str
@@ -152,6 +211,10 @@ class PrimitiveLibrary:
     score_rule: Literal["softmax", "inverse"] | str = "softmax"
     calibration: Mapping[str, float] = field(default_factory=dict)
     mean_duration: np.ndarray | None = None
+    obs_scale: np.ndarray | None = None
+    duration_std: np.ndarray | None = None
+    num_instances: np.ndarray | None = None
+    dropped_states: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         states = tuple(int(s) for s in self.states)
@@ -171,6 +234,18 @@ class PrimitiveLibrary:
         frozen_mapping(self, "calibration", self.calibration)
         if self.mean_duration is not None:
             frozen_array(self, "mean_duration", self.mean_duration, shape=(k,))
+        if self.obs_scale is not None:
+            frozen_array(self, "obs_scale", self.obs_scale, shape=(k, j))
+        if self.duration_std is not None:
+            frozen_array(self, "duration_std", self.duration_std, shape=(k,))
+        if self.num_instances is not None:
+            frozen_array(self, "num_instances", self.num_instances, shape=(k,), dtype=np.int64)
+        object.__setattr__(self, "dropped_states", tuple(int(s) for s in self.dropped_states))
+        for s in states:
+            group = [v for v in self.variants if v.state == s]
+            if group:
+                total = float(sum(v.score for v in group))
+                check(abs(total - 1.0) < 1e-6, self, f"the scores of state {s} sum to {total}, not 1.")
 
     @property
     def num_joints(self) -> int:
@@ -184,3 +259,48 @@ class PrimitiveLibrary:
     def endpoints(self) -> np.ndarray:
         """E as (K_m, n_e, J): the endpoint of every variant, types in ``states`` order."""
         return np.stack([np.stack([v.endpoint for v in self.variants_of(s)]) for s in self.states])
+
+    def scores(self) -> np.ndarray:
+        """Ŝ as (K_m, n_e): the normalised score of every variant; each row sums to 1."""
+        return np.array([[v.score for v in self.variants_of(s)] for s in self.states])
+
+    def losses(self) -> np.ndarray:
+        """L as (K_m, n_e): the eq. (1) loss of every variant."""
+        return np.array([[v.loss for v in self.variants_of(s)] for s in self.states])
+
+    def trajectories(self) -> np.ndarray:
+        """(K_m, n_e, P, J): the Δθ of every variant over the common phase grid, rad."""
+        return np.stack([np.stack([v.dq for v in self.variants_of(s)]) for s in self.states])
+
+    def state_index(self, state: int) -> int:
+        """Row of ``state`` in the per-type arrays; raises if the library has no such type."""
+        try:
+            return self.states.index(int(state))
+        except ValueError:
+            from bayeskino.errors import ValidationError
+
+            raise ValidationError(
+                f"PrimitiveLibrary ({self.slice_name!r}) has no primitive type {state}; it has {list(self.states)}."
+            ) from None
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PrimitivePrediction:
+    """The CNMP's predictive distribution of one primitive over the common phase grid.
+
+    Attributes:
+        state: primitive type.
+        phase: (P,) phase grid in [0, 1].
+        mean: (P, J) predictive mean of Δθ, rad; mean[0] = 0 and mean[-1] = the endpoint.
+        std: (P, J) predictive standard deviation of Δθ (calibrated unless asked otherwise), rad.
+    """
+
+    state: int
+    phase: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+
+    def __post_init__(self) -> None:
+        p = frozen_array(self, "phase", self.phase, ndim=1)
+        m = frozen_array(self, "mean", self.mean, shape=(p.size, None))
+        frozen_array(self, "std", self.std, shape=m.shape)

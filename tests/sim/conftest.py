@@ -1,0 +1,25 @@
+"""Fixtures for the physics playback tests: the Gen3, the bartender table, a hand-made motion."""
+
+from __future__ import annotations
+
+import pytest
+from _sim_motion import bartender_motion
+
+from bayeskino.chain import gen3_spec
+from bayeskino.containers import JointTrajectory, RobotSpec, Scene
+from bayeskino.scenes import bartender_table
+
+
+@pytest.fixture(scope="session")
+def spec() -> RobotSpec:
+    return gen3_spec()
+
+
+@pytest.fixture(scope="session")
+def table_scene() -> Scene:
+    return Scene((), bartender_table(), "table only")
+
+
+@pytest.fixture(scope="session")
+def motion() -> JointTrajectory:
+    return bartender_motion()

@@ -102,7 +102,8 @@ def map_tasks(
                 if progress:
                     progress(done)
         return results
-    from distributed import Client, as_completed as dask_completed
+    from distributed import Client
+    from distributed import as_completed as dask_completed
 
     with Client(str(arg), set_as_default=False) as client:
         ctx = client.scatter(context, broadcast=True)

@@ -1,0 +1,217 @@
+"""The evaluation run: build the context from the stage outputs and run all trials."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bayeskino.containers.demos import SLICE_GOALS, DemoSet
+from bayeskino.containers.evaluation import TrialResults
+from bayeskino.containers.hsmm import HSMMPosterior
+from bayeskino.containers.planning import PlannerConfig, SampleSpace
+from bayeskino.containers.primitives import PrimitiveLibrary
+from bayeskino.containers.robot import RobotSpec, Scene
+from bayeskino.errors import ConfigError
+from bayeskino.evaluation.executors import map_tasks
+from bayeskino.evaluation.metrics import SHAKE_BAND_HZ, band_power_ratio
+from bayeskino.evaluation.protocol import ObstacleProtocol, make_candidate_obstacles, trial_draws
+from bayeskino.evaluation.trial import EvalContext, MethodSpec, run_trial
+
+__all__ = ["EvaluationConfig", "default_methods", "find_shake_state", "make_context", "run_trials"]
+
+
+def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
+    """The comparison table: bayeskino's planner, Algorithm 1 (faithful and as published), baselines.
+
+    - ``bayeskino``: Algorithm 1 with the informed node choice, shortcut post-processing and
+      up to 3 attempts per slice (the paper's future work, section IV);
+    - ``algorithm1``: Algorithm 1 as the text describes it (every waypoint checked), 1 attempt;
+    - ``algorithm1_published``: the pseudo-code, which checks only each primitive's endpoint
+      (its plans are re-checked densely like all the others);
+    - ``replay``: the nearest demonstration unchanged;
+    - ``rrtconnect``: OMPL RRTConnect in joint space between the demonstrated goal configurations.
+    """
+    from dataclasses import replace
+
+    improved = replace(planner, node_selection="informed", postprocess="shortcut")
+    return (
+        MethodSpec("bayeskino", planner=improved, attempts=3),
+        MethodSpec("algorithm1", planner=planner),
+        MethodSpec("algorithm1_published", planner=planner, endpoint_only=True),
+        MethodSpec("replay", kind="replay"),
+        MethodSpec("rrtconnect", kind="rrtconnect"),
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class EvaluationConfig:
+    """Settings of the 100-trial evaluation.
+
+    Attributes:
+        num_trials: trials (the paper: 100).
+        protocol: candidate obstacle settings.
+        tolerance: goal tolerance δ, m.
+        margin: collision margin while planning, m.
+        check_step: waypoint densification while planning, rad.
+        recheck_step: step of the independent dense re-check, rad.
+        methods: method names to run (a subset of :func:`default_methods`), or empty for all.
+        executor: ``"local"``, ``"local:N"``, ``"inline"`` or ``"dask://HOST:PORT"``.
+    """
+
+    num_trials: int = 100
+    protocol: ObstacleProtocol = field(default_factory=ObstacleProtocol)
+    tolerance: float = 0.05
+    margin: float = 0.01
+    check_step: float = 0.02
+    recheck_step: float = 0.005
+    methods: tuple[str, ...] = ()
+    executor: str = "local"
+
+    def __post_init__(self) -> None:
+        if self.num_trials < 1:
+            raise ConfigError("EvaluationConfig.num_trials must be >= 1.")
+        if not self.tolerance > 0:
+            raise ConfigError("EvaluationConfig.tolerance must be > 0.")
+
+
+def find_shake_state(demos: DemoSet, posterior: HSMMPosterior) -> tuple[int, float]:
+    """The placing slice's shaking type: the state whose segments carry most 2–4 Hz power.
+
+    No ground truth is used: for every state of the reference segmentation, the share of the
+    joint-angle spectral power in the shake band is averaged over its segments; the state with
+    the largest share is the shake if that share exceeds 0.3.
+
+    Returns:
+        (state, demonstrated amplitude: mean over joints of the joint-angle std within the
+        shake segments, rad), or (-1, nan) when no state shakes.
+    """
+    rate = 1.0 / float(np.median(np.diff(demos.demos[0].t)))
+    shares: dict[int, list[float]] = {}
+    amps: dict[int, list[float]] = {}
+    for seg in posterior.reference:
+        d = demos.demos[seg.demo]
+        off = int(posterior.offsets[seg.demo])
+        q = d.q[off + seg.start : off + seg.stop]
+        if q.shape[0] < 16:
+            continue
+        shares.setdefault(seg.state, []).append(band_power_ratio(q, rate, SHAKE_BAND_HZ))
+        amps.setdefault(seg.state, []).append(float(np.mean(np.std(q - q.mean(0), axis=0))))
+    if not shares:
+        return -1, float("nan")
+    best = max(shares, key=lambda s: float(np.mean(shares[s])))
+    if float(np.mean(shares[best])) < 0.3:
+        return -1, float("nan")
+    return int(best), float(np.mean(amps[best]))
+
+
+def make_context(
+    demos: DemoSet,
+    spec: RobotSpec,
+    base_scene: Scene,
+    posteriors: Mapping[str, HSMMPosterior],
+    libraries: Mapping[str, PrimitiveLibrary],
+    spaces: Mapping[str, SampleSpace],
+    config: EvaluationConfig,
+    planner: PlannerConfig,
+    *,
+    start_q: np.ndarray,
+    goals: Mapping[str, np.ndarray],
+    seed: int,
+) -> EvalContext:
+    """Assemble the picklable :class:`EvalContext` and draw the candidate obstacles.
+
+    Args:
+        demos: the demonstrations (for the obstacles, the replay baseline and DTW).
+        spec: the robot.
+        base_scene: the workcell without trial obstacles.
+        posteriors, libraries, spaces: per slice.
+        config: evaluation settings.
+        planner: base planner settings of the tree methods.
+        start_q: (J,) start posture, rad.
+        goals: slice -> (3,) goal point, or goal name (bottle/tray/rest) -> point.
+        seed: seed of the candidate obstacles.
+    """
+    from bayeskino.robot import CollisionChecker
+
+    slices = tuple(s for s in ("pick", "place", "reset") if s in spaces) or tuple(spaces)
+    slice_goals = {s: np.asarray(goals[s] if s in goals else goals[SLICE_GOALS[s]], float) for s in slices}
+
+    def is_free(sphere: np.ndarray, q: np.ndarray) -> bool:
+        from bayeskino.containers.robot import Obstacle
+
+        scene = base_scene.with_obstacles((Obstacle.sphere(sphere[:3], float(sphere[3])),))
+        chk = CollisionChecker(spec, scene, margin=config.protocol.start_clearance, self_collision=False)
+        return not bool(np.any(chk.in_collision(q)))
+
+    candidates = make_candidate_obstacles(demos, spec, config.protocol, seed=seed, is_free=is_free)
+    shake_state, amp = find_shake_state(demos, posteriors["place"]) if "place" in posteriors else (-1, np.nan)
+    methods = default_methods(planner)
+    if config.methods:
+        unknown = set(config.methods) - {m.name for m in methods}
+        if unknown:
+            raise ConfigError(f"unknown evaluation methods {sorted(unknown)}; known: {[m.name for m in methods]}.")
+        methods = tuple(m for m in methods if m.name in config.methods)
+    return EvalContext(
+        spec=spec,
+        base_scene=base_scene,
+        candidates=candidates,
+        start_q=np.asarray(start_q, float),
+        goals=slice_goals,
+        tolerance=config.tolerance,
+        slices=slices,
+        posteriors=dict(posteriors),
+        libraries=dict(libraries),
+        spaces=dict(spaces),
+        shake_state=shake_state,
+        shake_amplitude=amp,
+        demo_q=tuple(d.q for d in demos.demos),
+        demo_slices={s: demos.slices[s] for s in slices},
+        demo_rate_hz=1.0 / demos.demos[0].dt,
+        methods=methods,
+        margin=config.margin,
+        check_step=config.check_step,
+        recheck_step=config.recheck_step,
+    )
+
+
+def run_trials(
+    ctx: EvalContext,
+    config: EvaluationConfig,
+    *,
+    seed: int,
+    executor: str | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> TrialResults:
+    """Run ``config.num_trials`` trials of every method, in parallel through an executor.
+
+    Args:
+        ctx: from :func:`make_context`.
+        config: evaluation settings.
+        seed: evaluation seed (obstacle pairs and planner seeds per trial).
+        executor: overrides ``config.executor``.
+        progress: called with the number of finished trials.
+
+    Returns:
+        :class:`TrialResults` (identical for the same seed whatever the executor, except the
+        OMPL baseline; see :mod:`bayeskino.evaluation.ompl_baseline`).
+    """
+    draws = trial_draws(len(ctx.candidates), config.num_trials, seed=seed)
+    tasks = [(i, idx, s) for i, (idx, s) in enumerate(draws)]
+    per_trial = map_tasks(run_trial, ctx, tasks, executor=executor or config.executor, progress=progress)
+    results = tuple(r for rs in per_trial for r in rs)
+    return TrialResults(
+        results=results,
+        methods=tuple(m.name for m in ctx.methods),
+        num_trials=config.num_trials,
+        seed=int(seed),
+        candidate_obstacles=ctx.candidates,
+        config={
+            "tolerance": config.tolerance,
+            "margin": config.margin,
+            "check_step": config.check_step,
+            "recheck_step": config.recheck_step,
+            "shake_state": ctx.shake_state,
+        },
+    )

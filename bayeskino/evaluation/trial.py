@@ -1,0 +1,333 @@
+"""One trial of the evaluation: every method on the same scene with the same checkers."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bayeskino.chain import fk
+from bayeskino.containers.evaluation import TrialResult
+from bayeskino.containers.hsmm import HSMMPosterior
+from bayeskino.containers.planning import PlannerConfig, SampleSpace, TaskPlan
+from bayeskino.containers.primitives import PrimitiveLibrary
+from bayeskino.containers.robot import RobotSpec, Scene
+from bayeskino.errors import BayeskinoError
+from bayeskino.evaluation.metrics import SHAKE_BAND_HZ, dtw_to_nearest, spectral_peak
+from bayeskino.evaluation.protocol import trial_scene
+
+__all__ = ["EvalContext", "MethodSpec", "run_trial"]
+
+
+@dataclass(frozen=True, slots=True)
+class MethodSpec:
+    """A method of the comparison table.
+
+    Attributes:
+        name: label in the table.
+        kind: ``"tree"`` (Algorithm 1 and its options), ``"replay"`` (nearest demonstration)
+            or ``"rrtconnect"`` (OMPL, joint space between the demonstrated goal configurations).
+        planner: planner settings for ``"tree"``.
+        endpoint_only: check only each primitive's end configuration while planning, as the
+            pseudo-code of Algorithm 1 does (the result is still re-checked densely).
+        attempts: planning attempts per slice (fresh seeds) before the task fails.
+        time_limit_s: time per slice for ``"rrtconnect"``, s.
+    """
+
+    name: str
+    kind: str = "tree"
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    endpoint_only: bool = False
+    attempts: int = 1
+    time_limit_s: float = 5.0
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class EvalContext:
+    """Everything a worker needs to run trials (picklable, numpy + containers only).
+
+    Attributes:
+        spec: the robot.
+        base_scene: the workcell without the trial obstacles (the table).
+        candidates: (M, 4) candidate spheres (x, y, z, r), m.
+        start_q: (J,) start posture, rad.
+        goals: slice -> (3,) goal point, m.
+        tolerance: goal tolerance δ, m.
+        slices: task slices in order.
+        posteriors, libraries, spaces: per slice.
+        shake_state: the shaking type of the placing slice (-1 when none).
+        shake_amplitude: demonstrated shake amplitude (joint-angle std in the shake), rad.
+        demo_q: full demonstrated joint paths, (T_n, J) each.
+        demo_slices: slice -> (start, stop) per demonstration.
+        demo_rate_hz: demonstration sampling rate, Hz.
+        methods: the methods of the table.
+        margin: collision margin while planning, m.
+        check_step: densification step while planning, rad.
+        recheck_step: step of the independent dense re-check, rad.
+    """
+
+    spec: RobotSpec
+    base_scene: Scene
+    candidates: np.ndarray
+    start_q: np.ndarray
+    goals: Mapping[str, np.ndarray]
+    tolerance: float
+    slices: tuple[str, ...]
+    posteriors: Mapping[str, HSMMPosterior]
+    libraries: Mapping[str, PrimitiveLibrary]
+    spaces: Mapping[str, SampleSpace]
+    shake_state: int
+    shake_amplitude: float
+    demo_q: tuple[np.ndarray, ...]
+    demo_slices: Mapping[str, tuple[tuple[int, int], ...]]
+    demo_rate_hz: float
+    methods: tuple[MethodSpec, ...]
+    margin: float = 0.0
+    check_step: float = 0.02
+    recheck_step: float = 0.005
+
+    @property
+    def demo_ee(self) -> list[np.ndarray]:
+        """End-effector paths of the demonstrations, (T_n, 3) each."""
+        return [fk(self.spec, q)[:, self.spec.ee_index, :3, 3] for q in self.demo_q]
+
+
+def _nearest_demo(ctx: EvalContext) -> int:
+    """The demonstration whose slice-end tool positions are closest to the task goals."""
+    ee = ctx.demo_ee
+    cost = []
+    for n, path in enumerate(ee):
+        c = 0.0
+        for s in ctx.slices:
+            c += float(np.linalg.norm(path[ctx.demo_slices[s][n][1] - 1] - ctx.goals[s]))
+        cost.append(c)
+    return int(np.argmin(cost))
+
+
+def _densify(q: np.ndarray, step: float) -> np.ndarray:
+    from bayeskino.planning import densify
+
+    return densify(q, step)
+
+
+def _shake_metrics(ctx: EvalContext, q: np.ndarray, rate_hz: float) -> tuple[bool, float, float]:
+    """(present, peak frequency Hz, amplitude ratio) of a joint path sampled at ``rate_hz``."""
+    if q.shape[0] < 16:
+        return False, float("nan"), float("nan")
+    peak = spectral_peak(q, rate_hz)
+    amp = float(np.mean(np.std(q - np.mean(q, axis=0), axis=0)))
+    ratio = amp / ctx.shake_amplitude if ctx.shake_amplitude > 0 else float("nan")
+    present = SHAKE_BAND_HZ[0] <= peak <= SHAKE_BAND_HZ[1]
+    return bool(present), peak, ratio
+
+
+def _recheck(ctx: EvalContext, scene: Scene, q: np.ndarray) -> bool:
+    """Independent dense re-check (finer step, no margin): True when collision-free."""
+    from bayeskino.robot import CollisionChecker
+
+    dense = _densify(q, ctx.recheck_step)
+    lo, hi = ctx.spec.q_min, ctx.spec.q_max
+    if np.any(dense < lo - 1e-9) or np.any(dense > hi + 1e-9):
+        return False
+    return not bool(np.any(CollisionChecker(ctx.spec, scene).in_collision(dense)))
+
+
+def _first_collision_slice(ctx: EvalContext, scene: Scene, paths: Mapping[str, np.ndarray]) -> str:
+    for s in ctx.slices:
+        if s in paths and not _recheck(ctx, scene, paths[s]):
+            return s
+    return ""
+
+
+def _run_tree(ctx: EvalContext, method: MethodSpec, scene: Scene, seed: int) -> dict:
+    from bayeskino.planning import plan_task
+    from bayeskino.robot import make_validity
+    from bayeskino.timing import time_plan
+
+    is_valid, check_motion, ee_position = make_validity(ctx.spec, scene, margin=ctx.margin, step=ctx.check_step)
+    if method.endpoint_only:
+
+        def check_motion(q: np.ndarray) -> bool:  # the pseudo-code's IN_COLLISION(parent.q + Δq)
+            return bool(is_valid(np.asarray(q)[-1:])[0])
+
+    t0 = time.perf_counter()
+    task: TaskPlan = plan_task(
+        ctx.start_q,
+        ctx.goals,
+        ctx.spaces,
+        ctx.libraries,
+        is_valid=is_valid,
+        check_motion=check_motion,
+        ee_position=ee_position,
+        config=method.planner,
+        seed=seed,
+        tolerance=ctx.tolerance,
+        slices=ctx.slices,
+        q_min=ctx.spec.q_min,
+        q_max=ctx.spec.q_max,
+        attempts=method.attempts,
+    )
+    elapsed = time.perf_counter() - t0
+    out: dict = {
+        "time_s": elapsed,
+        "slice_times": np.array([p.time_s for p in task.plans] + [np.nan] * (len(ctx.slices) - len(task.plans))),
+        "iterations": int(sum(p.num_iterations for p in task.plans)),
+        "tree_size": int(sum(p.tree.size for p in task.plans)),
+        "state_checks": int(sum(p.num_state_checks for p in task.plans)),
+    }
+    if not task.success:
+        failed = task.plans[-1] if task.plans else None
+        name = failed.slice_name if failed is not None else ctx.slices[0]
+        out["failure"] = f"{name}:{failed.status.value if failed is not None else 'not_planned'}"
+        return out
+    paths = {p.slice_name: p.q for p in task.plans}
+    bad = _first_collision_slice(ctx, scene, paths)
+    if bad:
+        out["failure"] = f"{bad}:collision_on_recheck"
+        return out
+    for p in task.plans:
+        if int(p.states[-1]) not in set(ctx.spaces[p.slice_name].finishing_states.tolist()):
+            out["failure"] = f"{p.slice_name}:invalid_finishing_state"
+            return out
+    traj = time_plan(task, dict(ctx.posteriors), ctx.spec)
+    out["duration_s"] = traj.duration
+    ee = fk(ctx.spec, task.q)[:, ctx.spec.ee_index, :3, 3]
+    out["dtw_to_demo"] = dtw_to_nearest(ee, ctx.demo_ee)[0]
+    place = next((p for p in task.plans if p.slice_name == "place"), None)
+    if place is not None and ctx.shake_state >= 0:
+        if ctx.shake_state not in set(place.states.tolist()):
+            out["failure"] = "place:no_shake"
+            return out
+        ptraj = time_plan(place, ctx.posteriors["place"], ctx.spec)
+        i = int(np.flatnonzero(ptraj.segment_states == ctx.shake_state)[0])
+        t_a, t_b = ptraj.segment_times[i], ptraj.segment_times[i + 1]
+        rate = 1.0 / float(np.median(np.diff(ptraj.t)))
+        seg = ptraj.q[(ptraj.t >= t_a) & (ptraj.t <= t_b)]
+        present, peak, ratio = _shake_metrics(ctx, seg, rate)
+        out.update(shake_present=present, shake_peak_hz=peak, shake_amplitude_ratio=ratio)
+        if not present:
+            out["failure"] = "place:shake_lost"
+            return out
+    out["failure"] = ""
+    return out
+
+
+def _demo_paths(ctx: EvalContext, n: int) -> dict[str, np.ndarray]:
+    q = ctx.demo_q[n]
+    return {s: q[ctx.demo_slices[s][n][0] : ctx.demo_slices[s][n][1]] for s in ctx.slices}
+
+
+def _run_replay(ctx: EvalContext, scene: Scene) -> dict:
+    t0 = time.perf_counter()
+    n = _nearest_demo(ctx)
+    paths = _demo_paths(ctx, n)
+    bad = _first_collision_slice(ctx, scene, paths)
+    out: dict = {"time_s": time.perf_counter() - t0, "slice_times": np.zeros(len(ctx.slices))}
+    full = np.concatenate([paths[s] for s in ctx.slices])
+    out["duration_s"] = full.shape[0] / ctx.demo_rate_hz
+    out["dtw_to_demo"] = 0.0
+    if "place" in paths:
+        present, peak, ratio = _shake_metrics(ctx, paths["place"], ctx.demo_rate_hz)
+        out.update(shake_present=present, shake_peak_hz=peak, shake_amplitude_ratio=ratio)
+    out["failure"] = f"{bad}:collision" if bad else ""
+    return out
+
+
+def _run_rrtconnect(ctx: EvalContext, method: MethodSpec, scene: Scene, seed: int) -> dict:
+    from bayeskino.evaluation.ompl_baseline import rrtconnect
+    from bayeskino.robot import make_validity
+
+    is_valid, _, _ = make_validity(ctx.spec, scene, margin=ctx.margin, step=ctx.check_step)
+    n = _nearest_demo(ctx)
+    demo = _demo_paths(ctx, n)
+    q = np.asarray(ctx.start_q, float)
+    paths: dict[str, np.ndarray] = {}
+    times = []
+    out: dict = {}
+    t_all = time.perf_counter()
+    for s in ctx.slices:
+        goal_q = demo[s][-1]
+        t0 = time.perf_counter()
+        path = rrtconnect(
+            ctx.spec, is_valid, q, goal_q, step=ctx.check_step, time_limit_s=method.time_limit_s, seed=seed
+        )
+        times.append(time.perf_counter() - t0)
+        if path is None:
+            out.update(failure=f"{s}:timeout")
+            break
+        paths[s] = path
+        q = path[-1]
+    out["time_s"] = time.perf_counter() - t_all
+    out["slice_times"] = np.array(times + [np.nan] * (len(ctx.slices) - len(times)))
+    if "failure" in out:
+        return out
+    bad = _first_collision_slice(ctx, scene, paths)
+    if bad:
+        out["failure"] = f"{bad}:collision_on_recheck"
+        return out
+    # time the place path at the demonstrated duration of the slice, then look for the shake
+    if "place" in paths:
+        a, b = ctx.demo_slices["place"][n]
+        dense = _densify(paths["place"], 0.01)
+        from bayeskino.evaluation.metrics import resample_path
+
+        rate = ctx.demo_rate_hz
+        timed = resample_path(dense, max(16, b - a))
+        present, peak, ratio = _shake_metrics(ctx, timed, rate)
+        out.update(shake_present=present, shake_peak_hz=peak, shake_amplitude_ratio=ratio)
+    ee = fk(ctx.spec, np.concatenate([paths[s] for s in ctx.slices]))[:, ctx.spec.ee_index, :3, 3]
+    out["dtw_to_demo"] = dtw_to_nearest(ee, ctx.demo_ee)[0]
+    # RRTConnect reaches the goals but keeps no dynamics: without the shake the task fails
+    out["failure"] = "" if out.get("shake_present", True) else "place:no_shake"
+    return out
+
+
+def run_trial(ctx: EvalContext, task: tuple[int, np.ndarray, int]) -> list[TrialResult]:
+    """Run every method of ``ctx.methods`` on one trial.
+
+    Args:
+        ctx: the shared evaluation context.
+        task: ``(trial index, obstacle indices (2,), seed)``.
+
+    Returns:
+        One :class:`TrialResult` per method, in ``ctx.methods`` order.
+    """
+    trial, indices, seed = task
+    scene = trial_scene(ctx.base_scene, ctx.candidates, indices, name=f"trial{trial}")
+    results = []
+    for method in ctx.methods:
+        try:
+            if method.kind == "tree":
+                out = _run_tree(ctx, method, scene, seed)
+            elif method.kind == "replay":
+                out = _run_replay(ctx, scene)
+            elif method.kind == "rrtconnect":
+                out = _run_rrtconnect(ctx, method, scene, seed)
+            else:
+                raise BayeskinoError(f"unknown method kind {method.kind!r}")
+        except BayeskinoError as exc:  # an ill-posed trial counts as a failure with its reason
+            out = {"failure": f"{ctx.slices[0]}:error:{type(exc).__name__}", "time_s": float("nan")}
+            out["slice_times"] = np.full(len(ctx.slices), np.nan)
+        results.append(
+            TrialResult(
+                trial=int(trial),
+                method=method.name,
+                seed=int(seed),
+                obstacles=np.asarray(indices),
+                success=out.get("failure", "") == "",
+                failure=out.get("failure", ""),
+                time_s=float(out.get("time_s", np.nan)),
+                slice_times=np.asarray(out.get("slice_times", np.full(len(ctx.slices), np.nan)), float),
+                iterations=int(out.get("iterations", 0)),
+                tree_size=int(out.get("tree_size", 0)),
+                state_checks=int(out.get("state_checks", 0)),
+                shake_present=bool(out.get("shake_present", False)),
+                shake_peak_hz=float(out.get("shake_peak_hz", np.nan)),
+                shake_amplitude_ratio=float(out.get("shake_amplitude_ratio", np.nan)),
+                dtw_to_demo=float(out.get("dtw_to_demo", np.nan)),
+                duration_s=float(out.get("duration_s", np.nan)),
+            )
+        )
+    return results

@@ -1,0 +1,274 @@
+"""Batched analytic collision checking of the arm's capsules against spheres, boxes and itself.
+
+Every link carries one capsule (:attr:`RobotSpec.capsule_a` ... in the link frame). For a batch
+of configurations the numpy FK of :mod:`bayeskino.chain` places them in the world, and the
+exact kernels of :mod:`bayeskino.robot.geometry` give capsule-sphere, capsule-box (oriented
+boxes, through the obstacle pose) and capsule-capsule signed distances. ``in_collision`` runs
+cheap conservative tests first (bounding sphere of each box, separation along each box face
+normal) and the exact segment-box kernel only on the pairs they cannot decide. Mesh obstacles
+go through python-fcl (:class:`~bayeskino.robot.fcl_check.FCLCollisionChecker`).
+
+The robot base link is never tested against the table: it is bolted onto it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bayeskino import chain as npchain
+from bayeskino.containers.robot import RobotSpec, Scene
+from bayeskino.errors import ValidationError
+from bayeskino.robot.geometry import (
+    point_segment_distance,
+    point_segment_distance2,
+    segment_box_sdf,
+    segment_segment_distance,
+)
+
+__all__ = ["GEN3_SELF_PAIRS", "CollisionChecker", "capsules_in_world", "default_self_pairs", "resolve_spec"]
+
+#: Link pairs checked for self-collision on the Gen3: the 7 pairs the Kinova MoveIt SRDF leaves
+#: enabled (fact sheet section 6.2) plus the gripper capsule (on ``end_effector_link``) against
+#: every link at least three joints away from it.
+GEN3_SELF_PAIRS: tuple[tuple[str, str], ...] = (
+    ("base_link", "spherical_wrist_1_link"),
+    ("base_link", "spherical_wrist_2_link"),
+    ("base_link", "bracelet_link"),
+    ("shoulder_link", "spherical_wrist_2_link"),
+    ("shoulder_link", "bracelet_link"),
+    ("half_arm_1_link", "spherical_wrist_2_link"),
+    ("half_arm_1_link", "bracelet_link"),
+    ("base_link", "end_effector_link"),
+    ("shoulder_link", "end_effector_link"),
+    ("half_arm_1_link", "end_effector_link"),
+    ("half_arm_2_link", "end_effector_link"),
+    ("forearm_link", "end_effector_link"),
+)
+
+
+def resolve_spec(spec_or_robot: object) -> RobotSpec:
+    """The :class:`RobotSpec` of a spec or of anything with a ``spec`` attribute (a Robot)."""
+    spec = spec_or_robot if isinstance(spec_or_robot, RobotSpec) else getattr(spec_or_robot, "spec", None)
+    if not isinstance(spec, RobotSpec):
+        raise ValidationError(f"expected a RobotSpec or a Robot, got {type(spec_or_robot).__name__}.")
+    return spec
+
+
+def _joint_distance(spec: RobotSpec, la: int, lb: int) -> int:
+    """Number of actuated joints between two links of the serial chain."""
+    lo, hi = sorted((la, lb))
+    nj = spec.num_joints
+    return max(0, min(hi, nj) - min(lo, nj))
+
+
+def default_self_pairs(spec: RobotSpec) -> np.ndarray:
+    """Capsule index pairs checked for self-collision.
+
+    For the Gen3 (recognised by its link names) :data:`GEN3_SELF_PAIRS`; for other robots
+    every pair of capsules on links at least three joints apart (adjacent links touch by
+    construction, and a capsule two joints away from another usually overlaps it at rest).
+
+    Returns:
+        (P, 2) int capsule indices.
+    """
+    caps = list(spec.capsule_link)
+    names = [spec.link_names[li] for li in caps]
+    if all(a in names and b in names for a, b in GEN3_SELF_PAIRS):
+        pairs = [(names.index(a), names.index(b)) for a, b in GEN3_SELF_PAIRS]
+    else:
+        pairs = [
+            (i, j)
+            for i in range(len(caps))
+            for j in range(i + 1, len(caps))
+            if _joint_distance(spec, caps[i], caps[j]) >= 3
+        ]
+    return np.array(pairs, dtype=np.int64).reshape(-1, 2)
+
+
+def capsules_in_world(spec: RobotSpec, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Capsule segment end points in the world frame.
+
+    Args:
+        spec: the robot.
+        frames: (B, L, 4, 4) link poses from :func:`bayeskino.chain.fk`.
+
+    Returns:
+        ``(a, b)``: (B, C, 3) each, m.
+    """
+    f = frames[:, spec.capsule_link]  # (B, C, 4, 4)
+    ca, cb = spec.capsule_a, spec.capsule_b
+    a = f[..., :3, 3] + f[..., :3, 0] * ca[:, 0, None] + f[..., :3, 1] * ca[:, 1, None] + f[..., :3, 2] * ca[:, 2, None]
+    b = f[..., :3, 3] + f[..., :3, 0] * cb[:, 0, None] + f[..., :3, 1] * cb[:, 1, None] + f[..., :3, 2] * cb[:, 2, None]
+    return a, b
+
+
+class CollisionChecker:
+    """Signed distance and collision tests of the arm against a scene, batched over configurations.
+
+    A configuration is in collision when any checked pair (capsule-obstacle, or a self pair)
+    is closer than ``margin``: ``in_collision(q) == (clearance(q) < margin)``.
+
+    Args:
+        spec_or_robot: a :class:`RobotSpec` or a :class:`~bayeskino.robot.Robot`.
+        scene: obstacles and table.
+        margin: safety margin, m (>= 0).
+        self_collision: also check the self-collision pairs.
+        self_pairs: (P, 2) capsule index pairs; default :func:`default_self_pairs`.
+    """
+
+    def __init__(
+        self,
+        spec_or_robot: object,
+        scene: Scene,
+        *,
+        margin: float = 0.0,
+        self_collision: bool = True,
+        self_pairs: np.ndarray | None = None,
+    ) -> None:
+        """Precompute the obstacle arrays (see the class docstring)."""
+        self.spec = resolve_spec(spec_or_robot)
+        if not isinstance(scene, Scene):
+            raise ValidationError(f"scene must be a Scene, got {type(scene).__name__}.")
+        if not (np.isfinite(margin) and margin >= 0):
+            raise ValidationError(f"margin must be a finite distance >= 0 m, got {margin}.")
+        self.scene = scene
+        self.margin = float(margin)
+        spec = self.spec
+        n_caps = len(spec.capsule_radius)
+        self.radius = np.asarray(spec.capsule_radius)
+        base_caps = spec.capsule_link == 0
+        spheres = [o for o in scene.obstacles if o.kind == "sphere"]
+        self._sph_c = np.array([o.position for o in spheres]).reshape(-1, 3)
+        self._sph_r = np.array([o.size[0] for o in spheres])
+        boxes = [(o, False) for o in scene.obstacles if o.kind == "box"]
+        if scene.table is not None:
+            if scene.table.kind != "box":
+                raise ValidationError("the scene's table must be a box obstacle.")
+            boxes.append((scene.table, True))
+        self._box_rot = np.array([o.pose[:3, :3] for o, _ in boxes]).reshape(-1, 3, 3)
+        self._box_c = np.array([o.pose[:3, 3] for o, _ in boxes]).reshape(-1, 3)
+        self._box_h = np.array([0.5 * o.size for o, _ in boxes]).reshape(-1, 3)
+        # (C, K) which capsule-box pairs are tested: not the base against the table.
+        self._box_mask = np.ones((n_caps, len(boxes)), dtype=bool)
+        for k, (_, is_table) in enumerate(boxes):
+            if is_table:
+                self._box_mask[base_caps, k] = False
+        meshes = tuple(o for o in scene.obstacles if o.kind == "mesh")
+        self._mesh_checker = None
+        if meshes:
+            from bayeskino.robot.fcl_check import FCLCollisionChecker
+
+            self._mesh_checker = FCLCollisionChecker(spec, Scene(meshes), margin=margin, self_collision=False)
+        pairs = default_self_pairs(spec) if self_pairs is None else np.asarray(self_pairs, dtype=np.int64)
+        if pairs.size and (pairs.ndim != 2 or pairs.shape[1] != 2 or pairs.min() < 0 or pairs.max() >= n_caps):
+            raise ValidationError(f"self_pairs must be (P, 2) capsule indices below {n_caps}.")
+        self.self_pairs = pairs.reshape(-1, 2) if self_collision else np.zeros((0, 2), dtype=np.int64)
+
+    # ----------------------------------------------------------------------------------------
+
+    def _capsules(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 2 or q.shape[1] != self.spec.num_joints:
+            raise ValidationError(f"q must have shape (B, {self.spec.num_joints}), got {q.shape}.")
+        if not np.all(np.isfinite(q)):
+            raise ValidationError("q contains NaN or inf.")
+        return capsules_in_world(self.spec, npchain.fk(self.spec, q))
+
+    def _box_frame(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Capsule end points in every box frame: (B, C, K, 3) each."""
+        rot = self._box_rot  # p_box = R^T (p - c), i.e. the row vector (p - c) times R
+        xa, xb = a[:, :, None, :] - self._box_c, b[:, :, None, :] - self._box_c
+        pa = xa[..., 0, None] * rot[:, 0] + xa[..., 1, None] * rot[:, 1] + xa[..., 2, None] * rot[:, 2]
+        pb = xb[..., 0, None] * rot[:, 0] + xb[..., 1, None] * rot[:, 1] + xb[..., 2, None] * rot[:, 2]
+        return pa, pb
+
+    def pair_distances(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Signed distances of every checked pair (exact), m.
+
+        Args:
+            q: (B, J) joint angles, rad.
+
+        Returns:
+            ``{"sphere": (B, C, S), "box": (B, C, K), "self": (B, P)}``; box pairs that are not
+            checked (base vs table) hold ``inf``. Boxes are the scene's boxes, then the table.
+        """
+        a, b = self._capsules(q)
+        return self._pair_distances(a, b)
+
+    def _pair_distances(self, a: np.ndarray, b: np.ndarray) -> dict[str, np.ndarray]:
+        bsz, n_caps = a.shape[:2]
+        r = self.radius
+        d_sph = (
+            point_segment_distance(self._sph_c[None, None], a[:, :, None], b[:, :, None])
+            - r[None, :, None]
+            - self._sph_r[None, None]
+        )
+        k = len(self._box_h)
+        d_box = np.full((bsz, n_caps, k), np.inf)
+        if k:
+            pa, pb = self._box_frame(a, b)
+            h = np.broadcast_to(self._box_h, (bsz, n_caps, k, 3))
+            m = np.broadcast_to(self._box_mask, (bsz, n_caps, k))
+            d_box[m] = segment_box_sdf(pa[m], pb[m], h[m]) - np.broadcast_to(r[None, :, None], m.shape)[m]
+        i, j = self.self_pairs[:, 0], self.self_pairs[:, 1]
+        d_self = segment_segment_distance(a[:, i], b[:, i], a[:, j], b[:, j]) - r[i] - r[j]
+        return {"sphere": d_sph, "box": d_box, "self": d_self}
+
+    def clearance(self, q: np.ndarray) -> np.ndarray:
+        """Signed distance of the closest checked pair (negative: penetration depth), m.
+
+        Args:
+            q: (B, J) joint angles, rad.
+
+        Returns:
+            (B,) distances, m (``inf`` when nothing is checked).
+        """
+        d = self.pair_distances(q)
+        out = np.full(len(d["self"]), np.inf)
+        for v in d.values():
+            if v.size:
+                out = np.minimum(out, v.reshape(len(out), -1).min(axis=1))
+        if self._mesh_checker is not None:
+            out = np.minimum(out, self._mesh_checker.clearance(q))
+        return out
+
+    def in_collision(self, q: np.ndarray) -> np.ndarray:
+        """Whether each configuration is in collision (closer than ``margin`` to anything).
+
+        Args:
+            q: (B, J) joint angles, rad.
+
+        Returns:
+            (B,) bool.
+        """
+        a, b = self._capsules(q)
+        margin, r = self.margin, self.radius
+        hit = np.zeros(a.shape[0], dtype=bool)
+        if len(self._sph_r):
+            d2 = point_segment_distance2(self._sph_c[None, None], a[:, :, None], b[:, :, None])
+            hit |= np.any(d2 < ((r[:, None] + self._sph_r[None] + margin) ** 2)[None], axis=(1, 2))
+        if len(self.self_pairs):
+            i, j = self.self_pairs[:, 0], self.self_pairs[:, 1]
+            d = segment_segment_distance(a[:, i], b[:, i], a[:, j], b[:, j])
+            hit |= np.any(d < (r[i] + r[j] + margin)[None], axis=1)
+        if len(self._box_h):
+            pa, pb = self._box_frame(a, b)
+            reach = (r + margin)[None, :, None, None]
+            h = self._box_h[None, None]
+            # Separated along a box face normal: both end points beyond the same face.
+            sep = np.any(((pa > h + reach) & (pb > h + reach)) | ((pa < -h - reach) & (pb < -h - reach)), axis=3)
+            # Bounding sphere of the box farther than the capsule can reach.
+            far = (
+                point_segment_distance2(np.zeros(3), pa, pb)
+                > (np.linalg.norm(self._box_h, axis=1) + reach[..., 0]) ** 2
+            )
+            undecided = ~(sep | far) & self._box_mask[None] & ~hit[:, None, None]
+            if np.any(undecided):
+                bi, ci, ki = np.nonzero(undecided)
+                d = segment_box_sdf(pa[bi, ci, ki], pb[bi, ci, ki], self._box_h[ki])
+                close = d < r[ci] + margin
+                hit[bi[close]] = True
+        if self._mesh_checker is not None and not np.all(hit):
+            rest = np.flatnonzero(~hit)
+            hit[rest] = self._mesh_checker.in_collision(np.asarray(q, dtype=float)[rest])
+        return hit

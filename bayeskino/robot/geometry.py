@@ -1,0 +1,153 @@
+"""Exact, vectorised distance kernels between segments, points and boxes (numpy only).
+
+Capsule distances are these minus the radii. All functions broadcast over leading batch
+dimensions and use no iteration: the segment-box distance evaluates the box's signed distance
+function at every breakpoint of its restriction to the segment (the restriction is convex, so
+its minimum is at one of them; see :func:`segment_box_sdf`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "box_sdf",
+    "point_segment_distance",
+    "point_segment_distance2",
+    "segment_box_sdf",
+    "segment_segment_distance",
+]
+
+_EPS = 1e-12
+
+
+def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Dot product over the last axis (3); faster than ``np.sum`` on tiny axes."""
+    return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1] + u[..., 2] * v[..., 2]
+
+
+def _norm(u: np.ndarray) -> np.ndarray:
+    return np.sqrt(_dot(u, u))
+
+
+def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points to segments.
+
+    Args:
+        p: (..., 3) points, m.
+        a: (..., 3) segment starts, m.
+        b: (..., 3) segment ends, m.
+
+    Returns:
+        (...,) distances, m.
+    """
+    return np.sqrt(point_segment_distance2(p, a, b))
+
+
+def point_segment_distance2(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Squared distance from points to segments, (..., 3) each -> (...,) m^2."""
+    d = b - a
+    dd = _dot(d, d)
+    pa = p - a
+    t = np.clip(_dot(pa, d) / np.maximum(dd, _EPS), 0.0, 1.0)
+    e = pa - t[..., None] * d
+    return _dot(e, e)
+
+
+def segment_segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
+    """Distance between segments a0-a1 and b0-b1 (closest points, Ericson 5.1.9).
+
+    Args:
+        a0: (..., 3) first segment start, m.
+        a1: (..., 3) first segment end, m.
+        b0: (..., 3) second segment start, m.
+        b1: (..., 3) second segment end, m.
+
+    Returns:
+        (...,) distances, m.
+    """
+    d1, d2, r = a1 - a0, b1 - b0, a0 - b0
+    a, e, f, c, bb = _dot(d1, d1), _dot(d2, d2), _dot(d2, r), _dot(d1, r), _dot(d1, d2)
+    denom = a * e - bb * bb
+    a_ok, e_ok = a > _EPS, e > _EPS
+    # s on the first segment for the closest points of the infinite lines (0 when parallel).
+    s = np.where(denom > _EPS * np.maximum(a * e, _EPS), (bb * f - c * e) / np.where(denom > 0, denom, 1.0), 0.0)
+    s = np.where(a_ok, np.clip(s, 0.0, 1.0), 0.0)
+    t = np.where(e_ok, (bb * s + f) / np.where(e_ok, e, 1.0), 0.0)
+    # Clamp t to [0, 1] and recompute s for the clamped t.
+    t_lo, t_hi = t < 0.0, t > 1.0
+    t = np.clip(t, 0.0, 1.0)
+    s = np.where(t_lo, np.clip(-c / np.where(a_ok, a, 1.0), 0.0, 1.0), s)
+    s = np.where(t_hi, np.clip((bb - c) / np.where(a_ok, a, 1.0), 0.0, 1.0), s)
+    s = np.where(a_ok, s, 0.0)
+    return _norm((r + s[..., None] * d1) - t[..., None] * d2)
+
+
+def box_sdf(p: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Signed distance from points to an origin-centred axis-aligned box (negative inside).
+
+    Args:
+        p: (..., 3) points in the box frame, m.
+        half: (..., 3) half edge lengths, m.
+
+    Returns:
+        (...,) signed distances, m.
+    """
+    q = np.abs(p) - half
+    outside = _norm(np.maximum(q, 0.0))
+    inside = np.minimum(np.maximum(np.maximum(q[..., 0], q[..., 1]), q[..., 2]), 0.0)
+    return outside + inside
+
+
+def segment_box_sdf(p0: np.ndarray, p1: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Minimum over a segment of the signed distance to an axis-aligned box, exactly.
+
+    The box SDF is convex, so along the segment it is a convex function of the segment
+    parameter t. Outside the box it is the root of a quadratic on each interval between the
+    face-plane crossings; inside it is ``max_i |p_i| - h_i``, piecewise linear with kinks where
+    a coordinate crosses 0 or two terms are equal. The minimum is at an end point, at one of
+    these kinks, or at a quadratic piece's minimiser; every candidate is evaluated.
+
+    Args:
+        p0: (N, 3) segment starts in the box frame, m.
+        p1: (N, 3) segment ends in the box frame, m.
+        half: (N, 3) or (3,) half edge lengths, m.
+
+    Returns:
+        (N,) signed distances (negative when the segment enters the box), m.
+    """
+    n = p0.shape[0]
+    half = np.broadcast_to(half, (n, 3))
+    d = p1 - p0
+    ok = np.abs(d) > _EPS
+    dsafe = np.where(ok, d, 1.0)
+    # Face-plane crossings p_i(t) = +-h_i (6) and zero crossings p_i(t) = 0 (3).
+    t_face = np.concatenate([(half - p0) / dsafe, (-half - p0) / dsafe], axis=1)
+    t_face = np.where(np.concatenate([ok, ok], axis=1), t_face, 0.0)
+    t_zero = np.where(ok, -p0 / dsafe, 0.0)
+    # Kinks of max_i(|p_i| - h_i): s_i p_i - h_i = s_j p_j - h_j for the 3 pairs x 4 signs.
+    t_pair = []
+    for i, j in ((0, 1), (0, 2), (1, 2)):
+        for si in (1.0, -1.0):
+            for sj in (1.0, -1.0):
+                den = si * d[:, i] - sj * d[:, j]
+                num = half[:, i] - half[:, j] - si * p0[:, i] + sj * p0[:, j]
+                good = np.abs(den) > _EPS
+                t_pair.append(np.where(good, num / np.where(good, den, 1.0), 0.0))
+    # Minimisers of the squared outside distance on each interval between face crossings.
+    bps = np.sort(np.clip(np.concatenate([np.zeros((n, 1)), np.ones((n, 1)), t_face], axis=1), 0.0, 1.0), axis=1)
+    lo, hi = bps[:, :-1], bps[:, 1:]
+    mid = 0.5 * (lo + hi)
+    pm = p0[:, None, :] + mid[..., None] * d[:, None, :]  # (N, 7, 3)
+    sgn = np.sign(pm)
+    active = np.abs(pm) > half[:, None, :]
+    num = np.sum(np.where(active, d[:, None, :] * (p0[:, None, :] - sgn * half[:, None, :]), 0.0), axis=2)
+    den = np.sum(np.where(active, d[:, None, :] ** 2, 0.0), axis=2)
+    t_quad = np.clip(np.where(den > _EPS, -num / np.where(den > _EPS, den, 1.0), lo), lo, hi)
+    t_all = np.clip(
+        np.concatenate([np.zeros((n, 1)), np.ones((n, 1)), t_face, t_zero, np.stack(t_pair, axis=1), t_quad], axis=1),
+        0.0,
+        1.0,
+    )
+    pts = p0[:, None, :] + t_all[..., None] * d[:, None, :]
+    return np.min(box_sdf(pts, half[:, None, :]), axis=1)

@@ -10,12 +10,50 @@ import numpy as np
 from bayeskino.containers._validate import FrozenDict, check, frozen_array, frozen_mapping
 from bayeskino.errors import ValidationError
 
-__all__ = ["SLICE_GOALS", "SLICE_NAMES", "Demonstration", "DemoSet"]
+__all__ = ["SLICE_GOALS", "SLICE_NAMES", "DemoSet", "Demonstration", "TaskGeometry"]
 
 #: The bartender task's slices, in order, as the paper fits them (one HSMM each).
 SLICE_NAMES: tuple[str, ...] = ("pick", "place", "reset")
 #: The goal point at the end of each slice.
 SLICE_GOALS: Mapping[str, str] = FrozenDict({"pick": "bottle", "place": "tray", "reset": "rest"})
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class TaskGeometry:
+    """Nominal geometry of the bartender task in the robot base frame (table top at z = 0).
+
+    Attributes:
+        rest_q: (J,) rest joint posture the task starts and ends in, rad.
+        goals: goal name (``"bottle"``, ``"tray"``, ``"rest"``, the values of
+            :data:`SLICE_GOALS`) -> (3,) nominal tool-frame (TCP) position at the end of the
+            slice that reaches it, m.
+        bottle_base: (3,) centre of the bottle's bottom face, m.
+        tray_base: (3,) centre of the tray's bottom face, m.
+        shake: (3,) nominal tool position of the shaking pose, m.
+        bottle_size: (2,) bottle radius and height, m.
+        tray_size: (3,) tray edge lengths, m.
+        name: free label.
+    """
+
+    rest_q: np.ndarray
+    goals: Mapping[str, np.ndarray]
+    bottle_base: np.ndarray
+    tray_base: np.ndarray
+    shake: np.ndarray
+    bottle_size: np.ndarray
+    tray_size: np.ndarray
+    name: str = "bartender"
+
+    def __post_init__(self) -> None:
+        frozen_array(self, "rest_q", self.rest_q, ndim=1)
+        goals = {str(k): np.asarray(v, float) for k, v in dict(self.goals).items()}
+        for k, v in goals.items():
+            check(v.shape == (3,) and bool(np.all(np.isfinite(v))), self, f"goal {k!r} must be 3 finite numbers.")
+        frozen_mapping(self, "goals", goals)
+        for n in ("bottle_base", "tray_base", "shake"):
+            frozen_array(self, n, getattr(self, n), shape=(3,))
+        check(bool(np.all(frozen_array(self, "bottle_size", self.bottle_size, shape=(2,)) > 0)), self, "sizes > 0.")
+        check(bool(np.all(frozen_array(self, "tray_size", self.tray_size, shape=(3,)) > 0)), self, "sizes > 0.")
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -75,6 +113,10 @@ class DemoSet:
         phase_names: names of the ground-truth phase labels (empty when unlabelled).
         goals: goal name -> (N, 3) goal point of each demonstration in the robot base frame, m.
         robot: robot name.
+        ground_truth: free per-demonstration ground truth of a synthetic set, name -> array whose
+            first axis is N (e.g. ``"shake_hz"`` (N,), ``"phase_bounds"`` (N, P + 1) s); empty
+            for recordings.
+        task: the nominal task geometry (rest posture, goal points, objects), or None.
     """
 
     demos: tuple[Demonstration, ...]
@@ -83,6 +125,8 @@ class DemoSet:
     phase_names: tuple[str, ...] = ()
     goals: Mapping[str, np.ndarray] = field(default_factory=dict)
     robot: str = "kinova_gen3"
+    ground_truth: Mapping[str, np.ndarray] = field(default_factory=dict)
+    task: TaskGeometry | None = None
 
     def __post_init__(self) -> None:
         demos = tuple(self.demos)
@@ -120,6 +164,17 @@ class DemoSet:
             check(v.shape == (len(demos), 3), self, f"goal {k!r} must have shape ({len(demos)}, 3), got {v.shape}.")
             check(bool(np.all(np.isfinite(v))), self, f"goal {k!r} contains NaN or inf.")
         frozen_mapping(self, "goals", goals)
+        truth = {str(k): np.asarray(v) for k, v in dict(self.ground_truth).items()}
+        for k, v in truth.items():
+            check(
+                v.ndim >= 1 and v.shape[0] == len(demos),
+                self,
+                f"ground_truth {k!r} needs a first axis of {len(demos)}.",
+            )
+        frozen_mapping(self, "ground_truth", truth)
+        check(self.task is None or isinstance(self.task, TaskGeometry), self, "task must be a TaskGeometry or None.")
+        if self.task is not None:
+            check(self.task.rest_q.size == j, self, f"task.rest_q has {self.task.rest_q.size} joints, not {j}.")
 
     def __len__(self) -> int:
         return len(self.demos)
@@ -128,6 +183,19 @@ class DemoSet:
     def num_joints(self) -> int:
         """Number of joints J."""
         return len(self.joint_names)
+
+    @property
+    def rate_hz(self) -> float:
+        """Median sampling rate over all demonstrations, Hz."""
+        return float(1.0 / np.median(np.concatenate([np.diff(d.t) for d in self.demos])))
+
+    def slice_phases(self, name: str) -> tuple[np.ndarray | None, ...]:
+        """Per demonstration, the ground-truth phase labels restricted to slice ``name`` (or None)."""
+        if name not in self.slices:
+            raise ValidationError(f"DemoSet has no slice {name!r}; it has {sorted(self.slices)}.")
+        return tuple(
+            None if d.phase is None else d.phase[a:b] for d, (a, b) in zip(self.demos, self.slices[name], strict=True)
+        )
 
     def slice_arrays(self, name: str) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]:
         """Per demonstration, ``(t, q, qd)`` restricted to slice ``name``."""

@@ -1,0 +1,52 @@
+"""``bayeskino demos``: write the synthetic bartender demonstrations, or convert recordings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from bayeskino.cli._app import app
+
+
+@app.command("demos")
+def demos_command(
+    out: Path = typer.Option(..., "--out", "-o", help="Artifact to write (.npz), read back with DemoSet.load."),
+    n: int = typer.Option(5, "--n", "-n", help="Number of synthetic demonstrations."),
+    seed: int = typer.Option(0, "--seed", help="Random seed of the synthetic demonstrations."),
+    rate_hz: float = typer.Option(50.0, "--rate-hz", help="Sampling rate, Hz (recordings: resampled to it)."),
+    recordings: list[Path] = typer.Option(  # noqa: B008
+        [], "--from", help="Convert these CSV/NPZ recordings instead of generating (repeat the option)."
+    ),
+    angle_unit: str = typer.Option("rad", "--angle-unit", help="Unit of recorded angles: rad or deg."),
+) -> None:
+    """Write bartender demonstrations (synthetic by default) as a DemoSet artifact."""
+    from rich.console import Console
+    from rich.progress import track
+    from rich.table import Table
+
+    from bayeskino.demos import load_demos, make_bartender_demos, save_demos
+    from bayeskino.errors import BayeskinoError
+
+    console = Console(stderr=True)
+    try:
+        if recordings:
+            files = list(track(recordings, description="reading", console=console, transient=True))
+            demos = load_demos(files, rate_hz=rate_hz, angle_unit=angle_unit)
+        else:
+            with console.status(f"generating {n} demonstrations"):
+                demos = make_bartender_demos(n, seed=seed, rate_hz=rate_hz)
+        save_demos(demos, out)
+    except BayeskinoError as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(code=1) from None
+    table = Table(title=f"{out} ({len(demos)} demonstrations, {demos.rate_hz:g} Hz)")
+    for col in ("demo", "samples", "duration (s)", *demos.slices, "shake (Hz)"):
+        table.add_column(col, justify="right")
+    shake = demos.ground_truth.get("shake_hz")
+    for i, d in enumerate(demos.demos):
+        spans = [f"{d.t[b - 1] - d.t[a]:.1f} s" for a, b in (rr[i] for rr in demos.slices.values())]
+        table.add_row(
+            d.demo_id, str(d.num_samples), f"{d.t[-1]:.1f}", *spans, "-" if shake is None else f"{shake[i]:.2f}"
+        )
+    Console().print(table)

@@ -105,12 +105,12 @@ def map_tasks(
     from distributed import Client
     from distributed import as_completed as dask_completed
 
-    with Client(str(arg), set_as_default=False) as client:
+    with Client(str(arg)) as client:
         ctx = client.scatter(context, broadcast=True)
         futures = [client.submit(fn, ctx, t, pure=False) for t in tasks]
         index = {f.key: i for i, f in enumerate(futures)}
-        for done, fut in enumerate(dask_completed(futures), start=1):
-            results[index[fut.key]] = fut.result()
+        for done, (fut, value) in enumerate(dask_completed(futures, with_results=True), start=1):
+            results[index[fut.key]] = value
             if progress:
                 progress(done)
     return results

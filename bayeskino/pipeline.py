@@ -1,0 +1,334 @@
+"""The whole pipeline, the one place that calls the stages in order.
+
+``demos → one HSMM per task slice → primitive extraction + CNMP training → libraries →
+sample spaces → the evaluation trials → a report``. Every stage's output is saved through
+:mod:`bayeskino.io` in the run folder under a name that carries a hash of the stage's inputs
+and configuration; rerunning with the same folder reuses finished stages, ``force=True``
+recomputes them. Artifacts are written atomically, so an interrupted run leaves only complete
+artifacts behind and a rerun picks up where it stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import platform
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+
+from bayeskino.containers.demos import SLICE_NAMES, DemoSet
+from bayeskino.containers.evaluation import TrialResults
+from bayeskino.containers.hsmm import HSMMConfig, HSMMPosterior
+from bayeskino.containers.planning import PlannerConfig, SampleSpace
+from bayeskino.containers.primitives import CNMPConfig, PrimitiveLibrary
+from bayeskino.errors import ArtifactError, ConfigError
+from bayeskino.evaluation.run import EvaluationConfig
+from bayeskino.io import content_hash, load, save
+
+__all__ = ["PipelineConfig", "PipelineResult", "run"]
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True, slots=True)
+class PipelineConfig:
+    """Settings of every stage of ``bayeskino run``.
+
+    Attributes:
+        name: run name (the default run folder is ``runs/<name>``).
+        num_demos: built-in synthetic demonstrations when no demos are given.
+        slices: task slices to fit and plan, in order.
+        hsmm: HSMM settings (one fit per slice).
+        cnmp: CNMP settings.
+        num_variants: n_e, generated variants per primitive type.
+        score: variant score rule, ``"softmax"`` or ``"inverse"`` (the paper's 1/L).
+        p_min: sample-space pruning threshold (None: the default scaled by n_m·n_e).
+        num_draws: posterior draws of T kept in each sample space.
+        planner: Algorithm 1 settings.
+        evaluation: the trials.
+        figures: write the paper's figures into the run folder.
+    """
+
+    name: str = "default"
+    num_demos: int = 5
+    slices: tuple[str, ...] = SLICE_NAMES
+    hsmm: HSMMConfig = field(default_factory=lambda: HSMMConfig(num_chains=2, num_warmup=100, num_samples=100))
+    cnmp: CNMPConfig = field(default_factory=CNMPConfig)
+    num_variants: int = 20
+    score: str = "softmax"
+    p_min: float | None = None
+    num_draws: int = 32
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
+    figures: bool = True
+
+    def __post_init__(self) -> None:
+        if self.num_demos < 2:
+            raise ConfigError("PipelineConfig.num_demos must be >= 2 (types need several instances).")
+        if self.num_variants < 1:
+            raise ConfigError("PipelineConfig.num_variants must be >= 1.")
+
+    @staticmethod
+    def quick(name: str = "quick") -> PipelineConfig:
+        """A profile that runs end to end in about a minute (smoke tests, CI)."""
+        return PipelineConfig(
+            name=name,
+            hsmm=HSMMConfig(num_chains=1, num_warmup=30, num_samples=20),
+            cnmp=CNMPConfig(steps=300),
+            num_variants=10,
+            num_draws=8,
+            evaluation=EvaluationConfig(num_trials=6, methods=("bayeskino", "replay")),
+        )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PipelineResult:
+    """Everything ``run`` produced.
+
+    Attributes:
+        demos: the demonstrations.
+        posteriors, libraries, spaces: per slice.
+        trials: the evaluation (None when no trials ran).
+        run_dir: the run folder.
+        timings: stage name -> wall time, s.
+        reused: stage artifacts that were loaded instead of computed.
+    """
+
+    demos: DemoSet
+    posteriors: Mapping[str, HSMMPosterior]
+    libraries: Mapping[str, PrimitiveLibrary]
+    spaces: Mapping[str, SampleSpace]
+    trials: TrialResults | None
+    run_dir: Path
+    timings: Mapping[str, float]
+    reused: tuple[str, ...] = ()
+
+
+def _config_json(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _config_json(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple | list):
+        return [_config_json(v) for v in obj]
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return repr(obj)
+    return obj
+
+
+def _key(*parts: Any) -> str:
+    return hashlib.sha256(json.dumps(_config_json(list(parts)), sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+class _Stages:
+    """Cache of stage artifacts in ``run_dir/stages`` keyed by input hashes."""
+
+    def __init__(self, run_dir: Path, *, force: bool) -> None:
+        self.dir = run_dir / "stages"
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.force = force
+        self.reused: list[str] = []
+        self.timings: dict[str, float] = {}
+
+    def get(self, label: str, key: str, compute: Callable[[], T], expected: type) -> T:
+        path = self.dir / f"{label}-{key}.npz"
+        t0 = time.perf_counter()
+        if path.exists() and not self.force:
+            try:
+                obj = load(path, expected_type=expected)
+                self.reused.append(label)
+                self.timings[label] = self.timings.get(label, 0.0) + time.perf_counter() - t0
+                return obj
+            except ArtifactError:
+                path.unlink(missing_ok=True)  # corrupt or stale: recompute
+        obj = compute()
+        save(obj, path)
+        self.timings[label] = self.timings.get(label, 0.0) + time.perf_counter() - t0
+        return obj
+
+
+def _check_writable(run_dir: Path) -> None:
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        probe = run_dir / ".write-probe"
+        probe.write_text("ok")
+        probe.unlink()
+    except OSError as exc:
+        raise ArtifactError(f"run folder {run_dir} is not writable ({exc}); choose another with --out DIR.") from exc
+
+
+def _progress(enabled: bool) -> Any:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(
+        TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(), disable=not enabled, transient=False,
+    )  # fmt: skip
+
+
+def run(
+    demos: DemoSet | None,
+    config: PipelineConfig,
+    *,
+    seed: int,
+    out_dir: str | os.PathLike[str] | None = None,
+    force: bool = False,
+    progress: bool = True,
+    evaluate: bool = True,
+) -> PipelineResult:
+    """Run every stage of bayeskino on a set of demonstrations.
+
+    Args:
+        demos: the demonstrations (with task slices), or None for the built-in synthetic
+            bartender demonstrations (``config.num_demos`` of them, seeded by ``seed``).
+        config: the settings of every stage.
+        seed: the run's seed; each stage derives its own from it.
+        out_dir: run folder (default ``runs/<config.name>``).
+        force: recompute every stage even when its artifact exists.
+        progress: show progress bars.
+        evaluate: run the evaluation trials and write the report.
+
+    Returns:
+        The :class:`PipelineResult`; the run folder holds every artifact, the figures,
+        ``report.md`` and ``report.json``.
+
+    Raises:
+        ArtifactError: the run folder is not writable.
+        ValidationError: demonstrations without the configured task slices.
+    """
+    from bayeskino import demos as demos_stage
+    from bayeskino.chain import gen3_spec
+    from bayeskino.errors import ValidationError
+
+    run_dir = Path(out_dir) if out_dir is not None else Path("runs") / config.name
+    _check_writable(run_dir)
+    stages = _Stages(run_dir, force=force)
+    seeds = np.random.SeedSequence(seed).generate_state(8)
+    t_start = time.perf_counter()
+    if demos is None:
+        demos = stages.get(
+            "demos",
+            _key("demos", config.num_demos, seed),
+            lambda: demos_stage.make_bartender_demos(config.num_demos, seed=int(seeds[0])),
+            DemoSet,
+        )
+    missing = [s for s in config.slices if s not in demos.slices]
+    if missing:
+        raise ValidationError(
+            f"the demonstrations have no slice(s) {missing}; they have {sorted(demos.slices)}. "
+            "Give each recording its pick/place/reset ranges or choose PipelineConfig.slices."
+        )
+    demos_hash = content_hash(demos)
+    posteriors: dict[str, HSMMPosterior] = {}
+    libraries: dict[str, PrimitiveLibrary] = {}
+    spaces: dict[str, SampleSpace] = {}
+    with _progress(progress) as bar:
+        task = bar.add_task("HSMM per slice", total=len(config.slices))
+        for i, s in enumerate(config.slices):
+            posteriors[s] = stages.get(
+                f"hsmm-{s}",
+                _key("hsmm", demos_hash, s, config.hsmm, int(seeds[1]) + i),
+                lambda s=s, i=i: _fit_hsmm(demos, config.hsmm, s, int(seeds[1]) + i),
+                HSMMPosterior,
+            )
+            bar.advance(task)
+        task = bar.add_task("CNMP libraries", total=len(config.slices))
+        for i, s in enumerate(config.slices):
+            post_hash = content_hash(posteriors[s])
+            libraries[s] = stages.get(
+                f"library-{s}",
+                _key(
+                    "library", demos_hash, post_hash, config.cnmp, config.num_variants, config.score, int(seeds[2]) + i
+                ),
+                lambda s=s, i=i: _build_library(demos, posteriors[s], config, int(seeds[2]) + i),
+                PrimitiveLibrary,
+            )
+            bar.advance(task)
+        task = bar.add_task("sample spaces", total=len(config.slices))
+        for i, s in enumerate(config.slices):
+            spaces[s] = _build_space(posteriors[s], libraries[s], config, int(seeds[3]) + i)
+            bar.advance(task)
+    timings = dict(stages.timings)
+    trials = None
+    if evaluate:
+        from bayeskino.containers.robot import Scene
+        from bayeskino.demos.task import bartender_task
+        from bayeskino.evaluation.run import make_context, run_trials
+        from bayeskino.scenes import bartender_table
+
+        spec = gen3_spec()
+        geometry = bartender_task(spec)
+        goals = {k: np.mean(np.asarray(v), axis=0) for k, v in demos.goals.items()} or dict(geometry.goals)
+        start_q = np.mean([d.q[0] for d in demos.demos], axis=0)
+        t0 = time.perf_counter()
+        ctx = make_context(
+            demos, spec, Scene((), bartender_table(), "bartender"), posteriors, libraries, spaces,
+            config.evaluation, config.planner, start_q=start_q, goals=goals, seed=int(seeds[4]),
+        )  # fmt: skip
+        key = _key("trials", demos_hash, [content_hash(x) for x in (*posteriors.values(), *libraries.values())],
+                   config.planner, config.evaluation, int(seeds[5]), config.p_min, config.num_draws)  # fmt: skip
+        with _progress(progress) as bar:
+            task = bar.add_task(f"{config.evaluation.num_trials} trials", total=config.evaluation.num_trials)
+            trials = stages.get(
+                "trials",
+                key,
+                lambda: run_trials(
+                    ctx, config.evaluation, seed=int(seeds[5]), progress=lambda n: bar.update(task, completed=n)
+                ),
+                TrialResults,
+            )
+        timings["trials"] = time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t_start
+    result = PipelineResult(
+        demos=demos,
+        posteriors=posteriors,
+        libraries=libraries,
+        spaces=spaces,
+        trials=trials,
+        run_dir=run_dir,
+        timings=timings,
+        reused=tuple(stages.reused),
+    )
+    if evaluate:
+        from bayeskino.report import write_report
+
+        write_report(result, config, seed=seed, figures=config.figures)
+    return result
+
+
+def _fit_hsmm(demos: DemoSet, config: HSMMConfig, slice_name: str, seed: int) -> HSMMPosterior:
+    from bayeskino import hsmm
+
+    return hsmm.fit(demos, config, key=seed, slice_name=slice_name)
+
+
+def _build_library(demos: DemoSet, posterior: HSMMPosterior, config: PipelineConfig, seed: int) -> PrimitiveLibrary:
+    from bayeskino import primitives
+
+    return primitives.build_library(
+        demos, posterior, config.cnmp, seed=seed, num_variants=config.num_variants, score=config.score, on_few="drop"
+    )
+
+
+def _build_space(posterior: HSMMPosterior, library: PrimitiveLibrary, config: PipelineConfig, seed: int) -> SampleSpace:
+    from bayeskino.planning import build_sample_space
+
+    return build_sample_space(posterior, library, p_min=config.p_min, num_draws=config.num_draws, seed=seed)
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and of the libraries the run used (for report.json)."""
+    import importlib.metadata as md
+
+    out = {"python": platform.python_version()}
+    for name in ("bayeskino", "numpy", "scipy", "jax", "numpyro", "torch", "pyro-ppl", "pytorch-kinematics", "mujoco"):
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            out[name] = "not installed"
+    return out

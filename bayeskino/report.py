@@ -1,0 +1,177 @@
+"""The run report: ``report.md`` for people, ``report.json`` for machines, and the figures."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bayeskino.containers.evaluation import TrialResults
+
+__all__ = ["method_summary", "trial_table_markdown", "write_report"]
+
+
+def _finite(values: list[float]) -> np.ndarray:
+    a = np.asarray(values, float)
+    return a[np.isfinite(a)]
+
+
+def method_summary(trials: TrialResults) -> dict[str, dict[str, Any]]:
+    """Per method: success rate with its 95 % Wilson interval, failure causes, times, dynamics metrics."""
+    out: dict[str, dict[str, Any]] = {}
+    for m in trials.methods:
+        rs = trials.of(m)
+        rate, lo, hi = trials.success_rate(m)
+        times = _finite([r.time_s for r in rs])
+        ok = [r for r in rs if r.success]
+        out[m] = {
+            "trials": len(rs),
+            "successes": len(ok),
+            "success_rate": rate,
+            "wilson95": [lo, hi],
+            "failures": dict(Counter(r.failure for r in rs if not r.success)),
+            "time_median_s": float(np.median(times)) if times.size else float("nan"),
+            "time_p90_s": float(np.percentile(times, 90)) if times.size else float("nan"),
+            "shake_present": float(np.mean([r.shake_present for r in rs])),
+            "shake_peak_hz_median": float(np.median(_finite([r.shake_peak_hz for r in rs]))) if rs else float("nan"),
+            "shake_amplitude_ratio_median": float(np.median(_finite([r.shake_amplitude_ratio for r in ok])))
+            if ok and _finite([r.shake_amplitude_ratio for r in ok]).size
+            else float("nan"),
+            "dtw_to_demo_median_m": float(np.median(_finite([r.dtw_to_demo for r in ok])))
+            if ok and _finite([r.dtw_to_demo for r in ok]).size
+            else float("nan"),
+        }
+    return out
+
+
+def _fmt(x: float, spec: str = ".3f") -> str:
+    return "—" if not np.isfinite(x) else format(x, spec)
+
+
+def trial_table_markdown(trials: TrialResults) -> str:
+    """The comparison table (one row per method) as Markdown."""
+    summary = method_summary(trials)
+    lines = [
+        "| method | success | 95 % Wilson | median / p90 planning time (s) | shake kept | shake peak (Hz) "
+        "| DTW to demo (m) | main failures |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for m, s in summary.items():
+        fails = ", ".join(f"{k} ×{v}" for k, v in sorted(s["failures"].items(), key=lambda kv: -kv[1])[:3]) or "—"
+        lines.append(
+            f"| {m} | {s['successes']}/{s['trials']} ({100 * s['success_rate']:.0f} %) "
+            f"| [{100 * s['wilson95'][0]:.1f}, {100 * s['wilson95'][1]:.1f}] % "
+            f"| {_fmt(s['time_median_s'], '.2f')} / {_fmt(s['time_p90_s'], '.2f')} "
+            f"| {100 * s['shake_present']:.0f} % | {_fmt(s['shake_peak_hz_median'], '.2f')} "
+            f"| {_fmt(s['dtw_to_demo_median_m'])} | {fails} |"
+        )
+    return "\n".join(lines)
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    return str(o)
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def write_report(result: Any, config: Any, *, seed: int, figures: bool = True) -> dict[str, Any]:
+    """Write ``report.md``, ``report.json`` and (optionally) the figures into ``result.run_dir``.
+
+    Args:
+        result: a :class:`bayeskino.pipeline.PipelineResult`.
+        config: its :class:`bayeskino.pipeline.PipelineConfig`.
+        seed: the run's seed.
+        figures: also draw the figures (``figures/*.png``).
+
+    Returns:
+        The content of ``report.json``.
+    """
+    from bayeskino.pipeline import _config_json, versions
+
+    run_dir = Path(result.run_dir)
+    slices: dict[str, Any] = {}
+    for s, post in result.posteriors.items():
+        lib = result.libraries[s]
+        slices[s] = {
+            "used_states": [int(x) for x in post.used_states],
+            "num_used_states": len(post.used_states),
+            "library_types": list(lib.states),
+            "num_variants": len(lib.variants),
+            "hsmm_diagnostics": dict(post.diagnostics),
+            "calibration": dict(lib.calibration),
+        }
+    report: dict[str, Any] = {
+        "name": config.name,
+        "seed": seed,
+        "config": _config_json(config),
+        "versions": versions(),
+        "timings_s": dict(result.timings),
+        "reused_stages": list(result.reused),
+        "slices": slices,
+    }
+    fig_paths: list[str] = []
+    if figures:
+        from bayeskino.figures import write_run_figures
+
+        fig_paths = [str(p.relative_to(run_dir)) for p in write_run_figures(result, run_dir / "figures", seed=seed)]
+    report["figures"] = fig_paths
+    md = [f"# bayeskino run `{config.name}`", ""]
+    if result.trials is not None:
+        summary = method_summary(result.trials)
+        report["trials"] = {
+            "num_trials": result.trials.num_trials,
+            "seed": result.trials.seed,
+            "methods": summary,
+            "candidate_obstacles": result.trials.candidate_obstacles.tolist(),
+            "per_trial": [
+                {
+                    "trial": r.trial,
+                    "method": r.method,
+                    "obstacles": r.obstacles.tolist(),
+                    "success": r.success,
+                    "failure": r.failure,
+                    "time_s": r.time_s,
+                }
+                for r in result.trials.results
+            ],
+        }
+        head = result.trials.methods[0]
+        s = summary[head]
+        md += [
+            f"**Success rate ({head}): {s['successes']}/{s['trials']} = {100 * s['success_rate']:.1f} %** "
+            f"(95 % Wilson interval {100 * s['wilson95'][0]:.1f}–{100 * s['wilson95'][1]:.1f} %; "
+            "the paper reports 91 % over 100 runs).",
+            "",
+            f"{result.trials.num_trials} trials, two random obstacles each out of "
+            f"{len(result.trials.candidate_obstacles)} candidates made to interfere with the demonstrations "
+            "(protocol: docs/evaluation.md).",
+            "",
+            trial_table_markdown(result.trials),
+            "",
+        ]
+    md += ["## Stages", "", "| stage | time (s) |", "|---|---|"]
+    md += [f"| {k} | {v:.1f} |" for k, v in result.timings.items()]
+    md += ["", "## Slices", "", "| slice | used HSMM states | primitive types | variants |", "|---|---|---|---|"]
+    md += [
+        f"| {s} | {v['num_used_states']} | {len(v['library_types'])} | {v['num_variants']} |" for s, v in slices.items()
+    ]
+    if fig_paths:
+        md += ["", "## Figures", ""] + [f"![{p}]({p})" for p in fig_paths]
+    md += ["", f"Reused stages: {', '.join(result.reused) or 'none'}.", ""]
+    _atomic_write(run_dir / "report.json", json.dumps(report, indent=2, default=_json_default))
+    _atomic_write(run_dir / "report.md", "\n".join(md))
+    return report

@@ -1,0 +1,57 @@
+"""Evaluation protocol: Wilson interval reference values, trial draws, metrics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import binomtest
+
+from bayeskino.containers.evaluation import wilson_interval
+from bayeskino.errors import ValidationError
+from bayeskino.evaluation.metrics import band_power_ratio, dtw_to_nearest, spectral_peak
+from bayeskino.evaluation.protocol import trial_draws
+
+
+@pytest.mark.parametrize(("k", "n"), [(91, 100), (99, 100), (100, 100), (0, 10), (5, 7)])
+def test_wilson_matches_scipy(k: int, n: int) -> None:
+    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    lo, hi = wilson_interval(k, n)
+    assert lo == pytest.approx(ci.low, abs=1e-9)
+    assert hi == pytest.approx(ci.high, abs=1e-9)
+
+
+def test_wilson_rejects_bad_counts() -> None:
+    with pytest.raises(ValidationError):
+        wilson_interval(3, 0)
+    with pytest.raises(ValidationError):
+        wilson_interval(5, 4)
+
+
+def test_trial_draws_are_per_trial_and_distinct() -> None:
+    a = trial_draws(12, 100, seed=3)
+    b = trial_draws(12, 40, seed=3)
+    assert all(np.array_equal(x[0], y[0]) and x[1] == y[1] for x, y in zip(a[:40], b, strict=True))
+    assert all(len(set(idx.tolist())) == 2 and idx.max() < 12 for idx, _ in a)
+    pairs = {tuple(idx.tolist()) for idx, _ in a}
+    assert len(pairs) > 30  # 66 possible pairs; 100 draws cover many of them
+    assert trial_draws(12, 5, seed=4)[0][1] != a[0][1]
+
+
+def test_shake_metrics_find_a_known_oscillation() -> None:
+    rate = 100.0
+    t = np.arange(0, 4, 1 / rate)
+    drift = np.stack([0.3 * t, -0.1 * t], axis=1)
+    shake = 0.05 * np.stack([np.sin(2 * np.pi * 3.1 * t), np.cos(2 * np.pi * 3.1 * t)], axis=1)
+    assert spectral_peak(drift + shake, rate) == pytest.approx(3.1, abs=0.15)
+    assert band_power_ratio(drift + shake, rate) > 0.8
+    assert band_power_ratio(drift + 0.05 * np.sin(2 * np.pi * 0.8 * t)[:, None], rate) < 0.1
+
+
+def test_dtw_to_nearest_picks_the_closest_path() -> None:
+    s = np.linspace(0, 1, 80)[:, None]
+    demo_a = np.hstack([s, 0 * s, 0 * s])
+    demo_b = np.hstack([s, 0.5 + 0 * s, 0 * s])
+    path = np.hstack([s**2, 0.49 + 0 * s, 0 * s])  # b, but warped in time
+    d, i = dtw_to_nearest(path, [demo_a, demo_b])
+    assert i == 1
+    assert d == pytest.approx(0.01, abs=0.01)

@@ -80,6 +80,11 @@ class PlanningProblem:
         start_state: HSMM state to start in, or None to draw it from π.
         scene: the scene (for the record and the figures; the planner uses the callables).
         name: free label.
+        q_min, q_max: (J,) joint limits, rad, or None. When given, the planner names a start
+            outside them (``InvalidStartError``) instead of reporting it as "invalid".
+        reach: radius of the workspace around ``reach_center``, m, or None. A goal farther
+            than ``reach + goal_tolerance`` raises ``GoalUnreachableError`` before planning.
+        reach_center: (3,) centre of the workspace ball, m (the shoulder; default origin).
     """
 
     start_q: np.ndarray
@@ -88,11 +93,22 @@ class PlanningProblem:
     start_state: int | None = None
     scene: Scene | None = None
     name: str = ""
+    q_min: np.ndarray | None = None
+    q_max: np.ndarray | None = None
+    reach: float | None = None
+    reach_center: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        frozen_array(self, "start_q", self.start_q, ndim=1)
+        q = frozen_array(self, "start_q", self.start_q, ndim=1)
         frozen_array(self, "goal_position", self.goal_position, shape=(3,))
         check(self.goal_tolerance > 0, self, "goal_tolerance must be positive.")
+        for n in ("q_min", "q_max"):
+            if getattr(self, n) is not None:
+                frozen_array(self, n, getattr(self, n), shape=q.shape, finite=False)
+        if self.reach is not None:
+            check(self.reach > 0, self, "reach must be positive (or None).")
+        if self.reach_center is not None:
+            frozen_array(self, "reach_center", self.reach_center, shape=(3,))
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,7 +126,10 @@ class PlannerConfig:
         draws: how posterior draws of T are used: ``"per_tree"`` (one draw per plan) or
             ``"per_extension"`` (a fresh draw at every extension).
         postprocess: ``"none"`` or ``"shortcut"`` (drop detours while keeping primitives).
-        batch_children: check several candidate children of a node in one validity call.
+        batch_children: candidate children of a node drawn (without replacement) and checked in
+            one ``is_valid`` call per extension; 1 = Algorithm 1's one child per iteration
+            through ``check_motion``.
+        shortcut_rounds: most shortcuts accepted by the post-processing (``postprocess="shortcut"``).
     """
 
     max_children: int = 10
@@ -123,9 +142,10 @@ class PlannerConfig:
     draws: str = "per_tree"
     postprocess: str = "none"
     batch_children: int = 1
+    shortcut_rounds: int = 2
 
     def __post_init__(self) -> None:
-        for n in ("max_children", "max_depth", "max_iterations", "batch_children"):
+        for n in ("max_children", "max_depth", "max_iterations", "batch_children", "shortcut_rounds"):
             if getattr(self, n) < 1:
                 raise ConfigError(f"PlannerConfig.{n} must be >= 1, got {getattr(self, n)}.")
         if not self.waypoint_step > 0:
@@ -191,8 +211,11 @@ class Plan:
         nodes: (M,) tree nodes of the path, root first.
         states: (M,) state (primitive type) of each node's primitive.
         variants: (M,) variant index of each node's primitive.
-        q: (T, J) stitched joint trajectory over all primitives (common phase grid each), rad.
-        segment_bounds: (M + 1,) row of ``q`` where each primitive starts (the last is T).
+        q: (T, J) stitched joint trajectory over all primitives (common phase grid each), rad;
+            ``q[0]`` is the start configuration.
+        segment_bounds: (M + 1,) row of ``q`` where each primitive starts; primitive m spans rows
+            ``segment_bounds[m] .. segment_bounds[m + 1]`` inclusive (neighbours share the join
+            row) and ``segment_bounds[M] = T - 1``.
         log_prob: log probability of the path under the sample space.
         tree: the search tree.
         num_state_checks: configurations passed to the validity checker.
@@ -200,6 +223,10 @@ class Plan:
         time_s: planning wall time, s.
         slice_name: task slice.
         goal_distance: end-effector distance to the goal at the returned node, m.
+        draw: index of the posterior draw of T the tree used (-1 when it mixed draws).
+        num_motion_checks: primitives (candidate extensions) checked.
+        cost: joint-space path length of ``q``, rad (the post-processing objective).
+        goal_position: (3,) the goal point, m.
     """
 
     status: PlanStatus
@@ -215,9 +242,15 @@ class Plan:
     time_s: float
     slice_name: str = ""
     goal_distance: float = float("nan")
+    draw: int = -1
+    num_motion_checks: int = 0
+    cost: float = float("nan")
+    goal_position: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         check(isinstance(self.status, PlanStatus), self, "status must be a PlanStatus.")
+        if self.goal_position is not None:
+            frozen_array(self, "goal_position", self.goal_position, shape=(3,))
         nodes = frozen_array(self, "nodes", self.nodes, ndim=1, dtype=np.int64)
         m = nodes.size
         frozen_array(self, "states", self.states, shape=(m,), dtype=np.int64)

@@ -25,6 +25,10 @@ class JointTrajectory:
         time_scale: factor by which the posterior durations were stretched (1 = unchanged).
         segment_times: (M + 1,) start time of each primitive, s (the last is the end).
         segment_states: (M,) primitive type of each segment.
+        segment_scale: (M,) factor by which each segment's posterior duration was stretched to
+            respect the limits (1 = unchanged).
+        rate_hz: control rate of the samples, Hz.
+        qd_max, qdd_max: (J,) the limits that were checked, rad/s and rad/s^2 (empty if unknown).
     """
 
     t: np.ndarray
@@ -36,6 +40,10 @@ class JointTrajectory:
     time_scale: float = 1.0
     segment_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     segment_states: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    segment_scale: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    rate_hz: float = 100.0
+    qd_max: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    qdd_max: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
         t = frozen_array(self, "t", self.t, ndim=1)
@@ -47,6 +55,9 @@ class JointTrajectory:
         check(len(self.joint_names) in (0, q.shape[1]), self, "joint_names must name every joint.")
         frozen_array(self, "segment_times", self.segment_times, ndim=1)
         frozen_array(self, "segment_states", self.segment_states, ndim=1, dtype=np.int64)
+        frozen_array(self, "segment_scale", self.segment_scale, ndim=1)
+        frozen_array(self, "qd_max", self.qd_max, ndim=1)
+        frozen_array(self, "qdd_max", self.qdd_max, ndim=1)
 
     @property
     def duration(self) -> float:

@@ -1,0 +1,541 @@
+"""Algorithm 1: a random tree over primitive endpoints in the discrete sample space.
+
+:func:`plan` follows the paper's Algorithm 1, with the choices it leaves open made explicit:
+
+* **Start.** The root is a virtual node at q0 whose "PMF" is π(k) P(j | k) (lines 1–2:
+  k ~ U(π) over the valid start states, j ~ P(j | k) = Ŝ_{k,j}). The first iteration can only
+  pick the root, so it draws exactly the paper's first primitive; the root then stays in the
+  pool like any node (up to K children), so a tree whose first draw is blocked by an obstacle
+  is not dead — the one deviation from the pseudo-code, needed because line 3 never checks the
+  first primitive.
+* **Node choice** (line 7) is uniform over the pool. A node leaves the pool when it has K
+  children, sits at depth D, is in a dead-end state, or its PMF is exhausted (line 20). Nodes
+  are removed as soon as they violate a limit rather than when next drawn; this only skips the
+  iterations Algorithm 1 would spend discovering it, so the sequence of extensions has the
+  same distribution.
+* **SELECT_CHILD** (line 9) samples (k, j) from P(k, j | i = node state) *without
+  replacement* per node (a rejected or accepted (k, j) is never drawn again from that node).
+* **Extension** (lines 10–13): Δq = E(k, j) moves the node to q + E(k, j); the *whole*
+  primitive q + dq(phase), densified so that consecutive waypoints differ by at most
+  ``config.waypoint_step`` rad in every joint, must pass ``check_motion`` (collision-free and
+  within joint limits) — the text's rule, not only the pseudo-code's endpoint test.
+* **Goal** (line 6): success when a new node's end effector (``ee_position`` of its end
+  configuration) is within δ of the goal *and* its state is a valid finishing state of the
+  slice. The goal is tested at primitive ends only: stopping mid-primitive would cut its
+  dynamics.
+* **Stop** at success, when the termination condition fires (N_max iterations, time limit;
+  status TIMEOUT), or when the pool is empty (the discrete space is exhausted; status
+  GOAL_UNREACHABLE). A failed plan still returns the path to the node nearest the goal.
+* **Batching.** With ``config.batch_children = B > 1`` one extension draws up to B children
+  (without replacement) and checks all their waypoints in a single ``is_valid`` call.
+* **Posterior draws of T**: one per tree or one per extension, ``config.draws`` (see
+  :mod:`bayeskino.planning.sample_space`).
+
+Beyond the paper (both off by default): ``config.node_selection = "informed"`` weights pool
+nodes by ``exp(-(d_goal / d_goal(root) + h / h_max))``, with h the fewest HSMM transitions from
+the node's state to a finishing state, and tilts SELECT_CHILD's PMF by
+``exp(-bias (d_child / d_goal(root) + h_child / h_max))`` (d_child: end-effector distance of the
+candidate's endpoint; one batched ``ee_position`` call per extension). The support — which
+transitions the state machine allows — is unchanged. ``config.postprocess = "shortcut"`` removes runs of
+primitives whose removal the state machine allows and that shorten the joint-space path length
+while the shifted rest stays collision-free and still ends at the goal in a finishing state —
+every remaining primitive is kept whole, so its dynamics are untouched.
+
+Same seed, same plan: all randomness comes from ``numpy.random.default_rng(seed)``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bayeskino.containers import (
+    Plan,
+    PlannerConfig,
+    PlanningProblem,
+    PlanStatus,
+    PrimitiveLibrary,
+    SampleSpace,
+    SearchTree,
+)
+from bayeskino.errors import GoalUnreachableError, InvalidStartError, SampleSpaceError, ValidationError
+from bayeskino.interfaces import EndEffectorFn, MotionValidator, StateValidityChecker
+from bayeskino.planning.sample_space import path_log_prob
+from bayeskino.planning.termination import Progress, Termination, from_config
+
+__all__ = ["densify", "path_length", "plan", "variant_table"]
+
+
+def densify(path: np.ndarray, step: float) -> np.ndarray:
+    """Insert linearly interpolated waypoints so no joint moves more than ``step`` between rows.
+
+    Args:
+        path: (P, J) joint waypoints, rad.
+        step: largest allowed per-joint change between consecutive rows, rad.
+
+    Returns:
+        (T, J) with T ≥ P; the original rows are kept, in order.
+    """
+    path = np.asarray(path, float)
+    if path.shape[0] < 2:
+        return path
+    d = np.abs(np.diff(path, axis=0)).max(axis=1)
+    n = np.maximum(1, np.ceil(d / step - 1e-12).astype(np.int64))  # sub-steps per segment
+    seg = np.repeat(np.arange(n.size), n)
+    frac = (np.arange(seg.size) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
+    out = path[seg] + frac[:, None] * (path[seg + 1] - path[seg])
+    return np.concatenate([out, path[-1:]], axis=0)
+
+
+def path_length(q: np.ndarray) -> float:
+    """Joint-space length Σ ||q[t+1] − q[t]||₂ of a (T, J) path, rad."""
+    q = np.asarray(q, float)
+    return float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum()) if q.shape[0] > 1 else 0.0
+
+
+def variant_table(space: SampleSpace, library: PrimitiveLibrary) -> np.ndarray:
+    """(V, P, J) the trajectory dq of every column of the sample space, in column order.
+
+    Raises:
+        SampleSpaceError: the space and the library disagree on types, variants or grids.
+    """
+    if tuple(int(s) for s in space.states) != tuple(library.states):
+        raise SampleSpaceError(
+            f"sample space states {space.states.tolist()} differ from library states {list(library.states)}; "
+            "build the space from this library."
+        )
+    lookup = {(v.state, v.index): v for v in library.variants}
+    rows = []
+    for c in range(space.variant_state.size):
+        key = (int(space.states[space.variant_state[c]]), int(space.variant_index[c]))
+        if key not in lookup:
+            raise SampleSpaceError(f"sample space column {c} refers to variant {key} missing from the library.")
+        rows.append(lookup[key].dq)
+    shapes = {r.shape for r in rows}
+    if len(shapes) != 1:
+        raise SampleSpaceError(f"all variants must share one phase grid and joint count, got shapes {sorted(shapes)}.")
+    return np.stack(rows)
+
+
+def _column_scores(space: SampleSpace) -> np.ndarray:
+    """(V,) P(j | k) of every column (its rank within the type indexes ``p_variant``)."""
+    out = np.zeros(space.variant_state.size)
+    for k in range(space.states.size):
+        cols = np.flatnonzero(space.variant_state == k)
+        out[cols] = space.p_variant[k, : cols.size]
+    return out
+
+
+def _hops_to_finish(space: SampleSpace, table: np.ndarray) -> np.ndarray:
+    """(K,) fewest transitions from each state to a finishing state (K+1 if none), from (K, V)."""
+    k = space.states.size
+    adj = np.zeros((k, k), bool)
+    for i in range(k):
+        adj[i, np.unique(space.variant_state[table[i] > 0])] = True
+    hops = np.full(k, k + 1)
+    frontier = np.flatnonzero(np.isin(space.states, space.finishing_states))
+    hops[frontier] = 0
+    h = 0
+    while frontier.size:
+        h += 1
+        prev = np.flatnonzero(adj[:, frontier].any(axis=1) & (hops > h))
+        hops[prev] = h
+        frontier = prev
+    return hops
+
+
+@dataclass
+class _Tree:
+    """Growing tree (Python lists; frozen into a SearchTree at the end)."""
+
+    q: list[np.ndarray] = field(default_factory=list)
+    parent: list[int] = field(default_factory=list)
+    col: list[int] = field(default_factory=list)
+    kidx: list[int] = field(default_factory=list)
+    depth: list[int] = field(default_factory=list)
+    children: list[int] = field(default_factory=list)
+    dist: list[float] = field(default_factory=list)
+    remaining: dict[int, np.ndarray] = field(default_factory=dict)
+
+    def add(self, q: np.ndarray, parent: int, col: int, kidx: int, depth: int, dist: float) -> int:
+        self.q.append(q)
+        self.parent.append(parent)
+        self.col.append(col)
+        self.kidx.append(kidx)
+        self.depth.append(depth)
+        self.children.append(0)
+        self.dist.append(dist)
+        return len(self.q) - 1
+
+    def path(self, node: int) -> list[int]:
+        out = []
+        while node > 0:
+            out.append(node)
+            node = self.parent[node]
+        return out[::-1]
+
+
+class _Pool:
+    """The sampling pool G with O(1) removal and optional weights."""
+
+    def __init__(self) -> None:
+        self.items: list[int] = []
+        self.weights: list[float] = []
+        self.pos: dict[int, int] = {}
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def add(self, node: int, weight: float = 1.0) -> None:
+        self.pos[node] = len(self.items)
+        self.items.append(node)
+        self.weights.append(weight)
+
+    def remove(self, node: int) -> None:
+        i = self.pos.pop(node, None)
+        if i is None:
+            return
+        last, lw = self.items.pop(), self.weights.pop()
+        if i < len(self.items):
+            self.items[i], self.weights[i] = last, lw
+            self.pos[last] = i
+
+    def choose(self, rng: np.random.Generator, weighted: bool) -> int:
+        if not weighted:
+            return self.items[int(rng.integers(len(self.items)))]
+        w = np.asarray(self.weights)
+        c = np.cumsum(w)
+        return self.items[int(np.searchsorted(c, rng.random() * c[-1], side="right").clip(0, len(w) - 1))]
+
+
+def _check_problem(
+    problem: PlanningProblem, library: PrimitiveLibrary, is_valid: StateValidityChecker, ee_position: EndEffectorFn
+) -> np.ndarray:
+    q0 = problem.start_q
+    if q0.size != library.num_joints:
+        raise ValidationError(
+            f"start_q has {q0.size} joints but the library's primitives have {library.num_joints}; "
+            "use a start configuration of the library's robot."
+        )
+    if problem.q_min is not None and problem.q_max is not None:
+        bad = np.flatnonzero((q0 < problem.q_min) | (q0 > problem.q_max))
+        if bad.size:
+            j = int(bad[0])
+            raise InvalidStartError(
+                f"start configuration outside the joint limits at joint {j}: q={q0[j]:.4f} rad not in "
+                f"[{problem.q_min[j]:.4f}, {problem.q_max[j]:.4f}]; move the start inside the limits."
+            )
+    if not bool(np.asarray(is_valid(q0[None]))[0]):
+        raise InvalidStartError(
+            "start configuration is invalid (in collision or outside the joint limits); move the obstacle or "
+            "start elsewhere."
+        )
+    if problem.reach is not None:
+        c = np.zeros(3) if problem.reach_center is None else problem.reach_center
+        dist = float(np.linalg.norm(problem.goal_position - c))
+        if dist > problem.reach + problem.goal_tolerance:
+            raise GoalUnreachableError(
+                f"goal {problem.goal_position.round(3).tolist()} is {dist:.3f} m from the workspace centre, beyond "
+                f"the reach {problem.reach:.3f} m; put the goal inside the workspace."
+            )
+    ee0 = np.asarray(ee_position(q0[None]), float)
+    if ee0.shape != (1, 3) or not np.all(np.isfinite(ee0)):
+        raise ValidationError(f"ee_position must return (B, 3) finite positions, got shape {ee0.shape}.")
+    return ee0[0]
+
+
+def plan(
+    problem: PlanningProblem,
+    space: SampleSpace,
+    library: PrimitiveLibrary,
+    *,
+    is_valid: StateValidityChecker,
+    check_motion: MotionValidator,
+    ee_position: EndEffectorFn,
+    config: PlannerConfig,
+    seed: int,
+    termination: Termination | None = None,
+) -> Plan:
+    """Plan one task slice with Algorithm 1 (see the module docstring for every choice).
+
+    Args:
+        problem: start configuration q0 (J,), goal point (3,) m, tolerance δ m, optional start
+            state (else drawn from π), optional joint limits / reach for input checks.
+        space: the slice's sample space (:func:`~bayeskino.planning.build_sample_space`).
+        library: the slice's primitive library (the same one the space was built from).
+        is_valid: ``(B, J) -> (B,)`` collision-free and within limits.
+        check_motion: ``(T, J) -> bool`` for a densified primitive.
+        ee_position: ``(B, J) -> (B, 3)`` end-effector positions, m.
+        config: K, D, N_max, time limit, waypoint step and the options.
+        seed: seed of every random choice (same seed, same plan).
+        termination: stop rule; default ``max_iterations(N_max) | time_limit``.
+
+    Returns:
+        A :class:`Plan`: status, path of (type, variant), stitched joint path q (T, J), the tree,
+        counts. Nothing is written into ``problem``.
+
+    Raises:
+        InvalidStartError: start in collision or outside the joint limits.
+        GoalUnreachableError: goal outside the workspace ball.
+        SampleSpaceError: space and library disagree, or an unknown start state.
+    """
+    t_start = time.perf_counter()
+    dq = variant_table(space, library)  # (V, P, J)
+    ee_goal0 = _check_problem(problem, library, is_valid, ee_position)
+    stop = from_config(config) if termination is None else termination
+    rng = np.random.default_rng(seed)
+    goal, tol = problem.goal_position, problem.goal_tolerance
+    n_states, n_cols = space.states.size, space.variant_state.size
+    finishing = np.isin(space.states, space.finishing_states)
+    col_score = _column_scores(space)
+    per_tree = config.draws == "per_tree"
+    draw = int(rng.integers(space.num_draws)) if per_tree else -1
+    mean_table = space.p_next.mean(0)
+
+    p_start = space.p_start.copy()
+    if problem.start_state is not None:
+        hit = np.flatnonzero(space.states == problem.start_state)
+        if hit.size == 0:
+            raise SampleSpaceError(
+                f"start_state {problem.start_state} is not a state of the sample space {space.states.tolist()}."
+            )
+        p_start = np.zeros(n_states)
+        p_start[hit[0]] = 1.0
+    start_pmf = p_start[space.variant_state] * col_score
+
+    informed = config.node_selection == "informed"
+    if informed:
+        hops = _hops_to_finish(space, space.p_next[draw] if per_tree else mean_table).astype(float)
+        root_hops = float(hops[p_start > 0].min() + 1)
+        h_max = max(1.0, float(hops[hops <= n_states].max(initial=0.0)) + 1)
+        d0 = max(float(np.linalg.norm(ee_goal0 - goal)), 1e-9)
+
+        def weight(node_dist: float, kidx: int) -> float:
+            h = root_hops if kidx < 0 else hops[kidx]
+            return float(np.exp(-(node_dist / d0 + min(h, h_max) / h_max)))
+    else:
+
+        def weight(node_dist: float, kidx: int) -> float:
+            return 1.0
+
+    tree = _Tree()
+    d_root = float(np.linalg.norm(ee_goal0 - goal))
+    tree.add(problem.start_q.copy(), -1, -1, -1, 0, d_root)
+    pool = _Pool()
+    pool.add(0, weight(d_root, -1))
+    progress = Progress(start_time=t_start)
+    n_state_checks, n_motion_checks, n_iter = 1, 0, 0
+    found = -1
+    status = PlanStatus.TIMEOUT
+    max_k, max_d = config.max_children, config.max_depth
+
+    while True:
+        progress.iterations, progress.tree_size = n_iter, len(tree.q)
+        if stop(progress):
+            status = PlanStatus.TIMEOUT
+            break
+        if len(pool) == 0:
+            status = PlanStatus.GOAL_UNREACHABLE
+            break
+        n_iter += 1
+        node = pool.choose(rng, informed)
+        kidx = tree.kidx[node]
+        if kidx < 0:
+            pmf = start_pmf
+        else:
+            pmf = space.p_next[draw if per_tree else int(rng.integers(space.num_draws)), kidx]
+        rem = tree.remaining.get(node)
+        if rem is None:
+            rem = np.ones(n_cols, bool)
+            tree.remaining[node] = rem
+        w = pmf * rem
+        if informed and w.any():
+            # informed SELECT_CHILD: same support (the state machine), weights tilted toward
+            # candidates whose endpoint is near the goal and whose state is near a finishing one
+            cand = np.flatnonzero(w > 0)
+            d_c = np.linalg.norm(np.asarray(ee_position(tree.q[node] + dq[cand, -1]), float) - goal, axis=1)
+            h_c = np.minimum(hops[space.variant_state[cand]], h_max) / h_max
+            w = w.copy()
+            w[cand] *= np.exp(-config.informed_bias * (d_c / d0 + h_c))
+        total = w.sum()
+        if total <= 0:
+            pool.remove(node)
+            continue
+        b = int(min(config.batch_children, max_k - tree.children[node], np.count_nonzero(w)))
+        cols = rng.choice(n_cols, size=b, replace=False, p=w / total)  # SELECT_CHILD, without replacement
+        rem[cols] = False
+        q_par = tree.q[node]
+        paths = [densify(q_par + dq[c], config.waypoint_step) for c in cols]
+        n_motion_checks += b
+        n_state_checks += sum(p.shape[0] for p in paths)
+        if b == 1:
+            ok = [bool(check_motion(paths[0]))]
+        else:
+            flags = np.asarray(is_valid(np.concatenate(paths, axis=0)), bool)
+            splits = np.cumsum([p.shape[0] for p in paths])[:-1]
+            ok = [bool(f.all()) for f in np.split(flags, splits)]
+        good = [c for c, o in zip(cols, ok, strict=True) if o]
+        if good:
+            q_new = np.stack([q_par + dq[c][-1] for c in good])
+            dist = np.linalg.norm(np.asarray(ee_position(q_new), float) - goal, axis=1)
+            for c, qn, dn in zip(good, q_new, dist, strict=True):
+                ck = int(space.variant_state[c])
+                child = tree.add(qn, node, int(c), ck, tree.depth[node] + 1, float(dn))
+                tree.children[node] += 1
+                if dn <= tol and finishing[ck]:
+                    found = child
+                    break
+                if tree.depth[child] < max_d and not space.dead_end[ck]:
+                    pool.add(child, weight(float(dn), ck))
+        if found >= 0:
+            status = PlanStatus.EXACT
+            break
+        if tree.children[node] >= max_k or not np.any(pmf * rem > 0):
+            pool.remove(node)
+
+    end = found if found >= 0 else int(np.argmin(tree.dist))
+    nodes = tree.path(end)
+    if found >= 0 and config.postprocess == "shortcut":
+        nodes, extra = _shortcut(
+            tree, nodes, dq, space, draw, config, check_motion, ee_position, goal, tol, finishing, col_score, p_start
+        )
+        n_motion_checks += extra
+    return _make_plan(tree, nodes, dq, space, draw, status, n_state_checks, n_motion_checks, n_iter, t_start, problem)
+
+
+def _stitch(tree: _Tree, nodes: list[int], dq: np.ndarray, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    parts, bounds, row = [q0[None]], [0], 0
+    for n in nodes:
+        parts.append(tree.q[tree.parent[n]] + dq[tree.col[n]][1:])
+        row += dq.shape[1] - 1
+        bounds.append(row)
+    return np.concatenate(parts, axis=0), np.array(bounds if nodes else [0], np.int64)
+
+
+def _make_plan(
+    tree: _Tree,
+    nodes: list[int],
+    dq: np.ndarray,
+    space: SampleSpace,
+    draw: int,
+    status: PlanStatus,
+    n_state_checks: int,
+    n_motion_checks: int,
+    n_iter: int,
+    t_start: float,
+    problem: PlanningProblem,
+) -> Plan:
+    q, bounds = _stitch(tree, nodes, dq, problem.start_q)
+    cols = np.array([tree.col[n] for n in nodes], np.int64)
+    states = np.array([int(space.states[tree.kidx[n]]) for n in nodes], np.int64)
+    variants = np.array([int(space.variant_index[c]) for c in cols], np.int64)
+    kid = np.array(tree.kidx, np.int64)
+    col = np.array(tree.col, np.int64)
+    search = SearchTree(
+        parent=np.array(tree.parent, np.int64),
+        state=np.where(kid >= 0, space.states[np.maximum(kid, 0)], -1),
+        variant=np.where(col >= 0, space.variant_index[np.maximum(col, 0)], -1),
+        q_end=np.stack(tree.q),
+        depth=np.array(tree.depth, np.int64),
+    )
+    end = nodes[-1] if nodes else 0
+    return Plan(
+        status=status,
+        nodes=np.array(nodes, np.int64),
+        states=states,
+        variants=variants,
+        q=q,
+        segment_bounds=bounds,
+        log_prob=path_log_prob(space, cols, draw=None if draw < 0 else draw),
+        tree=search,
+        num_state_checks=int(n_state_checks),
+        num_iterations=int(n_iter),
+        time_s=time.perf_counter() - t_start,
+        slice_name=space.slice_name,
+        goal_distance=float(tree.dist[end]),
+        draw=draw,
+        num_motion_checks=int(n_motion_checks),
+        cost=path_length(q),
+        goal_position=problem.goal_position,
+    )
+
+
+def _shortcut(
+    tree: _Tree,
+    nodes: list[int],
+    dq: np.ndarray,
+    space: SampleSpace,
+    draw: int,
+    config: PlannerConfig,
+    check_motion: MotionValidator,
+    ee_position: EndEffectorFn,
+    goal: np.ndarray,
+    tol: float,
+    finishing: np.ndarray,
+    col_score: np.ndarray,
+    p_start: np.ndarray,
+) -> tuple[list[int], int]:
+    """Drop runs of primitives when the state machine allows it and the path gets shorter.
+
+    Removing primitives a..b-1 shifts every later primitive by the removed displacement; the
+    shifted rest is re-checked in full and must still end within δ in a finishing state. New
+    (shifted) primitives are added to the tree as a branch, so the plan stays a tree path.
+    """
+    table = space.p_next[draw] if draw >= 0 else space.p_next.mean(0)
+    checks = 0
+
+    def allowed(prev_col: int, nxt_col: int) -> bool:
+        if prev_col < 0:
+            return p_start[space.variant_state[nxt_col]] * col_score[nxt_col] > 0
+        return table[space.variant_state[prev_col], nxt_col] > 0
+
+    def cost_of(cols: list[int]) -> float:
+        return sum(path_length(dq[c]) for c in cols)
+
+    for _ in range(config.shortcut_rounds):
+        improved = False
+        cols = [tree.col[n] for n in nodes]
+        m = len(cols)
+        for span in range(m - 1, 0, -1):
+            for a in range(0, m - span + 1):
+                b = a + span
+                new = cols[:a] + cols[b:]
+                if not new or cost_of(new) >= cost_of(cols):
+                    continue
+                prev = cols[a - 1] if a > 0 else -1
+                if b < m and not allowed(prev, cols[b]):
+                    continue
+                if b == m and not finishing[space.variant_state[new[-1]]]:
+                    continue
+                q = tree.q[nodes[a - 1]] if a > 0 else tree.q[0]
+                ok, qs = True, []
+                for c in cols[b:]:
+                    checks += 1
+                    if not bool(check_motion(densify(q + dq[c], config.waypoint_step))):
+                        ok = False
+                        break
+                    q = q + dq[c][-1]
+                    qs.append(q)
+                if not ok:
+                    continue
+                d_end = float(np.linalg.norm(np.asarray(ee_position(q[None]), float)[0] - goal))
+                if d_end > tol:
+                    continue
+                parent = nodes[a - 1] if a > 0 else 0
+                new_nodes = nodes[:a]
+                dists = np.linalg.norm(np.asarray(ee_position(np.stack(qs)), float) - goal, axis=1) if qs else []
+                for c, qn, dn in zip(cols[b:], qs, dists, strict=True):
+                    ck = int(space.variant_state[c])
+                    parent = tree.add(qn, parent, c, ck, tree.depth[parent] + 1, float(dn))
+                    tree.children[tree.parent[parent]] += 1
+                    new_nodes.append(parent)
+                nodes = new_nodes
+                improved = True
+                break
+            if improved:
+                break
+        if not improved:
+            break
+    return nodes, checks

@@ -6,7 +6,7 @@ import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline, make_interp_spline
+from scipy.interpolate import BSpline, CubicHermiteSpline, make_interp_spline, splrep
 
 from bayeskino.containers.timing import JointTrajectory
 from bayeskino.errors import ValidationError
@@ -36,6 +36,13 @@ def reference_on_grid(traj: JointTrajectory, timestep: float) -> tuple[np.ndarra
     return times, spline(times), spline(times, 1), qdd
 
 
+def _noise_level(y: np.ndarray) -> float:
+    """Robust white-noise standard deviation of a sampled signal (4th differences, MAD)."""
+    d4 = np.diff(y, 4)
+    # Var of the 4th difference of white noise = 70 sigma^2; 0.6745 = MAD of a unit Gaussian.
+    return float(np.median(np.abs(d4 - np.median(d4))) / 0.6745 / np.sqrt(70.0))
+
+
 def trajectory_from_positions(
     t: np.ndarray,
     q: np.ndarray,
@@ -43,13 +50,18 @@ def trajectory_from_positions(
     rate_hz: float = 100.0,
     joint_names: Sequence[str] = (),
     time_scale: float = 1.0,
+    smooth: bool = True,
 ) -> JointTrajectory:
     """A timed trajectory from sampled positions (e.g. a 50 Hz demonstration), resampled.
 
-    A quintic interpolating spline (C4, not-a-knot ends) through the samples gives positions,
-    velocities and accelerations on a uniform grid at ``rate_hz``. ``time_scale`` stretches
-    time: 0.2 plays the motion five times faster. Noisy samples give noisy accelerations;
-    smooth recordings first.
+    With ``smooth`` (the default, for recordings with sensor noise) each joint gets a quintic
+    smoothing spline (FITPACK ``splrep`` with ``s = T sigma^2``), where the noise level sigma is
+    estimated from the median absolute 4th difference of the samples (robust to the motion
+    itself, which barely shows in 4th differences at 50 Hz); the noise then no longer shows
+    up amplified in the accelerations. Without it a quintic interpolating spline (not-a-knot
+    ends) passes exactly through the samples, right for noise-free input.
+    Positions, velocities and accelerations are then sampled on a uniform grid at
+    ``rate_hz``. ``time_scale`` stretches time: 0.2 plays the motion five times faster.
 
     Args:
         t: (T,) sample times, s, strictly increasing.
@@ -57,6 +69,7 @@ def trajectory_from_positions(
         rate_hz: output sample rate, Hz.
         joint_names: (J,) names, or empty.
         time_scale: factor applied to the durations (> 0).
+        smooth: fit a smoothing spline (True) or interpolate (False).
 
     Returns:
         The trajectory, starting at t = 0.
@@ -69,18 +82,25 @@ def trajectory_from_positions(
     if t.ndim != 1 or q.ndim != 2 or q.shape[0] != t.size:
         raise ValidationError(f"t must be (T,) and q (T, J) with the same T, got {t.shape} and {q.shape}.")
     if t.size < 6 or not np.all(np.diff(t) > 0):
-        raise ValidationError("need at least 6 samples with strictly increasing times to fit a quintic spline.")
+        raise ValidationError("need at least 6 samples with strictly increasing times to fit a spline.")
     if not (rate_hz > 0 and time_scale > 0):
         raise ValidationError(f"rate_hz and time_scale must be positive, got {rate_hz} and {time_scale}.")
     ts = (t - t[0]) * time_scale
-    spline = make_interp_spline(ts, q, k=5, axis=0)
     n = int(np.floor(ts[-1] * rate_hz + 1e-9)) + 1
     grid = np.arange(n) / rate_hz
+    if smooth:
+        splines = [
+            BSpline(*splrep(ts, q[:, j], k=5, s=ts.size * _noise_level(q[:, j]) ** 2)) for j in range(q.shape[1])
+        ]
+        out = [np.stack([s(grid, k) for s in splines], axis=1) for k in range(3)]
+    else:
+        spline = make_interp_spline(ts, q, k=5, axis=0)
+        out = [spline(grid, k) for k in range(3)]
     return JointTrajectory(
         t=grid,
-        q=spline(grid),
-        qd=spline(grid, 1),
-        qdd=spline(grid, 2),
+        q=out[0],
+        qd=out[1],
+        qdd=out[2],
         joint_names=tuple(joint_names),
         time_scale=time_scale,
     )

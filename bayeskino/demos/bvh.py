@@ -466,9 +466,12 @@ def _rest_positions(joints: Sequence[BVHJoint]) -> np.ndarray:
 
 
 def _infer_scale(joints: Sequence[BVHJoint], source: str) -> float:
-    """Metres per file unit from the rest skeleton's largest extent (a person: 1-2.5 m)."""
-    pos = _rest_positions(joints)
-    extent = float(np.max(np.ptp(pos, axis=0))) if len(joints) > 1 else 0.0
+    """Metres per file unit from the rest skeleton's largest extent (a person: 0.5-3 m).
+
+    The origin counts as a point: a root OFFSET is usually the hips' height above the floor.
+    """
+    pos = np.vstack([np.zeros((1, 3)), _rest_positions(joints)])
+    extent = float(np.max(np.ptp(pos, axis=0)))
     for unit in ("m", "cm", "mm"):
         size = extent * UNIT_SCALE[unit]
         if 0.5 <= size <= 3.0:
@@ -556,8 +559,9 @@ def format_bvh(joints: Sequence[BVHJoint], motion: np.ndarray, frame_time: float
 
     Args:
         joints: the skeleton in depth-first order (as :class:`BVHMotion` holds it); end sites
-            must have no channels.
-        motion: (F, C) channel values in file units and degrees, columns as ``channel_start``.
+            must have no channels; joints may come in any order with parents first.
+        motion: (F, C) channel values in file units and degrees, each joint's channels in
+            columns ``channel_start ...`` (written in the file's depth-first order).
         frame_time: sample period, s.
 
     Returns:
@@ -569,9 +573,11 @@ def format_bvh(joints: Sequence[BVHJoint], motion: np.ndarray, frame_time: float
         if j.parent >= 0:
             children[j.parent].append(i)
     out = ["HIERARCHY"]
+    cols: list[int] = []  # motion columns in the order the file declares the channels
 
     def emit(i: int, depth: int) -> None:
         j, pad = joints[i], "  " * depth
+        cols.extend(range(j.channel_start, j.channel_start + len(j.channels)))
         if j.end_site:
             out.append(f"{pad}End Site")
         else:
@@ -589,7 +595,12 @@ def format_bvh(joints: Sequence[BVHJoint], motion: np.ndarray, frame_time: float
         raise BVHError(f"a skeleton needs exactly one root, got {len(roots)}.")
     emit(roots[0], 0)
     out += ["MOTION", f"Frames: {motion.shape[0]}", f"Frame Time: {frame_time:.10g}"]
-    out += [" ".join(f"{v:.10g}" for v in row) for row in motion]
+    if motion.ndim != 2 or motion.shape[1] != len(cols) or sorted(cols) != list(range(len(cols))):
+        raise BVHError(
+            f"motion must have shape (F, {len(cols)}) with each joint's channels at its channel_start, "
+            f"got {motion.shape}."
+        )
+    out += [" ".join(f"{v:.10g}" for v in row) for row in motion[:, cols]]
     return "\n".join(out) + "\n"
 
 

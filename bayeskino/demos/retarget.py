@@ -71,8 +71,11 @@ class RetargetConfig:
         frame: ``"torso"`` (key points relative to the moving torso) or ``"world"`` (relative
             to the shoulder position only).
         weights: (4,) weights of the elbow, wrist, palm and palm-side residuals.
-        smoothness: mu of the penalty ``mu |q - q_prev|^2``, m^2/rad^2 (1e-4: a 0.01 rad
-            step costs as much as 0.1 mm of key-point residual).
+        smoothness: mu of the penalty ``mu |q - q_prev|^2``, m^2/rad^2 (1e-5: a 0.01 rad
+            step costs as much as 0.03 mm of key-point residual). It holds the joints the key
+            points do not observe (singular postures, the hand's roll without a palm-side
+            point) and lags observed ones by about ``mu / (lever arm^2)`` times their
+            per-frame step; filter noise with ``smoothing`` instead.
         damping: initial Levenberg-Marquardt damping, m^2/rad^2.
         max_iterations: LM iterations per frame (the first frame: per start).
         step_tolerance: stop when the joint step is below this, rad.
@@ -92,7 +95,7 @@ class RetargetConfig:
     mounting: np.ndarray | None = None
     frame: Literal["torso", "world"] = "torso"
     weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
-    smoothness: float = 1e-4
+    smoothness: float = 1e-5
     damping: float = 1e-4
     max_iterations: int = 40
     step_tolerance: float = 1e-6

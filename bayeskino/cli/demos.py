@@ -19,6 +19,10 @@ def demos_command(
         [], "--from", help="Convert these CSV/NPZ recordings instead of generating (repeat the option)."
     ),
     angle_unit: str = typer.Option("rad", "--angle-unit", help="Unit of recorded angles: rad or deg."),
+    from_bvh: list[Path] = typer.Option(
+        [], "--from-bvh", help="Retarget the arm of these BVH motion-capture files to the Gen3 (repeatable)."
+    ),
+    arm: str = typer.Option("right", "--arm", help="Arm to retarget from BVH files: right or left."),
 ) -> None:
     """Write bartender demonstrations (synthetic by default) as a DemoSet artifact."""
     from rich.console import Console
@@ -30,7 +34,18 @@ def demos_command(
 
     console = Console(stderr=True)
     try:
-        if recordings:
+        if from_bvh:
+            from bayeskino.demos.retarget import demos_from_bvh
+
+            if arm not in ("right", "left"):
+                raise typer.BadParameter(f"--arm must be 'right' or 'left', got {arm!r}.")
+            demos, results = demos_from_bvh(from_bvh, seed=seed, side=arm, rate_hz=rate_hz)  # type: ignore[arg-type]
+            for path, res in zip(from_bvh, results, strict=True):
+                worst = float(res.residuals[:, :3].max())
+                console.print(
+                    f"{path}: {res.q.shape[0]} frames retargeted, worst key-point residual {worst * 1000:.1f} mm"
+                )
+        elif recordings:
             files = list(track(recordings, description="reading", console=console, transient=True))
             demos = load_demos(files, rate_hz=rate_hz, angle_unit=angle_unit)
         else:

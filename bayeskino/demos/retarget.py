@@ -30,8 +30,10 @@ The per-frame distance between every robot key point and its target is reported.
 from __future__ import annotations
 
 import functools
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -47,6 +49,7 @@ __all__ = [
     "RetargetConfig",
     "RetargetResult",
     "default_mounting",
+    "demos_from_bvh",
     "human_arm_bvh",
     "robot_keypoints",
     "robot_segment_lengths",
@@ -581,7 +584,7 @@ def retarget_demoset(
     )
     ids = [r.source or f"recording_{n}" for n, r in enumerate(results)] if demo_ids is None else list(demo_ids)
     demos = tuple(r.to_demonstration(i) for r, i in zip(results, ids, strict=True))
-    return DemoSet(demos=demos, joint_names=spec.joint_names, slices=dict(slices or {}), robot="kinova_gen3"), results
+    return DemoSet(demos=demos, joint_names=spec.joint_names, slices=dict(slices or {}), robot=spec.name), results
 
 
 # --------------------------------------------------------------------------------------------
@@ -739,3 +742,65 @@ def human_arm_bvh(
         rest[0, 0:3] = motion[0, 0:3]
         motion = np.concatenate([rest, motion])
     return tuple(joints), motion
+
+
+def demos_from_bvh(
+    paths: Sequence[str | os.PathLike[str]],
+    config: RetargetConfig | None = None,
+    *,
+    seed: int,
+    side: Literal["right", "left"] = "right",
+    units: Literal["auto", "m", "cm", "mm", "in"] = "auto",
+    rate_hz: float | None = None,
+    spec: RobotSpec | None = None,
+    progress: bool = False,
+) -> tuple[DemoSet, tuple[RetargetResult, ...]]:
+    """BVH recordings -> retargeted Gen3 demonstrations (one per file).
+
+    Each file is read (:func:`bayeskino.demos.bvh.read_bvh`, leading T-pose dropped), the
+    arm's key points taken by skeleton FK, retargeted by :func:`retarget`, and optionally
+    resampled to ``rate_hz`` by cubic Hermite interpolation.
+
+    Args:
+        paths: BVH files.
+        config: retargeting settings (default: :class:`RetargetConfig` with the bartender's
+            rest posture :data:`bayeskino.demos.task.REST_Q` as ``q_preferred``).
+        seed: base seed of the first-frame restarts (file ``n`` uses ``seed + n``).
+        side: which arm to retarget.
+        units: the files' length unit, or ``"auto"``.
+        rate_hz: sampling rate of the demonstrations, Hz (None: the files' own rate).
+        spec: the robot (default the Gen3).
+        progress: show progress bars.
+
+    Returns:
+        ``(demos, results)``: the DemoSet (ids = file stems, no slices) and the per-file
+        retargeting results at the files' own rate, with their key-point residuals.
+
+    Raises:
+        BVHError: a missing or malformed file, an arm that is not found.
+        ConfigError: a non-positive ``rate_hz``.
+    """
+    from bayeskino.demos.bvh import arm_keypoints, read_bvh
+    from bayeskino.demos.loaders import hermite_resample
+
+    if rate_hz is not None and not rate_hz > 0:
+        raise ConfigError(f"rate_hz must be positive, got {rate_hz}.")
+    if len(paths) == 0:
+        raise ValidationError("demos_from_bvh needs at least one BVH file.")
+    if config is None:
+        from bayeskino.demos.task import REST_Q
+
+        config = RetargetConfig(q_preferred=tuple(float(x) for x in REST_Q))
+    spec = gen3_spec() if spec is None else spec
+    results, demos = [], []
+    for n, path in enumerate(paths):
+        kp = arm_keypoints(read_bvh(path, units=units), side)
+        res = retarget(kp, config, seed=seed + n, spec=spec, progress=progress)
+        results.append(res)
+        t, q, qd = res.t - res.t[0], res.q, res.qd
+        if rate_hz is not None:
+            t_new = np.arange(int(np.floor(t[-1] * rate_hz + 1e-9)) + 1) / rate_hz
+            q, qd = hermite_resample(t, q, qd, t_new)
+            t = t_new
+        demos.append(Demonstration(t=t, q=q, qd=qd, demo_id=Path(os.fspath(path)).stem))
+    return DemoSet(demos=tuple(demos), joint_names=spec.joint_names, robot=spec.name), tuple(results)

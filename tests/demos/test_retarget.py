@@ -207,3 +207,27 @@ def test_bad_inputs_raise() -> None:
         retarget(kp, seed=0)
     with pytest.raises(ValidationError, match="at least one"):
         retarget_demoset([], seed=0)
+
+
+def test_cli_demos_from_bvh(tmp_path) -> None:
+    from typer.testing import CliRunner
+
+    from bayeskino.cli._app import _register, app
+    from bayeskino.demos import REST_Q
+
+    _register()
+    t = np.arange(60) * 0.01
+    q = REST_Q + np.outer(np.sin(np.pi * t / t[-1]), [0.3, 0.2, 0.2, 0.3, 0.2, 0.2, 0.5])
+    joints, motion = human_arm_bvh(q)
+    write_bvh(tmp_path / "take1.bvh", joints, motion, 0.01)
+    out = tmp_path / "demos.npz"
+    result = CliRunner().invoke(
+        app, ["demos", "--from-bvh", str(tmp_path / "take1.bvh"), "--out", str(out), "--rate-hz", "100"]
+    )
+    assert result.exit_code == 0, result.output
+    demos = DemoSet.load(str(out))
+    assert demos.demos[0].demo_id == "take1" and demos.joint_names == SPEC.joint_names
+    # Default tie-break: the bartender rest posture, so the recording comes back on REST_Q's branch.
+    np.testing.assert_allclose(demos.demos[0].q, q, atol=0.01)
+    bad = CliRunner().invoke(app, ["demos", "--from-bvh", str(tmp_path / "missing.bvh"), "--out", str(out)])
+    assert bad.exit_code == 1 and "cannot read" in bad.output

@@ -167,11 +167,13 @@ def save(obj: Any, path: str | os.PathLike[str]) -> Path:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
+        if isinstance(exc, OSError):
+            raise ArtifactError(f"cannot save to {path}: {exc}; nothing was written.") from exc
         raise
     return path
 
@@ -191,14 +193,16 @@ def load(path: str | os.PathLike[str], expected_type: type | None = None) -> Any
     if not path.is_file():
         raise ArtifactError(f"{path}: no such artifact; run the stage that writes it first.")
     try:
-        with np.load(path, allow_pickle=False) as npz:
+        # Open the file ourselves: np.load leaks its handle when the zip is corrupt.
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as npz:
             if _HEADER not in npz.files:
                 raise ArtifactError(
                     f"{path}: not a bayeskino artifact (no header); was it written by bayeskino.io.save?"
                 )
             header = json.loads(npz[_HEADER].tobytes().decode("utf-8"))
-            if header.get("format") != _FORMAT:
-                raise ArtifactError(f"{path}: not a bayeskino artifact (format {header.get('format')!r}).")
+            if not isinstance(header, dict) or header.get("format") != _FORMAT:
+                fmt = header.get("format") if isinstance(header, dict) else type(header).__name__
+                raise ArtifactError(f"{path}: not a bayeskino artifact (format {fmt!r}).")
             version = header.get("schema_version")
             if version != SCHEMA_VERSION:
                 raise ArtifactError(
@@ -212,7 +216,16 @@ def load(path: str | os.PathLike[str], expected_type: type | None = None) -> Any
         raise ArtifactError(
             f"{path}: truncated or corrupt artifact ({type(exc).__name__}: {exc}); delete and re-create it."
         ) from exc
-    obj = _decode(header["root"], arrays)
+    try:
+        obj = _decode(header["root"], arrays)
+    except ArtifactError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        # Fields or arrays that do not fit the container: another version or a damaged header.
+        raise ArtifactError(
+            f"{path}: the artifact does not fit its container type ({type(exc).__name__}: {exc}); "
+            "was it written by another bayeskino version? Re-create it."
+        ) from exc
     if expected_type is not None and not isinstance(obj, expected_type):
         raise ArtifactError(f"{path}: holds a {type(obj).__name__}, expected {expected_type.__name__}.")
     return obj

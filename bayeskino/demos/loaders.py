@@ -224,7 +224,8 @@ def _parse(source: Source, index: int, joint_names: Sequence[str]) -> _Raw:
         return _parse_csv(path, joint_names)
     if suffix == ".npz":
         try:
-            with np.load(path, allow_pickle=False) as npz:
+            # Open the file ourselves: np.load leaks its handle when the zip is corrupt.
+            with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as npz:
                 data = {k: npz[k] for k in npz.files}
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             raise DemoFileError(

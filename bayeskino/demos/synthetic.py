@@ -132,7 +132,7 @@ def _targets(task: TaskGeometry, rest_tool: np.ndarray, rng: np.random.Generator
     above = place + (0.10 + u(0.02, 1)[0]) * up
     mid = 0.5 * (shake + above)
     outward = np.array([mid[0], mid[1], 0.0]) / np.hypot(mid[0], mid[1])
-    carry_via = mid + 0.14 * outward + 0.03 * up + u(0.04)
+    carry_via = mid + 0.10 * outward + 0.06 * up + u(0.03)
     tray_dir = np.array([place[0], place[1], 0.0]) / np.hypot(place[0], place[1])
     retreat = place + (0.14 + u(0.02, 1)[0]) * up - (0.06 + u(0.02, 1)[0]) * tray_dir
     down = np.pi / 2
@@ -181,9 +181,17 @@ def _solve_keyposes(spec: RobotSpec, targets: np.ndarray, nominal: np.ndarray, r
     res = ik(spec, flat, seed=rng, q_init=q_init, restarts=0, branch="nearest")
     q, ok = np.array(res.q), np.array(res.success)
     if not ok.all():
+        # Continuation: walk the target from the nominal keypose to the perturbed one in small
+        # steps, warm-starting each step from the last, so the solution cannot change branch.
         bad = np.flatnonzero(~ok)
-        retry = ik(spec, flat[bad], seed=rng, q_init=q_init[bad], restarts=12, branch="nearest")
-        q[bad], ok[bad] = retry.q, retry.success
+        nominal_pos = ee_pose(spec, q_init[bad])[:, :3, 3]
+        q_walk = q_init[bad].copy()
+        for alpha in (0.25, 0.5, 0.75, 1.0):
+            step = flat[bad].copy()
+            step[:, :3, 3] = (1 - alpha) * nominal_pos + alpha * flat[bad, :3, 3]
+            walk = ik(spec, step, seed=rng, q_init=q_walk, restarts=0, branch="nearest")
+            q_walk = np.array(walk.q)
+        q[bad], ok[bad] = q_walk, walk.success
     far = np.max(np.abs(q - q_init), axis=1) > 0.8  # jumped to another IK branch
     if not ok.all() or far.any():
         i = int(np.flatnonzero(~ok | far)[0])

@@ -7,10 +7,10 @@ import pytest
 from _toys import make_library, make_posterior
 
 pytest.importorskip("typer")
-from typer.testing import CliRunner  # noqa: E402
+from typer.testing import CliRunner
 
-from bayeskino.cli._app import _register, app  # noqa: E402
-from bayeskino.io import save  # noqa: E402
+from bayeskino.cli._app import _register, app
+from bayeskino.io import save
 
 T = np.zeros((4, 4))
 T[0, 1] = T[1, 2] = T[2, 1] = 1.0
@@ -43,9 +43,25 @@ def test_plan_command_writes_a_task_plan(artifacts):
 
     d = artifacts
     goal = ee_pose(gen3_spec(), (REST_Q + np.array([0, 0.05, 0, 0.05, 0, 0.05, 0]))[None])[0, :3, 3]
-    res = _invoke(["--library", str(d / "lib.npz"), "--posterior", str(d / "post.npz"), "--scene",
-                   str(d / "free.toml"), "--out", str(d / "plan.npz"), "--goal", "pick=" + ",".join(map(str, goal)),
-                   "--tolerance", "0.06", "--max-iterations", "300", "--untimed"])  # fmt: skip
+    res = _invoke(
+        [
+            "--library",
+            str(d / "lib.npz"),
+            "--posterior",
+            str(d / "post.npz"),
+            "--scene",
+            str(d / "free.toml"),
+            "--out",
+            str(d / "plan.npz"),
+            "--goal",
+            "pick=" + ",".join(map(str, goal)),
+            "--tolerance",
+            "0.06",
+            "--max-iterations",
+            "300",
+            "--untimed",
+        ]
+    )
     assert res.exit_code == 0, res.output
     from bayeskino.io import load
 
@@ -53,11 +69,23 @@ def test_plan_command_writes_a_task_plan(artifacts):
     assert tp.success and tp.slice_names == ("pick",)
 
 
-@pytest.mark.parametrize(("scene", "posterior", "match"), [("empty.toml", "post.npz", "empty"),
-                                                             ("free.toml", "lib.npz", "expected an HSMM posterior")])  # fmt: skip
+@pytest.mark.parametrize(
+    ("scene", "posterior", "match"),
+    [("empty.toml", "post.npz", "empty"), ("free.toml", "lib.npz", "expected an HSMM posterior")],
+)
 def test_plan_command_names_bad_input(artifacts, scene, posterior, match):
     d = artifacts
-    res = _invoke(["--library", str(d / "lib.npz"), "--posterior", str(d / posterior), "--scene", str(d / scene),
-                   "--out", str(d / "x.npz")])  # fmt: skip
+    res = _invoke(
+        [
+            "--library",
+            str(d / "lib.npz"),
+            "--posterior",
+            str(d / posterior),
+            "--scene",
+            str(d / scene),
+            "--out",
+            str(d / "x.npz"),
+        ]
+    )
     assert res.exit_code == 1
     assert match in " ".join(res.output.split())

@@ -99,6 +99,7 @@ class PipelineResult:
         run_dir: the run folder.
         timings: stage name -> wall time, s.
         reused: stage artifacts that were loaded instead of computed.
+        config: the configuration of the run.
     """
 
     demos: DemoSet
@@ -109,6 +110,7 @@ class PipelineResult:
     run_dir: Path
     timings: Mapping[str, float]
     reused: tuple[str, ...] = ()
+    config: PipelineConfig | None = None
 
 
 def _config_json(obj: Any) -> Any:
@@ -293,6 +295,7 @@ def run(
         run_dir=run_dir,
         timings=timings,
         reused=tuple(stages.reused),
+        config=config,
     )
     if evaluate:
         from bayeskino.report import write_report

@@ -1,0 +1,154 @@
+"""The paper's figures computed from stage outputs (used by ``bayeskino run`` and ``paper_figures/``).
+
+Each ``figure_*`` function takes containers, does the computation a figure needs (forward
+kinematics, re-planning a trial with its own seed) and calls the matplotlib code of
+:mod:`bayeskino.viz`. The scripts in ``paper_figures/`` are thin wrappers around them.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bayeskino.containers.demos import SLICE_GOALS, DemoSet
+from bayeskino.containers.evaluation import TrialResults
+
+__all__ = ["figure_demos", "figure_plans", "figure_success", "write_run_figures"]
+
+
+def _save(fig: Any, out_dir: Path, stem: str, *, dpi: int, pdf: bool) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / f"{stem}.png"]
+    fig.savefig(paths[0], dpi=dpi, bbox_inches="tight")
+    if pdf:
+        paths.append(out_dir / f"{stem}.pdf")
+        fig.savefig(paths[1], bbox_inches="tight")
+    plt.close(fig)
+    return paths
+
+
+def figure_demos(demos: DemoSet, out_dir: str | os.PathLike[str], *, dpi: int = 150, pdf: bool = False) -> list[Path]:
+    """Demonstrations: joint angles coloured by phase, tool paths in 3-D (Fig. 3 style)."""
+    from bayeskino.chain import ee_pose, fk, gen3_spec
+    from bayeskino.viz.demos import plot_demos_figure
+
+    spec = gen3_spec()
+    paths = [ee_pose(spec, d.q)[:, :3, 3] for d in demos.demos]
+    arms = []
+    d0 = demos.demos[0]
+    if d0.phase is not None and "grasp" in demos.phase_names:
+        picks = [0, int(np.flatnonzero(d0.phase == demos.phase_names.index("grasp"))[-1])]
+        arms = list(fk(spec, d0.q[picks])[:, : spec.num_joints + 3, :3, 3])
+    fig = plot_demos_figure(demos, paths, arms=arms)
+    return _save(fig, Path(out_dir), "fig_demos", dpi=dpi, pdf=pdf)
+
+
+def figure_plans(
+    demos: DemoSet,
+    spaces: Mapping[str, Any],
+    libraries: Mapping[str, Any],
+    trials: TrialResults,
+    planner: Any,
+    out_dir: str | os.PathLike[str],
+    *,
+    method: str = "bayeskino",
+    num_panels: int = 4,
+    dpi: int = 150,
+    pdf: bool = False,
+) -> list[Path]:
+    """Fig. 6: the first successful trials, re-planned with their own seeds, beside the demonstrations.
+
+    Args:
+        demos: the demonstrations (green paths).
+        spaces, libraries: per slice, as the trials used them.
+        trials: the evaluation (scenes, seeds, which trials succeeded).
+        planner: the base :class:`~bayeskino.containers.PlannerConfig` of the run.
+        out_dir: output folder.
+        method: the method whose plans are drawn (blue paths).
+        num_panels: scenes drawn (the paper: 4).
+        dpi, pdf: output resolution; also write a PDF.
+    """
+    from bayeskino.chain import ee_pose, gen3_spec
+    from bayeskino.containers.robot import Scene
+    from bayeskino.demos.task import bartender_task
+    from bayeskino.evaluation.protocol import trial_scene
+    from bayeskino.evaluation.run import default_methods
+    from bayeskino.planning import plan_task
+    from bayeskino.robot import make_validity
+    from bayeskino.scenes import bartender_table
+    from bayeskino.viz.plans import PlanPanel, plot_plan_grid
+
+    spec = gen3_spec()
+    geometry = bartender_task(spec)
+    named = {k: np.mean(np.asarray(v), axis=0) for k, v in demos.goals.items()} or dict(geometry.goals)
+    slices = tuple(spaces)
+    goals = {s: named[SLICE_GOALS[s]] for s in slices}
+    crosses = np.stack([named["bottle"], geometry.shake, named["tray"], named["rest"]])
+    start_q = np.mean([d.q[0] for d in demos.demos], axis=0)
+    demo_paths = [ee_pose(spec, d.q)[:, :3, 3] for d in demos.demos]
+    spec_m = next(m for m in default_methods(planner) if m.name == method)
+    tol = float(trials.config.get("tolerance", 0.05))
+    margin = float(trials.config.get("margin", 0.01))
+    rows = trials.of(method)
+    chosen = [r for r in rows if r.success][:num_panels] or list(rows[:num_panels])
+    base = Scene((), bartender_table(), "bartender")
+    panels = []
+    for k, r in enumerate(chosen):
+        scene = trial_scene(base, trials.candidate_obstacles, r.obstacles)
+        is_valid, check_motion, ee_position = make_validity(
+            spec, scene, margin=margin, step=spec_m.planner.waypoint_step
+        )
+        tp = plan_task(
+            start_q, goals, spaces, libraries, is_valid=is_valid, check_motion=check_motion, ee_position=ee_position,
+            config=spec_m.planner, seed=r.seed, tolerance=tol, slices=slices, attempts=spec_m.attempts,
+        )  # fmt: skip
+        panels.append(
+            PlanPanel(
+                [ee_position(p.q) for p in tp.plans],
+                demo_paths,
+                spheres=trials.candidate_obstacles[r.obstacles],
+                goals=crosses,
+                title=f"({'abcdefgh'[k]}) trial {r.trial}" + ("" if tp.success else " (failed)"),
+            )
+        )
+    fig = plot_plan_grid(panels)
+    return _save(fig, Path(out_dir), "fig6_plans", dpi=dpi, pdf=pdf)
+
+
+def figure_success(trials: TrialResults, out_dir: str | os.PathLike[str], *, dpi: int = 150) -> list[Path]:
+    """The success table as a bar chart: success rate per method with its 95 % Wilson interval."""
+    import matplotlib.pyplot as plt
+
+    rates = [trials.success_rate(m) for m in trials.methods]
+    fig, ax = plt.subplots(figsize=(1.4 * len(rates) + 2, 3.2))
+    x = np.arange(len(rates))
+    r = np.array([v[0] for v in rates])
+    err = np.array([[v[0] - v[1] for v in rates], [v[2] - v[0] for v in rates]])
+    ax.bar(x, 100 * r, color=["tab:blue"] + ["tab:gray"] * (len(r) - 1), yerr=100 * err, capsize=4)
+    ax.axhline(91, color="tab:red", ls="--", lw=1, label="paper: 91 %")
+    ax.set_xticks(x, trials.methods, rotation=20, ha="right")
+    ax.set_ylabel("success over trials (%)")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"{trials.num_trials} trials, two random obstacles each (95 % Wilson intervals)")
+    ax.legend(loc="lower left")
+    return _save(fig, Path(out_dir), "table_success_rate", dpi=dpi, pdf=False)
+
+
+def write_run_figures(result: Any, out_dir: str | os.PathLike[str], *, seed: int) -> list[Path]:
+    """Every figure of a pipeline run (``bayeskino run`` writes them into ``<run>/figures``)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    out = Path(out_dir)
+    paths = figure_demos(result.demos, out)
+    if result.trials is not None:
+        planner = result.config.planner
+        paths += figure_success(result.trials, out)
+        paths += figure_plans(result.demos, result.spaces, result.libraries, result.trials, planner, out)
+    return paths

@@ -1,0 +1,122 @@
+# %% [markdown]
+# # 04 — Planning in a custom scene
+#
+# The planner strings generated primitives together with the paper's Algorithm 1, in a scene
+# the user writes by hand (TOML or JSON). It never imports the robot: it receives the
+# numpy callables `is_valid`, `check_motion` and `ee_position` built by
+# `bayeskino.robot.make_validity` for the Gen3 and the scene.
+
+# %%
+import os
+
+SMOKE = os.environ.get("BAYESKINO_SMOKE") == "1"
+OUT = os.environ.get("BAYESKINO_NOTEBOOK_OUT", "runs/notebooks")
+
+# %% [markdown]
+# First the learned stages: demonstrations → HSMM per slice → CNMP libraries → sample spaces
+# (`evaluate=False` skips the 100 trials). The quick profile keeps this to about a minute.
+
+# %%
+from bayeskino.pipeline import PipelineConfig, run
+
+config = PipelineConfig.quick("nb04") if SMOKE else PipelineConfig(name="nb04")
+result = run(None, config, seed=0, out_dir=f"{OUT}/nb04", evaluate=False, progress=False)
+for s, space in result.spaces.items():
+    print(
+        f"{s:5s}: {len(space.states)} primitive types, {space.p_next.shape[2]} variants, "
+        f"finishing states {space.finishing_states.tolist()}"
+    )
+
+# %% [markdown]
+# A scene file: the bartender table plus two spheres of our own.
+
+# %%
+from pathlib import Path
+
+from bayeskino.scenes import load_scene
+
+scene_file = Path(OUT) / "my_scene.toml"
+scene_file.parent.mkdir(parents=True, exist_ok=True)
+scene_file.write_text("""
+name = "two spheres"
+table = true
+
+[[obstacles]]
+kind = "sphere"
+center = [0.45, -0.05, 0.45]
+radius = 0.07
+
+[[obstacles]]
+kind = "sphere"
+center = [0.35, 0.25, 0.30]
+radius = 0.06
+""")
+scene = load_scene(scene_file)
+print(scene.name, [o.name for o in scene.obstacles])
+
+# %% [markdown]
+# The bartender task: rest → bottle (pick), bottle → tray with the shake (place),
+# tray → rest (reset), each slice with its own sample space, chained.
+
+# %%
+import numpy as np
+
+from bayeskino.chain import gen3_spec
+from bayeskino.containers import SLICE_GOALS, PlannerConfig
+from bayeskino.planning import plan_task
+from bayeskino.robot import make_validity
+
+spec = gen3_spec()
+demos = result.demos
+goals = {s: demos.goals[SLICE_GOALS[s]].mean(axis=0) for s in result.spaces}
+start_q = np.mean([d.q[0] for d in demos.demos], axis=0)
+is_valid, check_motion, ee_position = make_validity(spec, scene, margin=0.01, step=0.02)
+planner = PlannerConfig(node_selection="informed", postprocess="shortcut")
+task = plan_task(
+    start_q,
+    goals,
+    result.spaces,
+    result.libraries,
+    is_valid=is_valid,
+    check_motion=check_motion,
+    ee_position=ee_position,
+    config=planner,
+    seed=1,
+    tolerance=0.05,
+    attempts=3,
+)
+for p in task.plans:
+    print(
+        f"{p.slice_name:5s} {p.status.value:8s} types {p.states.tolist()}  {p.num_iterations} iterations, "
+        f"{p.tree.size} nodes, {p.time_s:.2f} s, goal distance {p.goal_distance * 100:.1f} cm"
+    )
+
+# %% [markdown]
+# Timing: each primitive lasts as long as the posterior of its HSMM state's duration says;
+# the trajectory is slowed where the Gen3's velocity or acceleration limits would be
+# exceeded.
+
+# %%
+from bayeskino.timing import time_plan
+
+if task.success:
+    traj = time_plan(task, result.posteriors, spec)
+    print(f"{traj.duration:.1f} s at {1 / np.median(np.diff(traj.t)):.0f} Hz, limits ok: {traj.limits_ok}")
+    print("max |qd| / limit:", np.round(np.abs(traj.qd).max(0) / spec.qd_max, 2))
+
+# %% [markdown]
+# The generated end-effector path (blue) beside the demonstrations (green):
+
+# %%
+from bayeskino.chain import ee_pose
+from bayeskino.viz.plans import PlanPanel, plot_plan_grid
+
+spheres = np.array([[*o.position, o.size[0]] for o in scene.obstacles])
+panel = PlanPanel(
+    [ee_position(p.q) for p in task.plans],
+    [ee_pose(spec, d.q)[:, :3, 3] for d in demos.demos],
+    spheres=spheres,
+    goals=np.stack(list(goals.values())),
+    title=scene.name,
+)
+fig = plot_plan_grid([panel], ncols=1, panel_size=5.0)

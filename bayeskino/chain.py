@@ -26,6 +26,7 @@ __all__ = [
     "IKResult",
     "ee_pose",
     "fk",
+    "fk_columns",
     "gen3_spec",
     "ik",
     "jacobian",
@@ -367,6 +368,62 @@ def _axis_kind(spec: RobotSpec) -> tuple[int, ...]:
     return tuple(out)
 
 
+def _lincomb(coef: np.ndarray, cols: list[np.ndarray]) -> np.ndarray | float:
+    """sum_m coef[m] * cols[m], skipping zero coefficients (URDF rotations are mostly signed permutations)."""
+    out: np.ndarray | float = 0.0
+    for m in range(3):
+        cm = coef[m]
+        if cm == 0.0:
+            continue
+        term = cols[m] if cm == 1.0 else -cols[m] if cm == -1.0 else cm * cols[m]
+        out = term if isinstance(out, float) else out + term
+    return out
+
+
+def fk_columns(spec: RobotSpec, q: np.ndarray) -> list[tuple[list[np.ndarray], np.ndarray]]:
+    """FK as columns: the fast kernel behind :func:`fk`, without assembling 4x4 matrices.
+
+    Args:
+        spec: the robot.
+        q: (B, J) joint angles, rad.
+
+    Returns:
+        Per frame of ``spec.link_names``: ``([x, y, z], p)``, the rotation's columns and the
+        origin, each (B, 3) in the base frame.
+    """
+    q = _as_batch(spec, q)
+    b, nj = q.shape
+    kinds = _axis_kind(spec)
+    c, s = np.cos(q), np.sin(q)
+    cols = [np.zeros((b, 3)) for _ in range(3)]
+    for k in range(3):
+        cols[k][:, k] = 1.0
+    pos = np.zeros((b, 3))
+    frames = [(cols, pos)]
+
+    def step(cols: list[np.ndarray], pos: np.ndarray, origin: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+        # A rotation has no zero column, so every new column is an array.
+        new_cols = [_lincomb(origin[:3, k], cols) for k in range(3)]
+        dp = _lincomb(origin[:3, 3], cols)
+        return new_cols, (pos if isinstance(dp, float) else pos + dp)  # type: ignore[return-value]
+
+    for j in range(nj):
+        cols, pos = step(cols, pos, spec.joint_origins[j])
+        if kinds[j] != 0:
+            # Right-multiplying by Rz(q) mixes only the first two columns.
+            cj, sj = c[:, j, None], kinds[j] * s[:, j, None]
+            x, y = cols[0], cols[1]
+            cols = [x * cj + y * sj, y * cj - x * sj, cols[2]]
+        else:
+            r = _axis_angle(spec.joint_axes[j], c[:, j], s[:, j])  # (B, 3, 3)
+            cols = [sum(r[:, m, k, None] * cols[m] for m in range(3)) for k in range(3)]
+        frames.append((cols, pos))
+    for k in range(len(spec.link_names) - nj - 1):
+        cols, pos = step(cols, pos, spec.fixed_origins[k])
+        frames.append((cols, pos))
+    return frames
+
+
 def fk(spec: RobotSpec, q: np.ndarray) -> np.ndarray:
     """Forward kinematics of every frame in ``spec.link_names``, vectorised over the batch.
 
@@ -378,27 +435,13 @@ def fk(spec: RobotSpec, q: np.ndarray) -> np.ndarray:
         (B, L, 4, 4) base-from-link transforms, m.
     """
     q = _as_batch(spec, q)
-    b, nj = q.shape
-    nl = len(spec.link_names)
-    out = np.empty((b, nl, 4, 4))
-    out[:, 0] = np.eye(4)
-    kinds = _axis_kind(spec)
-    c, s = np.cos(q), np.sin(q)
-    prev = out[:, 0]
-    for j in range(nj):
-        t = prev @ spec.joint_origins[j]  # (B,4,4)
-        if kinds[j] != 0:
-            # Right-multiplying by Rz(q) mixes only the first two columns.
-            cj, sj = c[:, j, None], kinds[j] * s[:, j, None]
-            x, y = t[:, :3, 0].copy(), t[:, :3, 1]
-            t[:, :3, 0] = x * cj + y * sj
-            t[:, :3, 1] = y * cj - x * sj
-        else:
-            t[:, :3, :3] = t[:, :3, :3] @ _axis_angle(spec.joint_axes[j], c[:, j], s[:, j])
-        out[:, j + 1] = t
-        prev = out[:, j + 1]
-    for k in range(nl - nj - 1):
-        out[:, nj + 1 + k] = out[:, nj + k] @ spec.fixed_origins[k]
+    frames = fk_columns(spec, q)
+    out = np.zeros((q.shape[0], len(frames), 4, 4))
+    for li, (cols, pos) in enumerate(frames):
+        for k in range(3):
+            out[:, li, :3, k] = cols[k]
+        out[:, li, :3, 3] = pos
+    out[:, :, 3, 3] = 1.0
     return out
 
 

@@ -25,7 +25,14 @@ from bayeskino.robot.geometry import (
     segment_segment_distance,
 )
 
-__all__ = ["GEN3_SELF_PAIRS", "CollisionChecker", "capsules_in_world", "default_self_pairs", "resolve_spec"]
+__all__ = [
+    "GEN3_SELF_PAIRS",
+    "CollisionChecker",
+    "capsule_points",
+    "capsules_in_world",
+    "default_self_pairs",
+    "resolve_spec",
+]
 
 #: Link pairs checked for self-collision on the Gen3: the 7 pairs the Kinova MoveIt SRDF leaves
 #: enabled (fact sheet section 6.2) plus the gripper capsule (on ``end_effector_link``) against
@@ -83,6 +90,29 @@ def default_self_pairs(spec: RobotSpec) -> np.ndarray:
             if _joint_distance(spec, caps[i], caps[j]) >= 3
         ]
     return np.array(pairs, dtype=np.int64).reshape(-1, 2)
+
+
+def capsule_points(spec: RobotSpec, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Capsule segment end points in the world frame straight from the FK columns (the fast path).
+
+    Args:
+        spec: the robot.
+        q: (B, J) joint angles, rad.
+
+    Returns:
+        ``(a, b)``: (B, C, 3) each, m.
+    """
+    frames = npchain.fk_columns(spec, q)
+    a, b = [], []
+    for c, li in enumerate(spec.capsule_link):
+        cols, pos = frames[li]
+        for ends, local in ((a, spec.capsule_a[c]), (b, spec.capsule_b[c])):
+            p = pos
+            for m in range(3):
+                if local[m] != 0.0:
+                    p = p + local[m] * cols[m]
+            ends.append(p)
+    return np.stack(a, axis=1), np.stack(b, axis=1)
 
 
 def capsules_in_world(spec: RobotSpec, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -148,6 +178,8 @@ class CollisionChecker:
         self._box_rot = np.array([o.pose[:3, :3] for o, _ in boxes]).reshape(-1, 3, 3)
         self._box_c = np.array([o.pose[:3, 3] for o, _ in boxes]).reshape(-1, 3)
         self._box_h = np.array([0.5 * o.size for o, _ in boxes]).reshape(-1, 3)
+        self._box_rot_all = np.concatenate(list(self._box_rot), axis=1) if boxes else np.zeros((3, 0))  # (3, 3K)
+        self._box_c_local = np.einsum("ki,kij->kj", self._box_c, self._box_rot)  # c R per box
         # (C, K) which capsule-box pairs are tested: not the base against the table.
         self._box_mask = np.ones((n_caps, len(boxes)), dtype=bool)
         for k, (_, is_table) in enumerate(boxes):
@@ -172,14 +204,15 @@ class CollisionChecker:
             raise ValidationError(f"q must have shape (B, {self.spec.num_joints}), got {q.shape}.")
         if not np.all(np.isfinite(q)):
             raise ValidationError("q contains NaN or inf.")
-        return capsules_in_world(self.spec, npchain.fk(self.spec, q))
+        return capsule_points(self.spec, q)
 
     def _box_frame(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Capsule end points in every box frame: (B, C, K, 3) each."""
-        rot = self._box_rot  # p_box = R^T (p - c), i.e. the row vector (p - c) times R
-        xa, xb = a[:, :, None, :] - self._box_c, b[:, :, None, :] - self._box_c
-        pa = xa[..., 0, None] * rot[:, 0] + xa[..., 1, None] * rot[:, 1] + xa[..., 2, None] * rot[:, 2]
-        pb = xb[..., 0, None] * rot[:, 0] + xb[..., 1, None] * rot[:, 1] + xb[..., 2, None] * rot[:, 2]
+        # p_box = R^T (p - c): as row vectors p R - c R, all boxes in one matrix product.
+        bsz, n_caps = a.shape[:2]
+        k = len(self._box_h)
+        pa = (a.reshape(-1, 3) @ self._box_rot_all).reshape(bsz, n_caps, k, 3) - self._box_c_local
+        pb = (b.reshape(-1, 3) @ self._box_rot_all).reshape(bsz, n_caps, k, 3) - self._box_c_local
         return pa, pb
 
     def pair_distances(self, q: np.ndarray) -> dict[str, np.ndarray]:

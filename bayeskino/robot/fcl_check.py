@@ -33,16 +33,15 @@ def _obstacle_geometry(o: Obstacle) -> fcl.CollisionGeometry:
     return mesh
 
 
-def _capsule_transform(a: np.ndarray, b: np.ndarray) -> fcl.Transform:
-    """FCL capsules lie along their local z, centred: rotate z onto b - a, translate to the middle."""
+def _capsule_frames(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations (..., 3, 3) taking z onto b - a, and the midpoints (..., 3): FCL capsules are centred on z."""
     axis = b - a
-    n = np.linalg.norm(axis)
-    z = axis / n if n > 1e-12 else np.array([0.0, 0.0, 1.0])
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    n = np.linalg.norm(axis, axis=-1, keepdims=True)
+    z = np.where(n > 1e-12, axis / np.maximum(n, 1e-300), [0.0, 0.0, 1.0])
+    helper = np.where(np.abs(z[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
     x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    rot = np.column_stack([x, np.cross(z, x), z])
-    return fcl.Transform(rot, 0.5 * (a + b))
+    x /= np.linalg.norm(x, axis=-1, keepdims=True)
+    return np.stack([x, np.cross(z, x), z], axis=-1), 0.5 * (a + b)
 
 
 class FCLCollisionChecker:
@@ -99,9 +98,15 @@ class FCLCollisionChecker:
         pairs = default_self_pairs(spec) if self_pairs is None else np.asarray(self_pairs, dtype=np.int64)
         self.self_pairs = pairs.reshape(-1, 2) if self_collision else np.zeros((0, 2), dtype=np.int64)
 
-    def _place(self, a: np.ndarray, b: np.ndarray) -> None:
+    def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 2 or q.shape[1] != self.spec.num_joints:
+            raise ValidationError(f"q must have shape (B, {self.spec.num_joints}), got {q.shape}.")
+        return _capsule_frames(*capsules_in_world(self.spec, npchain.fk(self.spec, q)))
+
+    def _place(self, rot: np.ndarray, center: np.ndarray) -> None:
         for c in range(len(self._caps)):
-            tf = _capsule_transform(a[c], b[c])
+            tf = fcl.Transform(rot[c], center[c])
             self._caps[c].setTransform(tf)
             self._self_caps[c].setTransform(tf)
         self._arm.update()
@@ -109,14 +114,11 @@ class FCLCollisionChecker:
 
     def in_collision(self, q: np.ndarray) -> np.ndarray:
         """Whether each configuration (B, J) rad is in collision: (B,) bool."""
-        q = np.asarray(q, dtype=float)
-        if q.ndim != 2 or q.shape[1] != self.spec.num_joints:
-            raise ValidationError(f"q must have shape (B, {self.spec.num_joints}), got {q.shape}.")
-        a, b = capsules_in_world(self.spec, npchain.fk(self.spec, q))
-        out = np.zeros(len(q), dtype=bool)
+        rot, center = self._frames(q)
+        out = np.zeros(len(rot), dtype=bool)
         req = fcl.CollisionRequest()
-        for n in range(len(q)):
-            self._place(a[n], b[n])
+        for n in range(len(rot)):
+            self._place(rot[n], center[n])
             data = fcl.CollisionData(request=req)
             self._all.collide(self._world, data, fcl.defaultCollisionCallback)
             hit = data.result.is_collision
@@ -139,15 +141,14 @@ class FCLCollisionChecker:
         FCL's signed distance is used, so penetration gives a negative value (its depth is only
         approximate for meshes). Self pairs are not included.
         """
-        q = np.asarray(q, dtype=float)
-        a, b = capsules_in_world(self.spec, npchain.fk(self.spec, q))
-        out = np.full(len(q), np.inf)
+        rot, center = self._frames(q)
+        out = np.full(len(rot), np.inf)
         req = fcl.DistanceRequest(enable_signed_distance=True)
         targets = [(o, np.arange(len(self._caps))) for o in self._obstacles]
         if self._table_obj is not None:
             targets.append((self._table_obj, self._arm_ids))
-        for n in range(len(q)):
-            self._place(a[n], b[n])
+        for n in range(len(rot)):
+            self._place(rot[n], center[n])
             best = np.inf
             for obj, ids in targets:
                 for c in ids:

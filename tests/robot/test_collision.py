@@ -11,6 +11,7 @@ from bayeskino import chain
 from bayeskino.containers.robot import Obstacle, Scene
 from bayeskino.errors import ValidationError
 from bayeskino.robot import CollisionChecker, FCLCollisionChecker
+from bayeskino.robot.collision import capsule_points, capsules_in_world
 from bayeskino.scenes import bartender_table
 
 HOME = np.array([0, 0.26179939, 3.14159265, -2.26892803, 0, 0.95993109, 1.57079633])
@@ -136,3 +137,11 @@ def test_bad_input(spec):
         CollisionChecker("gen3", Scene())
     with pytest.raises(ValidationError, match=r"\(B, 7\)"):
         CollisionChecker(spec, Scene()).in_collision(np.zeros(7))
+
+
+def test_capsule_points_fast_path(spec, rng):
+    q = chain.sample_configurations(spec, 50, seed=rng)
+    a, b = capsule_points(spec, q)
+    a_ref, b_ref = capsules_in_world(spec, chain.fk(spec, q))
+    np.testing.assert_allclose(a, a_ref, atol=1e-14)
+    np.testing.assert_allclose(b, b_ref, atol=1e-14)

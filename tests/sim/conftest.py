@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+
+# MuJoCo reads its OpenGL backend when first imported; headless rendering needs EGL (or OSMesa).
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 import pytest
 from _sim_motion import bartender_motion
 

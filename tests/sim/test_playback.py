@@ -74,11 +74,19 @@ def test_clear_obstacle_no_contact_and_obstacle_on_the_path_reports_it(motion, s
     clearance_free = sphere_clearance(spec, motion.q, free_center, r_obs)
     assert clearance_free.min() > 0.04
 
-    free = simulate(motion, Scene((Obstacle.sphere(free_center, r_obs, "ball"),), bartender_table()), spec)
+    free_scene = Scene((Obstacle.sphere(free_center, r_obs, "ball"),), bartender_table())
+    hit_scene = Scene((Obstacle.sphere(hit, r_obs, "ball"),), bartender_table())
+    # The planner's own collision checker agrees: every sample free in one scene, not in the other.
+    from bayeskino.robot import CollisionChecker
+
+    assert not CollisionChecker(spec, free_scene, self_collision=False).in_collision(motion.q).any()
+    assert CollisionChecker(spec, hit_scene, self_collision=False).in_collision(motion.q).any()
+
+    free = simulate(motion, free_scene, spec)
     assert free.collision_free and free.ok, free.summary()
     assert free.obstacle_names == ("ball", "table")
 
-    blocked = simulate(motion, Scene((Obstacle.sphere(hit, r_obs, "ball"),), bartender_table()), spec)
+    blocked = simulate(motion, hit_scene, spec)
     assert not blocked.collision_free
     pairs = blocked.contact_pairs()
     assert all(obstacle == "ball" for _, obstacle in pairs)

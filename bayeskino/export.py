@@ -78,6 +78,12 @@ def _joint_names(traj: JointTrajectory, joint_names: Sequence[str] | None) -> tu
     return names
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _atomic_write(path: str | os.PathLike[str], write: Callable[[Any], None], *, binary: bool) -> Path:
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
@@ -89,6 +95,7 @@ def _atomic_write(path: str | os.PathLike[str], write: Callable[[Any], None], *,
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual permissions
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -194,7 +201,7 @@ def write_ros_json(
     Returns:
         The path written.
     """
-    text = json.dumps(to_ros_dict(traj, joint_names=joint_names, frame_id=frame_id), indent=1)
+    text = json.dumps(to_ros_dict(traj, joint_names=joint_names, frame_id=frame_id))
     return _atomic_write(path, lambda fh: fh.write(text), binary=False)
 
 

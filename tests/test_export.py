@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from typing import Any
 
 import numpy as np
@@ -139,6 +140,9 @@ def test_every_format_round_trips(traj, tmp_path, fmt):
     # Positions, velocities and accelerations bit-exact; ROS times are whole nanoseconds.
     _assert_same(traj, back, t_atol=5e-10 if fmt == "ros-json" else 0.0)
     assert not list(tmp_path.glob(".*tmp"))  # the atomic write left no temporary file
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's 0600
 
 
 def test_npz_keeps_every_field(traj, tmp_path):

@@ -3,6 +3,8 @@ demonstration of the bartender task played on the simulated arm."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -86,3 +88,29 @@ def test_a_demonstration_five_times_faster_violates(demo_traj, table_scene, spec
     r = simulate(scale_time(demo_traj, 0.2), table_scene, spec)
     assert not (r.torque_ok and r.tracking_ok), r.summary()
     assert r.torque_ratio.max() > 1.5
+
+
+def test_a_trajectory_timed_by_the_timing_stage_tracks(table_scene, spec):
+    """Phase segments of a demonstration on 20-point phase grids (what primitives look like),
+    timed by bayeskino.timing within the Gen3 limits, then played: tracks, within torque limits;
+    five times faster it does not."""
+    from bayeskino.demos import make_bartender_demos
+    from bayeskino.timing import time_segments
+
+    d = make_bartender_demos(n=1, seed=3).demos[0]
+    smooth = trajectory_from_positions(d.t, d.q, rate_hz=50.0)
+    starts = np.r_[0, np.flatnonzero(np.diff(d.phase)) + 1]
+    bounds = np.minimum(np.r_[starts, d.t.size - 1], smooth.t.size - 1)
+    segments, durations = [], []
+    for a, b in itertools.pairwise(bounds):
+        seg = smooth.q[np.linspace(a, b, 20).round().astype(int)].copy()
+        if segments:
+            seg[0] = segments[-1][-1]
+        segments.append(seg)
+        durations.append(smooth.t[b] - smooth.t[a])
+    timed = time_segments(segments, np.array(durations), spec)
+    assert timed.limits_ok and len(segments) == 11
+    r = simulate(timed, table_scene, spec)
+    assert np.all(r.tracking_rms < 0.02) and r.torque_ok and r.velocity_ok and r.collision_free, r.summary()
+    fast = simulate(scale_time(timed, 0.2), table_scene, spec)
+    assert not (fast.torque_ok and fast.tracking_ok), fast.summary()

@@ -166,6 +166,9 @@ def save(obj: Any, path: str | os.PathLike[str]) -> Path:
             np.savez(fh, **{_HEADER: blob}, **arrays)
             fh.flush()
             os.fsync(fh.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual mode
         os.replace(tmp, path)
     except BaseException as exc:
         try:

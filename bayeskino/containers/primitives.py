@@ -89,6 +89,8 @@ class CNMPConfig:
         dtw_window: Sakoe-Chiba band of the DTW alignment as a fraction of ``num_phase``.
         calibration: ``"pooled"`` (one variance scale per library, fitted on all V_i),
             ``"per_type"`` or ``"none"``.
+        phase_features: K, Fourier frequencies [sin 2πkt, cos 2πkt] of the phase input
+            (0: the scalar phase, as in the original CNMP).
         window_power: p of the residual window w(t) = 1 − |1 − 2t|^p that pins the mean to
             0 at t = 0 and to the endpoint at t = 1.
     """
@@ -96,22 +98,23 @@ class CNMPConfig:
     encoder_widths: tuple[int, ...] = (64, 64)
     decoder_widths: tuple[int, ...] = (64, 64)
     latent_size: int = 64
-    sigma_floor: float = 1e-3
+    sigma_floor: float = 0.1
     num_extra_context: int = 2
     num_targets: int = 32
     batch_size: int = 16
-    steps: int = 1500
+    steps: int = 600
     lr: float = 3e-3
-    num_phase: int = 100
+    num_phase: int = 200
     verification_fraction: float = 0.2
     min_instances: int = 2
     device: str = "cpu"
     context_noise: float = 0.1
     weight_decay: float = 0.0
-    eval_every: int = 50
+    eval_every: int = 100
     dtw_window: float = 0.2
     calibration: Literal["pooled", "per_type", "none"] = "pooled"
     window_power: float = 4.0
+    phase_features: int = 16
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "encoder_widths", tuple(int(w) for w in self.encoder_widths))
@@ -141,6 +144,8 @@ class CNMPConfig:
             raise ConfigError(
                 f"CNMPConfig.calibration must be 'pooled', 'per_type' or 'none', got {self.calibration!r}."
             )
+        if self.phase_features < 0:
+            raise ConfigError(f"CNMPConfig.phase_features must be >= 0, got {self.phase_features}.")
         if not self.window_power >= 1:
             raise ConfigError(f"CNMPConfig.window_power must be >= 1, got {self.window_power}.")
 

@@ -1,0 +1,247 @@
+"""The primitive library of one task slice: build it, rebuild its networks, predict with it.
+
+:func:`build_library` runs the whole stage: extraction, DTW alignment, the Y_i / V_i split,
+batched CNMP training, calibration on V_i, the endpoint distributions, and ``n_e`` generated
+variants per type with loss and score. The library stores the network weights as numpy, so
+:func:`load_network` rebuilds the trained networks from a saved library without training,
+and :func:`predict` gives identical predictions before and after a save/load round trip.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+
+from bayeskino.containers.demos import DemoSet
+from bayeskino.containers.hsmm import HSMMPosterior
+from bayeskino.containers.primitives import CNMPConfig, PrimitiveInstance, PrimitiveLibrary, PrimitivePrediction
+from bayeskino.errors import ConfigError, ValidationError
+from bayeskino.primitives.instances import align, by_state, check_instances, extract
+from bayeskino.primitives.train import (
+    TrainedCNMP,
+    calibrate,
+    from_weights,
+    predict_arrays,
+    split_verification,
+    train,
+)
+from bayeskino.primitives.variants import (
+    AbstractScore,
+    endpoint_distribution,
+    make_variants,
+    sample_endpoints,
+    score_rule,
+)
+
+__all__ = ["build_library", "build_library_from_instances", "load_network", "predict"]
+
+
+def build_library(
+    demos: DemoSet,
+    posterior: HSMMPosterior,
+    config: CNMPConfig | None = None,
+    *,
+    seed: int,
+    num_variants: int = 20,
+    score: str | AbstractScore = "softmax",
+    temperature: float | None = None,
+    on_few: Literal["raise", "drop"] = "raise",
+    progress: bool | None = None,
+) -> PrimitiveLibrary:
+    """Build the primitive library of the posterior's task slice.
+
+    Args:
+        demos: the demonstrations the HSMM was fitted on.
+        posterior: the HSMM posterior of one slice (its reference segmentation is used).
+        config: CNMP settings (default ``CNMPConfig()``).
+        seed: seeds the split, the training and the endpoint sampling.
+        num_variants: n_e, variants per type (the paper uses 20).
+        score: ``"softmax"`` (default), ``"inverse"`` (the paper's 1/L) or a rule instance.
+        temperature: τ of the softmax rule (default P·J, see :mod:`.variants`).
+        on_few: what to do with types with fewer than ``config.min_instances`` instances:
+            ``"raise"`` or ``"drop"`` (with a warning; listed in ``dropped_states``).
+        progress: show a progress bar (default: only on a terminal).
+
+    Returns:
+        The library.
+
+    Raises:
+        InsufficientDataError: too few instances of some type (with ``on_few="raise"``).
+        ConfigError: num_variants < 1, an unknown score rule.
+        ScoreError: the inverse rule met a loss <= 0.
+    """
+    config = config or CNMPConfig()
+    if num_variants < 1:
+        raise ConfigError(f"num_variants (n_e) must be >= 1, got {num_variants}.")
+    raw = extract(demos, posterior, min_instances=config.min_instances, on_few=on_few)
+    kept = {i.state for i in raw}
+    dropped = tuple(sorted({s.state for s in posterior.reference} - kept))
+    return build_library_from_instances(
+        raw,
+        config,
+        slice_name=posterior.slice_name,
+        seed=seed,
+        num_variants=num_variants,
+        score=score,
+        temperature=temperature,
+        dropped_states=dropped,
+        progress=progress,
+    )
+
+
+def build_library_from_instances(
+    instances: Sequence[PrimitiveInstance],
+    config: CNMPConfig | None = None,
+    *,
+    slice_name: str,
+    seed: int,
+    num_variants: int = 20,
+    score: str | AbstractScore = "softmax",
+    temperature: float | None = None,
+    dropped_states: Sequence[int] = (),
+    progress: bool | None = None,
+) -> PrimitiveLibrary:
+    """:func:`build_library` from already extracted (raw, unaligned) instances.
+
+    Args:
+        instances: raw instances of the slice, several types.
+        config, seed, num_variants, score, temperature, progress: as :func:`build_library`.
+        slice_name: the task slice.
+        dropped_states: types left out upstream, recorded in the library.
+
+    Returns:
+        The library.
+    """
+    config = config or CNMPConfig()
+    if num_variants < 1:
+        raise ConfigError(f"num_variants (n_e) must be >= 1, got {num_variants}.")
+    rule = score_rule(score, temperature=temperature)
+    check_instances(instances, min_instances=config.min_instances)
+    aligned, _ = align(instances, num_phase=config.num_phase, window=config.dtw_window)
+    groups = by_state(aligned)
+    states = tuple(groups)
+    rng = np.random.default_rng(seed)
+    split_seeds = rng.integers(0, 2**31, len(states))
+    y, v = {}, {}
+    for s, sd in zip(states, split_seeds, strict=True):
+        y[s], v[s] = split_verification(groups[s], config.verification_fraction, seed=int(sd))
+    trained = train(y, config, seed=int(rng.integers(0, 2**31)), verification=v, progress=progress)
+    trained = calibrate(trained, v)
+
+    endpoint_mean, endpoint_cov, variants, report = [], [], [], dict(trained.report)
+    for m, s in enumerate(states):
+        ends = np.stack([i.dq[-1] for i in groups[s]])
+        mu, cov, lam = endpoint_distribution(ends)
+        endpoint_mean.append(mu)
+        endpoint_cov.append(cov)
+        report[f"{s}/shrinkage"] = lam
+        report[f"{s}/n_train"] = float(len(y[s]))
+        e = sample_endpoints(mu, cov, num_variants, seed=rng)
+        mean, std = predict_arrays(trained, [m] * num_variants, [np.array([[1.0, *ei]]) for ei in e])
+        variants.extend(make_variants(s, mean, std, e, rule))
+    weights = {f"{s}/{n}": w for s in states for n, w in trained.weights(s).items()}
+    durations = [np.array([i.duration for i in groups[s]]) for s in states]
+    return PrimitiveLibrary(
+        slice_name=slice_name,
+        config=config,
+        states=states,
+        weights=weights,
+        phase=trained.phase,
+        target_scale=trained.target_scale,
+        variance_scale=trained.variance_scale,
+        endpoint_mean=np.stack(endpoint_mean),
+        endpoint_cov=np.stack(endpoint_cov),
+        variants=tuple(variants),
+        score_rule=rule.name,
+        calibration=report,
+        mean_duration=np.array([d.mean() for d in durations]),
+        obs_scale=trained.obs_scale,
+        duration_std=np.array([d.std(ddof=1) if d.size > 1 else 0.0 for d in durations]),
+        num_instances=np.array([len(groups[s]) for s in states]),
+        dropped_states=tuple(dropped_states),
+    )
+
+
+def load_network(library: PrimitiveLibrary) -> TrainedCNMP:
+    """Rebuild the trained networks of a library from its numpy weights (no training).
+
+    Args:
+        library: a library (e.g. loaded with :func:`bayeskino.io.load`).
+
+    Returns:
+        The networks, keyed by state, calibrated as in the library.
+
+    Raises:
+        ValidationError: the library has no observation scale or its weights do not match its config.
+    """
+    if library.obs_scale is None:
+        raise ValidationError("the library has no obs_scale; rebuild it with this version of build_library.")
+    per_state = []
+    for s in library.states:
+        prefix = f"{s}/"
+        per_state.append({k[len(prefix) :]: w for k, w in library.weights.items() if k.startswith(prefix)})
+    return from_weights(
+        per_state,
+        keys=library.states,
+        config=library.config,
+        phase=library.phase,
+        obs_scale=library.obs_scale,
+        target_scale=library.target_scale,
+        variance_scale=library.variance_scale,
+    )
+
+
+_CACHE: OrderedDict[int, tuple[PrimitiveLibrary, TrainedCNMP]] = OrderedDict()
+
+
+def _network(library: PrimitiveLibrary) -> TrainedCNMP:
+    hit = _CACHE.get(id(library))
+    if hit is not None and hit[0] is library:
+        _CACHE.move_to_end(id(library))
+        return hit[1]
+    net = load_network(library)
+    _CACHE[id(library)] = (library, net)
+    while len(_CACHE) > 4:
+        _CACHE.popitem(last=False)
+    return net
+
+
+def predict(
+    library: PrimitiveLibrary,
+    state: int,
+    context: np.ndarray,
+    *,
+    phase: np.ndarray | None = None,
+    calibrated: bool = True,
+) -> PrimitivePrediction:
+    """The CNMP's prediction of one primitive type, conditioned on an endpoint (and more).
+
+    Args:
+        library: the library.
+        state: primitive type.
+        context: (J,) the endpoint Δθ, or (N, 1 + J) observations (phase, Δθ) of which exactly
+            one is at phase 1 (the endpoint); the start (0, 0) is always observed.
+        phase: (Q,) phases to predict at (default the library's grid).
+        calibrated: use the calibrated σ.
+
+    Returns:
+        The predictive mean and σ of Δθ, rad.
+
+    Raises:
+        ValidationError: unknown state, malformed context.
+    """
+    net = _network(library)
+    m = library.state_index(state)
+    c = np.asarray(context, float)
+    if c.ndim == 1:
+        if c.shape != (library.num_joints,):
+            raise ValidationError(
+                f"predict: an endpoint context must have shape ({library.num_joints},), got {c.shape}."
+            )
+        c = np.concatenate([[1.0], c])[None, :]
+    mean, std = predict_arrays(net, [m], [c], query=phase, calibrated=calibrated)
+    q = library.phase if phase is None else np.asarray(phase, float).reshape(-1)
+    return PrimitivePrediction(state=int(state), phase=q, mean=mean[0], std=std[0])

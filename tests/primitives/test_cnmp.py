@@ -1,0 +1,124 @@
+"""The CNMP module, its Pyro model, training and conditioning."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pyro
+import pytest
+import torch
+from primitives_helpers import FAST, min_jerk, toy_instances
+
+from bayeskino.containers.primitives import CNMPConfig
+from bayeskino.errors import ValidationError
+from bayeskino.primitives.cnmp import CNMP, guide, model, phase_encoding, residual_window
+from bayeskino.primitives.train import predict_arrays, train
+
+
+def test_shapes_and_positive_sigma():
+    net = CNMP(3, 7, (16,), (16,), 8, phase_features=2, generator=torch.Generator().manual_seed(0))
+    obs = torch.randn(3, 4, 5, 8)
+    mask = torch.ones(3, 4, 5)
+    mask[:, :, 3:] = 0
+    mu, sig = net(obs, mask, torch.rand(3, 4, 11))
+    assert mu.shape == sig.shape == (3, 4, 11, 7)
+    assert torch.all(sig > 0)
+    # padding is ignored: changing masked observations changes nothing
+    obs2 = obs.clone()
+    obs2[:, :, 3:] = 100.0
+    q = torch.rand(3, 4, 11)
+    torch.testing.assert_close(net(obs2, mask, q)[0], net(obs, mask, q)[0])
+    # models are independent: model 0's output does not depend on model 1's input
+    obs3 = obs.clone()
+    obs3[1] += 1.0
+    torch.testing.assert_close(net(obs3, mask, q)[0][0], net(obs, mask, q)[0][0])
+    assert phase_encoding(torch.rand(5), 3).shape == (5, 7)
+    w = residual_window(torch.tensor([0.0, 0.5, 1.0]), 4.0)
+    torch.testing.assert_close(w, torch.tensor([0.0, 1.0, 0.0]))
+
+
+def test_pyro_model_registers_module_and_observes():
+    net = CNMP(2, 3, (8,), (8,), 8, generator=torch.Generator().manual_seed(0))
+    args = (net, torch.zeros(2, 4, 2, 4), torch.ones(2, 4, 2), torch.rand(2, 4, 6), torch.zeros(2, 4, 6, 3))
+    tr = pyro.poutine.trace(model).get_trace(*args, sigma_floor=0.01, window_power=4.0, name="t")
+    site = tr.nodes["y"]
+    assert site["is_observed"] and site["fn"].event_shape == (3,)
+    assert site["fn"].batch_shape == (2, 4, 6)
+    assert any(k.startswith("t$$$encoder") for k in tr.nodes if tr.nodes[k]["type"] == "param")
+    gtr = pyro.poutine.trace(guide).get_trace(*args, sigma_floor=0.01, window_power=4.0, name="t")
+    assert [n for n in gtr.nodes if gtr.nodes[n]["type"] == "sample"] == []
+    pyro.clear_param_store()
+
+
+@pytest.fixture(scope="module")
+def toy_model():
+    inst = toy_instances(8, seed=1, joints=3)
+    return train({0: inst[:6]}, FAST, seed=0, verification={0: inst[6:]}), inst
+
+
+def test_conditioned_mean_hits_endpoint_and_starts_at_zero(toy_model):
+    trained, _ = toy_model
+    rng = np.random.default_rng(3)
+    ends = rng.uniform(-1, 1, (10, 3))
+    mean, std = predict_arrays(trained, [0] * 10, [np.array([[1.0, *e]]) for e in ends])
+    assert np.all(mean[:, 0] == 0.0)
+    assert np.max(np.abs(mean[:, -1] - ends)) < 0.01
+    assert np.all(std > 0)
+    # off the grid too, without the exact pinning: the window alone brings it within 0.01 rad
+    q = np.array([0.0, 1e-4, 0.5, 1 - 1e-4])
+    m2, _ = predict_arrays(trained, [0] * 10, [np.array([[1.0, *e]]) for e in ends], query=q)
+    assert np.max(np.abs(m2[:, 1])) < 0.01
+    assert np.max(np.abs(m2[:, -1] - ends)) < 0.01
+
+
+def test_learns_the_shape_beyond_the_line(toy_model):
+    trained, _inst = toy_model
+    test = toy_instances(10, seed=99, joints=3)
+    mean, _ = predict_arrays(trained, [0] * 10, [np.array([[1.0, *i.dq[-1]]]) for i in test])
+    y = np.stack([i.dq for i in test])
+    line = np.stack([i.dq[-1] * min_jerk(i.phase)[:, None] for i in test])
+    rmse = np.sqrt(np.mean((y - mean) ** 2))
+    rmse_line = np.sqrt(np.mean((y - line) ** 2))
+    assert rmse < 0.5 * rmse_line, (rmse, rmse_line)
+
+
+def test_same_seed_same_weights():
+    inst = toy_instances(4, seed=2, joints=2)
+    cfg = replace(FAST, steps=20)
+    a = train({0: inst}, cfg, seed=5)
+    b = train({0: inst}, cfg, seed=5)
+    c = train({0: inst}, cfg, seed=6)
+    wa, wb, wc = a.weights(0), b.weights(0), c.weights(0)
+    assert all(np.array_equal(wa[k], wb[k]) for k in wa)
+    assert not all(np.array_equal(wa[k], wc[k]) for k in wa)
+    assert len(pyro.get_param_store().keys()) == 0  # training leaves Pyro's global store clean
+
+
+def test_train_rejects_bad_input():
+    inst = toy_instances(3, seed=0, joints=2)
+    with pytest.raises(ValidationError, match="num_phase"):
+        train({0: inst}, replace(FAST, num_phase=50), seed=0)
+    other = toy_instances(3, seed=0, joints=3, state=1)
+    with pytest.raises(ValidationError, match="mismatched joint counts"):
+        train({0: inst, 1: other}, FAST, seed=0)
+    with pytest.raises(ValidationError, match="common phase grid"):
+        train({0: inst + toy_instances(1, seed=0, joints=2, num_phase=59)}, replace(FAST, num_phase=60), seed=0)
+
+
+def test_predict_rejects_bad_context(toy_model):
+    trained, _ = toy_model
+    with pytest.raises(ValidationError, match="exactly one observation at phase 1"):
+        predict_arrays(trained, [0], [np.array([[0.5, 0.1, 0.1, 0.1]])])
+    with pytest.raises(ValidationError, match="1 \\+ J"):
+        predict_arrays(trained, [0], [np.array([[1.0, 0.1]])])
+    with pytest.raises(ValidationError, match="NaN"):
+        predict_arrays(trained, [0], [np.array([[1.0, np.nan, 0, 0]])])
+
+
+def test_config_validation():
+    from bayeskino.errors import ConfigError
+
+    for bad in ({"min_instances": 1}, {"sigma_floor": -1.0}, {"calibration": "x"}, {"num_phase": 2}):
+        with pytest.raises(ConfigError):
+            CNMPConfig(**bad)

@@ -1,0 +1,177 @@
+"""The primitive library: structure, save/reload, the shake, the score rules, the CLI."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from bayeskino.containers.primitives import CNMPConfig, PrimitiveLibrary
+from bayeskino.errors import ConfigError, ScoreError, ValidationError
+from bayeskino.io import load, save
+from bayeskino.primitives import build_library, extract, load_network, posterior_from_labels, predict
+from bayeskino.primitives.variants import score_rule
+
+LIB_CONFIG = CNMPConfig(
+    encoder_widths=(32, 32),
+    decoder_widths=(32, 32),
+    latent_size=32,
+    num_phase=150,
+    steps=300,
+    batch_size=8,
+    num_targets=16,
+    phase_features=16,
+)
+
+
+@pytest.fixture(scope="module")
+def place_library(bartender):
+    return build_library(bartender, posterior_from_labels(bartender, "place"), LIB_CONFIG, seed=0, num_variants=12)
+
+
+def test_library_structure(place_library, bartender):
+    lib = place_library
+    assert lib.slice_name == "place"
+    assert [bartender.phase_names[s] for s in lib.states] == ["lift", "to_shake", "shake", "carry", "place"]
+    e = lib.endpoints()
+    assert e.shape == (5, 12, 7)
+    np.testing.assert_allclose(lib.scores().sum(1), 1.0, atol=1e-12)
+    for s in lib.states:
+        for v in lib.variants_of(s):
+            assert v.dq.shape == (150, 7)
+            assert np.all(v.dq[0] == 0)
+            np.testing.assert_array_equal(v.dq[-1], v.endpoint)
+    # the endpoints were drawn around the observed ones
+    inst = extract(bartender, posterior_from_labels(bartender, "place"))
+    for k, s in enumerate(lib.states):
+        obs = np.stack([i.dq[-1] for i in inst if i.state == s])
+        np.testing.assert_allclose(lib.endpoint_mean[k], obs.mean(0), atol=1e-12)
+    assert all(lib.variance_scale > 0)
+    assert {"3/raw_cov90", "3/cal_cov90", "3/n_verify"} <= set(lib.calibration)
+    assert lib.num_instances.tolist() == [5] * 5
+
+
+def test_saved_library_reloads_and_predicts_identically(place_library, tmp_path):
+    lib = place_library
+    path = save(lib, tmp_path / "lib.npz")
+    back = load(path, PrimitiveLibrary)
+    s = lib.states[2]
+    e = lib.endpoint_mean[2]
+    a = predict(lib, s, e)
+    b = predict(back, s, e)
+    np.testing.assert_array_equal(a.mean, b.mean)
+    np.testing.assert_array_equal(a.std, b.std)
+    # and the rebuilt network regenerates the stored variants exactly
+    v = back.variants_of(s)[3]
+    np.testing.assert_array_equal(predict(back, s, v.endpoint).mean, v.dq)
+    net = load_network(back)
+    assert net.keys == lib.states
+    with pytest.raises(ValidationError, match="no primitive type 99"):
+        predict(back, 99, e)
+    with pytest.raises(ValidationError, match="shape \\(7,\\)"):
+        predict(back, s, e[:3])
+
+
+def test_predict_with_extra_observations(place_library):
+    lib = place_library
+    s = lib.states[3]
+    e = lib.endpoint_mean[3]
+    ctx = np.array([[0.5, *(0.5 * e)], [1.0, *e]])
+    p = predict(lib, s, ctx)
+    assert np.max(np.abs(p.mean[-1] - e)) < 0.01 and np.all(p.mean[0] == 0)
+    assert np.all(p.std > 0)
+    raw = predict(lib, s, e, calibrated=False)
+    np.testing.assert_allclose(predict(lib, s, e).std, raw.std * np.sqrt(lib.variance_scale[3]))
+
+
+def _shake_metrics(dq: np.ndarray, duration: float, dt: float, joint: int) -> tuple[float, float]:
+    """Peak frequency (Hz) and amplitude (rad) of the oscillation of one joint after restoring duration."""
+    n = round(duration / dt) + 1
+    u = np.linspace(0, 1, dq.shape[0])
+    x = np.interp(np.linspace(0, 1, n), u, dq[:, joint])
+    x = x - np.linspace(x[0], x[-1], n)
+    f = np.fft.rfftfreq(n, dt)
+    spec = np.fft.rfft(x - x.mean())
+    peak = f[1:][np.argmax(np.abs(spec[1:]))]
+    band = np.where((f > 1.5) & (f < 5.0), spec, 0)
+    return float(peak), float(np.sqrt(2) * np.fft.irfft(band, n).std())
+
+
+def test_the_shake_survives(place_library, bartender):
+    lib = place_library
+    shake = bartender.phase_names.index("shake")
+    k = lib.state_index(shake)
+    dt = bartender.demos[0].dt
+    inst = [i for i in extract(bartender, posterior_from_labels(bartender, "place")) if i.state == shake]
+    for joint in (3, 5):  # elbow and wrist
+        demo_amp = np.mean([_shake_metrics(i.dq, i.duration, dt, joint)[1] for i in inst])
+        for v in lib.variants_of(shake):
+            peak, amp = _shake_metrics(v.dq, float(lib.mean_duration[k]), dt, joint)
+            assert 2.0 <= peak <= 4.0, (joint, peak)
+            assert amp >= 0.7 * demo_amp, (joint, amp, demo_amp)
+
+
+def test_score_rules_on_the_library(place_library):
+    losses = place_library.losses()
+    assert np.all(losses < 0)  # calibrated σ in rad is far below 1/sqrt(2π)
+    with pytest.raises(ScoreError, match="L > 0"):
+        score_rule("inverse")(losses[0])
+
+
+def test_bad_library_input(bartender):
+    post = posterior_from_labels(bartender, "place")
+    with pytest.raises(ConfigError, match="n_e"):
+        build_library(bartender, post, LIB_CONFIG, seed=0, num_variants=0)
+    with pytest.raises(ConfigError):
+        build_library(bartender, post, LIB_CONFIG, seed=0, score="nope")
+
+
+def test_cli_train(bartender, tmp_path):
+    from typer.testing import CliRunner
+
+    from bayeskino.cli._app import _register, app
+
+    _register()
+    bartender.save(str(tmp_path / "demos.npz"))
+    save(posterior_from_labels(bartender, "reset"), tmp_path / "post.npz")
+    res = CliRunner().invoke(
+        app,
+        [
+            "train",
+            "--posterior",
+            str(tmp_path / "post.npz"),
+            "--demos",
+            str(tmp_path / "demos.npz"),
+            "--out",
+            str(tmp_path / "lib.npz"),
+            "--steps",
+            "5",
+            "--num-phase",
+            "40",
+            "--num-variants",
+            "3",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    lib = load(tmp_path / "lib.npz", PrimitiveLibrary)
+    assert lib.slice_name == "reset" and lib.endpoints().shape == (3, 3, 7)
+    res = CliRunner().invoke(
+        app,
+        [
+            "train",
+            "--posterior",
+            str(tmp_path / "missing.npz"),
+            "--demos",
+            str(tmp_path / "demos.npz"),
+            "--out",
+            str(tmp_path / "x.npz"),
+        ],
+    )
+    assert res.exit_code == 1
+
+
+def test_replace_config_keeps_weights_loadable(place_library):
+    bad = replace(place_library, config=replace(LIB_CONFIG, latent_size=8))
+    with pytest.raises(ValidationError, match="does not match"):
+        load_network(bad)

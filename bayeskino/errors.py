@@ -13,18 +13,24 @@ __all__ = [
     "BayeskinoError",
     "ConfigError",
     "DemoFileError",
+    "GoalMissedError",
     "GoalUnreachableError",
+    "HSMMDurationWarning",
     "HSMMError",
     "IKError",
     "InsufficientDataError",
     "InsufficientDataWarning",
     "InvalidStartError",
+    "MissingGoalError",
     "PlanningError",
     "RobotError",
     "SampleSpaceError",
     "SceneFileError",
     "ScoreError",
     "SimulationError",
+    "SliceOrderError",
+    "SliceTooShortError",
+    "SlicingError",
     "TimingError",
     "ValidationError",
 ]
@@ -91,6 +97,10 @@ class HSMMError(BayeskinoError):
     """The HSMM model or its inference failed in a way the input explains."""
 
 
+class HSMMDurationWarning(UserWarning):
+    """Posterior segment durations pile up at ``max_duration`` (the truncation cuts real segments)."""
+
+
 class RobotError(ValidationError):
     """A robot description (URDF, spec) is invalid or inconsistent."""
 
@@ -129,3 +139,35 @@ class TimingError(ValidationError):
 
 class SimulationError(BayeskinoError):
     """The physics simulation could not be set up or run."""
+
+
+class SlicingError(ValidationError):
+    """Demonstrations cannot be cut into task slices at their goal points."""
+
+
+class MissingGoalError(SlicingError):
+    """A goal point needed to cut the demonstrations into task slices was not given."""
+
+
+class GoalMissedError(SlicingError):
+    """A demonstration never comes within the capture radius of a goal point.
+
+    Attributes:
+        demo_id: the demonstration.
+        goal: the goal's name (``"bottle"``, ``"tray"``).
+        distance: the demonstration's closest approach to the goal point, m.
+    """
+
+    def __init__(self, message: str, *, demo_id: str = "", goal: str = "", distance: float = float("nan")) -> None:
+        super().__init__(message)
+        self.demo_id = demo_id
+        self.goal = goal
+        self.distance = distance
+
+
+class SliceOrderError(SlicingError):
+    """A demonstration reaches its goal points in the wrong order (e.g. the tray before the bottle)."""
+
+
+class SliceTooShortError(SlicingError):
+    """Cutting a demonstration at its goal points would leave a slice shorter than the minimum."""

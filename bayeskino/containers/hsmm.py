@@ -31,13 +31,20 @@ class HSMMConfig:
         niw_kappa0, niw_nu0_extra: NIW prior strength; nu0 = F + niw_nu0_extra.
         duration_shape, duration_rate: Gamma prior on the Poisson / NB rate (prior mean
             shape / rate samples).
-        nb_r_max: largest NB shape r considered by its discrete update.
+        nb_r_max: largest NB shape r considered by its discrete update (prior uniform on 1..nb_r_max).
+        nb_prob_a, nb_prob_b: Beta prior of the NB success probability p (mean r p / (1 - p)).
+        censored: the last segment of every sequence is right-censored.
         features: ``"q"``, ``"qd"`` or ``"q+qd"`` (standardised).
         velocity_weight: multiplies standardised velocities (``q+qd``), to weight position vs speed.
         num_chains, num_warmup, num_samples, thinning: MCMC layout.
         sampler: ``"gibbs"`` (default) or ``"nuts"`` (small data / cross-check).
         float64: run message passing in float64 (tests) instead of float32.
         min_length: shortest accepted sequence in samples.
+        init_clusters: k-means clusters of the initial segmentation; 0 spreads chains over
+            several sizes (L/4 .. L/2), which with the joint-density choice of the reference
+            guards against one chain's local mode.
+        chain_method: numpyro chain method, ``"sequential"``, ``"parallel"`` (needs
+            ``numpyro.set_host_device_count`` before JAX starts) or ``"vectorized"``.
     """
 
     max_states: int = 20
@@ -53,6 +60,9 @@ class HSMMConfig:
     duration_shape: float = 2.0
     duration_rate: float = 0.04
     nb_r_max: int = 30
+    nb_prob_a: float = 1.0
+    nb_prob_b: float = 1.0
+    censored: bool = True
     features: Literal["q", "qd", "q+qd"] = "q+qd"
     velocity_weight: float = 1.0
     num_chains: int = 4
@@ -62,13 +72,25 @@ class HSMMConfig:
     sampler: Literal["gibbs", "nuts"] = "gibbs"
     float64: bool = False
     min_length: int = 4
+    init_clusters: int = 0
+    chain_method: Literal["sequential", "parallel", "vectorized"] = "sequential"
 
     def __post_init__(self) -> None:
         if self.max_states < 2:
             raise ConfigError(f"HSMMConfig.max_states must be >= 2, got {self.max_states}.")
         if self.max_duration < 1:
             raise ConfigError(f"HSMMConfig.max_duration must be >= 1, got {self.max_duration}.")
-        for n in ("alpha", "gamma", "init_concentration", "niw_kappa0", "duration_shape", "duration_rate"):
+        for n in (
+            "alpha",
+            "gamma",
+            "init_concentration",
+            "niw_kappa0",
+            "duration_shape",
+            "duration_rate",
+            "nb_prob_a",
+            "nb_prob_b",
+            "velocity_weight",
+        ):
             if not getattr(self, n) > 0:
                 raise ConfigError(f"HSMMConfig.{n} must be > 0, got {getattr(self, n)}.")
         if self.kappa < 0:
@@ -88,6 +110,16 @@ class HSMMConfig:
                 raise ConfigError(f"HSMMConfig.{n} must be >= 1, got {getattr(self, n)}.")
         if self.num_warmup < 0:
             raise ConfigError("HSMMConfig.num_warmup must be >= 0.")
+        if self.nb_r_max < 1:
+            raise ConfigError(f"HSMMConfig.nb_r_max must be >= 1, got {self.nb_r_max}.")
+        if self.init_clusters < 0 or self.init_clusters > self.max_states:
+            raise ConfigError(
+                f"HSMMConfig.init_clusters must be in 0..max_states={self.max_states}, got {self.init_clusters}."
+            )
+        if self.chain_method not in ("sequential", "parallel", "vectorized"):
+            raise ConfigError(
+                f"HSMMConfig.chain_method must be sequential, parallel or vectorized, got {self.chain_method!r}."
+            )
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,6 +162,10 @@ class HSMMPosterior:
         offsets: (N,) start sample of each fitted sequence in its demonstration.
         dt: sample period, s (durations in samples x dt = seconds).
         diagnostics: free scalar diagnostics (R-hat, time...).
+        num_segments: (C, D, N) number of segments of each sequence per draw.
+        sampler_state: the Gibbs sampler's last state per chain (arrays with a leading C axis),
+            so that ``hsmm.fit_arrays(..., resume=posterior)`` continues the chains; empty for NUTS.
+        relabelled: draws were permuted to the reference labels.
     """
 
     slice_name: str
@@ -151,6 +187,9 @@ class HSMMPosterior:
     offsets: np.ndarray
     dt: float = 0.02
     diagnostics: Mapping[str, float] = field(default_factory=dict)
+    num_segments: np.ndarray | None = None
+    sampler_state: Mapping[str, np.ndarray] = field(default_factory=dict)
+    relabelled: bool = True
 
     def __post_init__(self) -> None:
         tr = frozen_array(self, "transition", self.transition, ndim=4)
@@ -188,6 +227,9 @@ class HSMMPosterior:
         frozen_array(self, "feature_scale", self.feature_scale, shape=(f,))
         frozen_array(self, "offsets", self.offsets, shape=(n,), dtype=np.int64)
         frozen_mapping(self, "diagnostics", self.diagnostics)
+        if self.num_segments is not None:
+            frozen_array(self, "num_segments", self.num_segments, shape=(c, d, n), dtype=np.int64)
+        frozen_mapping(self, "sampler_state", self.sampler_state)
 
     @property
     def num_states(self) -> int:
@@ -203,6 +245,15 @@ class HSMMPosterior:
         """Field ``name`` with chain and draw merged: (C*D, ...)."""
         arr = getattr(self, name)
         return arr.reshape((-1, *arr.shape[2:]))
+
+    def duration_mean(self) -> np.ndarray:
+        """(C, D, K) mean segment duration in samples (untruncated; multiply by ``dt`` for seconds)."""
+        p = self.duration_params
+        if self.duration_family == "poisson":
+            return 1.0 + p[..., 0]
+        if self.duration_family == "negbin":
+            return 1.0 + p[..., 0] * p[..., 1] / (1.0 - p[..., 1])
+        return 1.0 / (1.0 - p[..., 0])
 
     def start_states(self) -> np.ndarray:
         """(S,) states that begin some sequence in the reference segmentation (valid start set π)."""

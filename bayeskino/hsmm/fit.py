@@ -1,0 +1,451 @@
+"""Fitting the HDP-HSMM: numpy in, :class:`HSMMPosterior` out (the numpy <-> JAX boundary).
+
+``fit_arrays`` takes any list of (T_n, F) feature arrays; ``fit`` extracts one task slice of a
+:class:`DemoSet` (joint angles and/or velocities), standardises and calls ``fit_arrays``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+import warnings
+from collections.abc import Iterator, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bayeskino.containers.demos import DemoSet
+from bayeskino.containers.hsmm import HSMMConfig, HSMMPosterior, Segment
+from bayeskino.errors import ConfigError, HSMMDurationWarning, InsufficientDataError, ValidationError
+from bayeskino.hsmm.relabel import reference_order, relabel_draws
+
+__all__ = ["demo_features", "fit", "fit_arrays", "fit_slices", "kmeans_labels"]
+
+
+@contextlib.contextmanager
+def _precision(config: HSMMConfig) -> Iterator[None]:
+    if config.float64:
+        from jax.experimental import enable_x64
+
+        with enable_x64():
+            yield
+    else:
+        yield
+
+
+def _as_key(key: object) -> jax.Array:
+    if isinstance(key, int | np.integer):
+        return jax.random.key(int(key))
+    if isinstance(key, jax.Array) and jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        return key
+    if isinstance(key, jax.Array | np.ndarray) and np.shape(key) == (2,):
+        return jax.random.wrap_key_data(jnp.asarray(key, jnp.uint32))
+    raise ValidationError(f"key must be an int seed or a jax PRNG key, got {type(key).__name__}.")
+
+
+def _check_sequences(sequences: Sequence[np.ndarray], config: HSMMConfig) -> list[np.ndarray]:
+    if len(sequences) == 0:
+        raise InsufficientDataError("fit_arrays: no sequences given; pass a list of (T_n, F) arrays.")
+    out = []
+    f = None
+    for i, s in enumerate(sequences):
+        a = np.asarray(s, dtype=np.float64)
+        if a.ndim != 2:
+            raise ValidationError(f"sequence {i}: expected a (T, F) array, got shape {a.shape}.")
+        if f is None:
+            f = a.shape[1]
+        elif a.shape[1] != f:
+            raise ValidationError(
+                f"sequence {i} has {a.shape[1]} features but sequence 0 has {f}; "
+                "every sequence needs the same features."
+            )
+        if not np.all(np.isfinite(a)):
+            t, j = np.argwhere(~np.isfinite(a))[0]
+            raise ValidationError(
+                f"sequence {i} contains NaN or inf (first at sample {t}, feature {j}); clean or interpolate it first."
+            )
+        if a.shape[0] < config.min_length:
+            raise InsufficientDataError(
+                f"sequence {i} has {a.shape[0]} samples, fewer than config.min_length={config.min_length}; "
+                "drop it or lower min_length."
+            )
+        out.append(a)
+    if f == 0:
+        raise ValidationError("sequences have zero features.")
+    return out
+
+
+def kmeans_labels(x: np.ndarray, k: int, *, seed: int, iterations: int = 25) -> np.ndarray:
+    """k-means++ then Lloyd iterations: (M, F) points -> (M,) labels in 0..k-1 (numpy)."""
+    rng = np.random.default_rng(seed)
+    m = x.shape[0]
+    sub = x if m <= 4000 else x[rng.choice(m, 4000, replace=False)]
+    centres = sub[rng.integers(sub.shape[0])][None]
+    for _ in range(1, k):
+        d2 = ((sub[:, None, :] - centres[None]) ** 2).sum(-1).min(1)
+        p = d2 / d2.sum() if d2.sum() > 0 else None
+        centres = np.vstack([centres, sub[rng.choice(sub.shape[0], p=p)]])
+    for _ in range(iterations):
+        lab = ((x[:, None, :] - centres[None]) ** 2).sum(-1).argmin(1)
+        for j in range(k):
+            if np.any(lab == j):
+                centres[j] = x[lab == j].mean(0)
+    return ((x[:, None, :] - centres[None]) ** 2).sum(-1).argmin(1)
+
+
+def _init_clusters(config: HSMMConfig, num_frames: int) -> list[int]:
+    """k-means sizes per chain: ``init_clusters`` or spread over L/3 .. L/2 (>= 2, <= frames)."""
+    if config.init_clusters > 0:
+        ks = [config.init_clusters] * config.num_chains
+    else:
+        lo, hi = max(2, config.max_states // 3), max(2, config.max_states // 2)
+        ks = [round(float(v)) for v in np.linspace(hi, lo, config.num_chains)]
+    return [min(k, num_frames) for k in ks]
+
+
+def _split_rhat_ess(x: np.ndarray) -> tuple[float, float]:
+    """Split R-hat and bulk ESS of a (C, D) array (numpyro's diagnostics)."""
+    from numpyro.diagnostics import effective_sample_size, split_gelman_rubin
+
+    x = np.asarray(x, np.float64)
+    if x.shape[1] < 4 or not np.all(np.isfinite(x)):
+        return float("nan"), float("nan")
+    rhat = float(split_gelman_rubin(x)) if x.shape[0] * x.shape[1] >= 4 else float("nan")
+    return rhat, float(effective_sample_size(x))
+
+
+def _segments(reference: list[np.ndarray]) -> tuple[Segment, ...]:
+    segs = []
+    for n, r in enumerate(reference):
+        cut = np.flatnonzero(np.diff(r)) + 1
+        starts = np.r_[0, cut]
+        stops = np.r_[cut, r.size]
+        segs.extend(Segment(n, int(a), int(b), int(r[a])) for a, b in zip(starts, stops))
+    return tuple(segs)
+
+
+def _state_to_numpy(state: object, num_chains: int) -> dict[str, np.ndarray]:
+    flat: dict[str, np.ndarray] = {}
+    for name, leaf in zip(type(state.params)._fields, state.params):
+        flat[f"params.{name}"] = np.asarray(leaf)
+    for name, leaf in zip(type(state.draw)._fields, state.draw):
+        flat[f"draw.{name}"] = np.asarray(leaf)
+    flat["rng_key"] = np.asarray(jax.random.key_data(state.rng_key))
+    if num_chains == 1:
+        flat = {k: v[None] for k, v in flat.items()}
+    return flat
+
+
+def _state_from_numpy(flat: dict[str, np.ndarray], num_chains: int, dtype: jnp.dtype) -> object:
+    from bayeskino.hsmm.gibbs import GibbsDraw, GibbsParams, GibbsState
+
+    def arr(k: str) -> jax.Array:
+        v = np.asarray(flat[k])
+        v = v[0] if num_chains == 1 else v
+        return jnp.asarray(v, dtype if np.issubdtype(v.dtype, np.floating) else v.dtype)
+
+    params = GibbsParams(*(arr(f"params.{n}") for n in GibbsParams._fields))
+    draw = GibbsDraw(*(arr(f"draw.{n}") for n in GibbsDraw._fields))
+    key_data = np.asarray(flat["rng_key"])
+    key_data = key_data[0] if num_chains == 1 else key_data
+    return GibbsState(params, draw, jax.random.wrap_key_data(jnp.asarray(key_data, jnp.uint32)))
+
+
+def fit_arrays(
+    sequences: Sequence[np.ndarray],
+    config: HSMMConfig,
+    *,
+    key: object,
+    num_samples: int | None = None,
+    slice_name: str = "arrays",
+    dt: float = 0.02,
+    offsets: Sequence[int] | None = None,
+    standardise: bool = True,
+    progress_bar: bool = False,
+    resume: HSMMPosterior | None = None,
+) -> HSMMPosterior:
+    """Fit the sticky HDP-HSMM to feature sequences and relabel the draws to a reference.
+
+    Args:
+        sequences: N arrays of shape (T_n, F) (any units; standardised per feature unless
+            ``standardise=False``).
+        config: model and sampler settings (``config.sampler`` picks Gibbs or NUTS).
+        key: int seed or JAX PRNG key (keyword-only, no default).
+        num_samples: overrides ``config.num_samples``.
+        slice_name: stored on the posterior.
+        dt: sample period, s.
+        offsets: (N,) start of each sequence in its demonstration (default zeros).
+        standardise: standardise features to zero mean and unit variance over all sequences.
+        progress_bar: show numpyro's progress bar.
+        resume: a previous Gibbs posterior of the same data and config; its chains continue
+            from their saved sampler state without warm-up.
+
+    Returns:
+        :class:`HSMMPosterior` with draws in ``(chain, draw, ...)`` layout, relabelled to the
+        reference (the highest ``log_joint`` draw), states renumbered by first appearance.
+
+    Raises:
+        ValidationError: NaN/inf, wrong shapes, mismatched feature counts.
+        InsufficientDataError: no sequences, or one shorter than ``config.min_length``.
+    """
+    if not isinstance(config, HSMMConfig):
+        raise ConfigError(f"config must be an HSMMConfig, got {type(config).__name__}.")
+    seqs = _check_sequences(sequences, config)
+    num_samples = config.num_samples if num_samples is None else int(num_samples)
+    if num_samples < 1:
+        raise ConfigError(f"num_samples must be >= 1, got {num_samples}.")
+    allx = np.concatenate(seqs)
+    f = allx.shape[1]
+    if standardise:
+        mu = allx.mean(0)
+        sd = allx.std(0)
+        sd = np.where(sd > 1e-12 * max(1.0, float(np.abs(allx).max())), sd, 1.0)
+    else:
+        mu, sd = np.zeros(f), np.ones(f)
+    lengths = np.array([s.shape[0] for s in seqs])
+    t_max = int(lengths.max())
+    n = len(seqs)
+    xpad = np.zeros((n, t_max, f))
+    for i, s in enumerate(seqs):
+        xpad[i, : s.shape[0]] = (s - mu) / sd
+    jkey = _as_key(key)
+    start = time.perf_counter()
+    with _precision(config):
+        dtype = jnp.float64 if config.float64 else jnp.float32
+        if config.sampler == "nuts":
+            from bayeskino.hsmm.model import run_nuts
+
+            draws, last_state = run_nuts(
+                xpad, lengths, config, key=jkey, num_samples=num_samples, progress_bar=progress_bar
+            )
+        else:
+            draws, last_state = _run_gibbs(xpad, lengths, config, jkey, num_samples, progress_bar, resume, dtype)
+    elapsed = time.perf_counter() - start
+    return _build_posterior(draws, last_state, config, lengths, mu, sd, slice_name, dt, offsets, elapsed)
+
+
+def _run_gibbs(
+    xpad: np.ndarray,
+    lengths: np.ndarray,
+    config: HSMMConfig,
+    key: jax.Array,
+    num_samples: int,
+    progress_bar: bool,
+    resume: HSMMPosterior | None,
+    dtype: jnp.dtype,
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    from numpyro.infer import MCMC
+
+    from bayeskino.hsmm.gibbs import HSMMGibbs
+
+    kernel = HSMMGibbs(jnp.asarray(xpad, dtype), jnp.asarray(lengths), config)
+    c = config.num_chains
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*There are not enough devices.*")
+        mcmc = MCMC(
+            kernel,
+            num_warmup=0 if resume is not None else config.num_warmup,
+            num_samples=num_samples,
+            num_chains=c,
+            thinning=config.thinning,
+            chain_method=config.chain_method,
+            progress_bar=progress_bar,
+        )
+        if resume is not None:
+            if not resume.sampler_state:
+                raise ValidationError("resume: this posterior holds no sampler state (a NUTS fit?); fit it again.")
+            state = _state_from_numpy(dict(resume.sampler_state), c, dtype)
+            mcmc.post_warmup_state = state
+            mcmc.run(state.rng_key)
+        else:
+            n, t_max, _ = xpad.shape
+            flat = np.concatenate([xpad[i, : lengths[i]] for i in range(n)])
+            seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
+            labels = np.zeros((c, n, t_max), np.int32)
+            for ci, k in enumerate(_init_clusters(config, flat.shape[0])):
+                lab = kmeans_labels(flat, k, seed=seed + ci)
+                split = np.split(lab, np.cumsum(lengths)[:-1])
+                for i, s in enumerate(split):
+                    labels[ci, i, : s.size] = s
+            init = jnp.asarray(labels if c > 1 else labels[0])
+            mcmc.run(key, init_params=init)
+    samples = mcmc.get_samples(group_by_chain=True)
+    samples = jax.device_get(samples)
+    draws = {name: np.asarray(getattr(samples, name)) for name in type(samples)._fields}
+    return draws, _state_to_numpy(mcmc.last_state, c)
+
+
+def _build_posterior(
+    draws: dict[str, np.ndarray],
+    last_state: dict[str, np.ndarray],
+    config: HSMMConfig,
+    lengths: np.ndarray,
+    mu: np.ndarray,
+    sd: np.ndarray,
+    slice_name: str,
+    dt: float,
+    offsets: Sequence[int] | None,
+    elapsed: float,
+) -> HSMMPosterior:
+    num = config.max_states
+    n = lengths.size
+    states = draws["states"].astype(np.int64)  # (C, D, N, T)
+    c, d = states.shape[:2]
+    per_seq = [states[:, :, i, : lengths[i]] for i in range(n)]
+    log_joint = draws["log_joint"].astype(np.float64)
+    ci, di = np.unravel_index(int(np.nanargmax(log_joint)), log_joint.shape)
+    order = reference_order([s[ci, di] for s in per_seq], num)
+    reference = [order[s[ci, di]] for s in per_seq]
+    perms = relabel_draws(per_seq, reference, num)  # perm[c, d, old] = new
+    inv = np.argsort(perms, axis=-1)  # inv[c, d, new] = old
+
+    def by_state(a: np.ndarray) -> np.ndarray:  # permute the state axis (axis 2) of (C, D, K, ...)
+        idx = inv.reshape(c, d, num, *([1] * (a.ndim - 3)))
+        return np.take_along_axis(a, np.broadcast_to(idx, (c, d, num, *a.shape[3:])), axis=2)
+
+    trans = by_state(draws["transition"].astype(np.float64))
+    trans = np.take_along_axis(trans, np.broadcast_to(inv[:, :, None, :], trans.shape), axis=3)
+    trans = trans / trans.sum(-1, keepdims=True)
+    initial = by_state(draws["initial"].astype(np.float64)[..., None])[..., 0]
+    initial = initial / initial.sum(-1, keepdims=True)
+    relab = [np.take_along_axis(perms, s.reshape(c, d, -1), axis=2).reshape(s.shape) for s in per_seq]
+    used = np.unique(np.concatenate(reference))
+    ll = draws["log_likelihood"].astype(np.float64)
+    nseg = draws["num_segments"].astype(np.int64)
+    diag: dict[str, float] = {"time_s": float(elapsed), "num_used_states": float(used.size)}
+    for name, arr in (("log_likelihood", ll.sum(-1)), ("num_segments", nseg.sum(-1).astype(float))):
+        rhat, ess = _split_rhat_ess(arr)
+        diag[f"rhat_{name}"] = rhat
+        diag[f"ess_{name}"] = ess
+    diag["log_joint_reference"] = float(log_joint[ci, di])
+    diag["reference_chain"] = float(ci)
+    post = HSMMPosterior(
+        slice_name=slice_name,
+        config=config,
+        transition=trans,
+        initial=initial,
+        duration_family=config.duration,
+        duration_params=by_state(draws["duration"].astype(np.float64)),
+        emission_mean=by_state(draws["mean"].astype(np.float64)),
+        emission_cov=by_state(draws["cov"].astype(np.float64)),
+        state_draws=tuple(relab),
+        log_likelihood=ll,
+        log_joint=log_joint,
+        reference=_segments(reference),
+        reference_states=tuple(reference),
+        used_states=used,
+        feature_mean=mu,
+        feature_scale=sd,
+        offsets=np.zeros(n, np.int64) if offsets is None else np.asarray(offsets, np.int64),
+        dt=float(dt),
+        diagnostics=diag,
+        num_segments=nseg,
+        sampler_state=last_state,
+        relabelled=True,
+    )
+    _warn_duration_pileup(post)
+    return post
+
+
+def _warn_duration_pileup(post: HSMMPosterior) -> None:
+    """Warn when reference segments (not cut off by the end) reach D_max, or mean durations near it."""
+    d_max = post.config.max_duration
+    lengths = {n: post.reference_states[n].size for n in range(post.num_sequences)}
+    full = [s for s in post.reference if s.stop < lengths[s.demo] or not post.config.censored]
+    at_max = sum(1 for s in full if s.stop - s.start >= d_max)
+    mean_dur = post.duration_mean()[:, :, post.used_states].mean(axis=(0, 1))
+    if at_max > 0 or np.any(mean_dur > 0.8 * d_max):
+        warnings.warn(
+            f"HSMM durations pile up at max_duration={d_max}: {at_max} reference segment(s) have the maximal "
+            f"length and the largest posterior mean duration is {mean_dur.max():.0f} samples; raise "
+            "config.max_duration (or downsample the data) so long segments are not cut.",
+            HSMMDurationWarning,
+            stacklevel=3,
+        )
+
+
+def demo_features(demos: DemoSet, config: HSMMConfig, slice_name: str) -> tuple[list[np.ndarray], np.ndarray, float]:
+    """Per-demonstration features of one slice (unstandardised) per ``config.features``.
+
+    Returns:
+        ``(features, offsets, dt)``: N arrays (T_n, F) (F = J or 2J), (N,) slice starts, sample period s.
+    """
+    if not isinstance(demos, DemoSet):
+        raise ValidationError(f"demos must be a DemoSet, got {type(demos).__name__}.")
+    parts = demos.slice_arrays(slice_name)
+    feats = []
+    for _t, q, qd in parts:
+        if config.features == "q":
+            feats.append(np.asarray(q))
+        elif config.features == "qd":
+            feats.append(np.asarray(qd))
+        else:
+            feats.append(np.concatenate([q, qd], axis=1))
+    offsets = np.array([a for a, _ in demos.slices[slice_name]], np.int64)
+    dt = float(np.median(np.concatenate([np.diff(t) for t, _, _ in parts])))
+    return feats, offsets, dt
+
+
+def fit(
+    demos: DemoSet, config: HSMMConfig, *, key: object, slice_name: str, progress_bar: bool = False
+) -> HSMMPosterior:
+    """Fit one HSMM to one task slice of the demonstrations.
+
+    Features are joint angles and/or velocities (``config.features``), each standardised over
+    all demonstrations; with ``"q+qd"`` the velocities are multiplied by ``config.velocity_weight``
+    after standardisation.
+
+    Args:
+        demos: the demonstrations with their slices.
+        config: model and sampler settings.
+        key: int seed or JAX PRNG key (keyword-only, no default).
+        slice_name: ``"pick"``, ``"place"``, ``"reset"`` (any slice of ``demos``).
+        progress_bar: show the sampler's progress bar.
+
+    Returns:
+        :class:`HSMMPosterior` of that slice (segment indices relative to the slice; add
+        ``posterior.offsets[demo]`` for demonstration indices).
+    """
+    feats, offsets, dt = demo_features(demos, config, slice_name)
+    seqs = _check_sequences(feats, config)
+    allx = np.concatenate(seqs)
+    mu = allx.mean(0)
+    sd = allx.std(0)
+    sd = np.where(sd > 1e-9, sd, 1.0)
+    scaled = [(s - mu) / sd for s in seqs]
+    if config.features == "q+qd" and config.velocity_weight != 1.0:
+        j = demos.num_joints
+        for s in scaled:
+            s[:, j:] *= config.velocity_weight
+    post = fit_arrays(
+        scaled,
+        config,
+        key=key,
+        slice_name=slice_name,
+        dt=dt,
+        offsets=offsets,
+        standardise=False,
+        progress_bar=progress_bar,
+    )
+    w = np.ones_like(sd)
+    if config.features == "q+qd":
+        w[demos.num_joints :] = config.velocity_weight
+    return _with_scaling(post, mu, sd / w)
+
+
+def _with_scaling(post: HSMMPosterior, mu: np.ndarray, sd: np.ndarray) -> HSMMPosterior:
+    import dataclasses
+
+    return dataclasses.replace(post, feature_mean=mu, feature_scale=sd)
+
+
+def fit_slices(
+    demos: DemoSet, config: HSMMConfig, *, key: object, progress_bar: bool = False
+) -> dict[str, HSMMPosterior]:
+    """Fit one HSMM per slice of ``demos`` (in slice order), keys derived from ``key``."""
+    base = _as_key(key)
+    return {
+        name: fit(demos, config, key=jax.random.fold_in(base, i), slice_name=name, progress_bar=progress_bar)
+        for i, name in enumerate(demos.slices)
+    }

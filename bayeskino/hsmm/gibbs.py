@@ -1,0 +1,537 @@
+"""Weak-limit blocked Gibbs sampler of the sticky HDP-HSMM, as a numpyro ``MCMCKernel``.
+
+One sweep (all jitted, float32 unless x64 is enabled):
+
+1. emission log densities of every frame under every state, (N, T, L);
+2. one segmentation per sequence by forward-filter backward-sample (:mod:`.messages`);
+3. the right-censored last segment's full duration is imputed from ``p(d | d >= observed)``
+   (Poisson / NB), so every segment has a complete duration;
+4. conjugate updates, vectorised over states: Normal-inverse-Wishart emissions (or NIG for
+   ``emission="diag"``); Poisson rates from their Gamma conditional and NB ``p`` from its Beta
+   conditional, each corrected for the D_max truncation by an independence Metropolis-Hastings
+   step (acceptance ``(Z(old) / Z(new))^n``), NB ``r`` exactly on its grid; for the HSMM the
+   self-transitions removed from the rows are restored as auxiliary counts
+   ``z_i ~ NegBin(n_i, 1 - pi_ii)`` before the Dirichlet row update; for geometric durations the
+   rows include the self-transitions (sticky HDP-HMM) with an MH truncation correction; the
+   table counts ``m_ij ~ CRT(n_ij, alpha beta_j + kappa [i=j])`` (with the sticky override of Fox
+   et al.) give ``beta ~ Dir(gamma / L + m_.j)``; the initial distribution is Dirichlet.
+
+The kernel's collected sample (``sample_field = "draw"``) is a :class:`GibbsDraw`: the parameters
+*used* for the segmentation of the same sweep, so every draw is a consistent (theta, z) pair.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax.scipy.special import digamma, gammaln, polygamma
+from numpyro.infer.mcmc import MCMCKernel
+
+from bayeskino.containers.hsmm import HSMMConfig
+from bayeskino.hsmm._random import log_gamma_sample
+from bayeskino.hsmm.durations import AbstractDuration, duration_family, duration_tables
+from bayeskino.hsmm.messages import HSMMSample, hsmm_sample
+
+__all__ = ["GibbsDraw", "GibbsParams", "GibbsState", "HSMMGibbs", "emission_log_likelihoods"]
+
+Array = jax.Array
+
+#: Bernoulli terms of a CRT draw computed exactly; larger counts add a moment-matched normal.
+_CRT_EXACT = 256
+
+
+class GibbsParams(NamedTuple):
+    """Parameters of the weak-limit HDP-HSMM (JAX arrays).
+
+    Attributes:
+        log_beta: (L,) log global state weights.
+        log_rows: (L, L) log full transition rows pi_i (with the diagonal; the HSMM removes it).
+        log_initial: (L,) log initial-state distribution.
+        duration: (L, P) duration parameters.
+        mean: (L, F) emission means.
+        cov: (L, F, F) emission covariances.
+    """
+
+    log_beta: Array
+    log_rows: Array
+    log_initial: Array
+    duration: Array
+    mean: Array
+    cov: Array
+
+
+class GibbsDraw(NamedTuple):
+    """What the MCMC collects per iteration (one consistent (theta, z) pair).
+
+    ``log_joint`` is ``log p(y, z)`` with the Gaussian emissions integrated out (so a state pays
+    its Bayesian Occam penalty) plus the complete-data log density of the durations, transitions
+    and initial states under theta: the score by which the reference draw is chosen.
+    """
+
+    beta: Array
+    transition: Array
+    initial: Array
+    duration: Array
+    mean: Array
+    cov: Array
+    states: Array
+    log_likelihood: Array
+    log_joint: Array
+    num_segments: Array
+
+
+class GibbsState(NamedTuple):
+    """Sampler state: parameters for the next sweep, the last draw and the PRNG key."""
+
+    params: GibbsParams
+    draw: GibbsDraw
+    rng_key: Array
+
+
+def _log_dirichlet(key: Array, alpha: Array) -> Array:
+    """Log of a Dirichlet draw along the last axis, stable for tiny concentrations."""
+    g = log_gamma_sample(key, alpha)
+    return g - jax.nn.logsumexp(g, axis=-1, keepdims=True)
+
+
+def _gamma(key: Array, shape: Array) -> Array:
+    return jnp.exp(log_gamma_sample(key, shape))
+
+
+def _hsmm_transition(log_rows: Array, geometric: bool) -> Array:
+    """Log transition of the HSMM: rows without their diagonal, renormalised (L, L)."""
+    eye = jnp.eye(log_rows.shape[0], dtype=bool)
+    off = jnp.where(eye, -jnp.inf, log_rows)
+    return off - jax.nn.logsumexp(off, axis=1, keepdims=True)
+
+
+def emission_log_likelihoods(x: Array, mean: Array, cov: Array) -> Array:
+    """Gaussian log densities of every frame under every state.
+
+    Args:
+        x: (N, T, F) observations.
+        mean: (L, F) means.
+        cov: (L, F, F) covariances (positive definite).
+
+    Returns:
+        (N, T, L) log densities.
+    """
+    f = x.shape[-1]
+    chol = jnp.linalg.cholesky(cov)
+    eye = jnp.broadcast_to(jnp.eye(f, dtype=x.dtype), cov.shape)
+    inv = jax.scipy.linalg.solve_triangular(chol, eye, lower=True)  # (L, F, F): inv @ (x - mu) whitens
+    z = jnp.einsum("ntf,lgf->ntlg", x, inv) - jnp.einsum("lf,lgf->lg", mean, inv)[None, None]
+    logdet = 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol, axis1=1, axis2=2)), axis=1)
+    return -0.5 * (jnp.sum(z * z, axis=-1) + logdet[None, None] + f * math.log(2.0 * math.pi))
+
+
+def _segments_from_states(states: Array, length: Array) -> HSMMSample:
+    """Run-length encoding of one label sequence (T,) into an :class:`HSMMSample`."""
+    t_max = states.shape[0]
+    pos = jnp.arange(t_max, dtype=jnp.int32)
+    valid = pos < length
+    prev = jnp.concatenate([jnp.full((1,), -2, states.dtype), states[:-1]])
+    starts = valid & ((pos == 0) | (states != prev))
+    idx = jnp.cumsum(starts.astype(jnp.int32)) - 1
+    num = jnp.sum(starts.astype(jnp.int32))
+    seg_idx = jnp.where(valid, idx, t_max)  # out of range -> dropped
+    seg_state = jnp.full((t_max,), -1, jnp.int32).at[seg_idx].set(states.astype(jnp.int32), mode="drop")
+    seg_len = jnp.zeros((t_max,), jnp.int32).at[seg_idx].add(1, mode="drop")
+    seg_start = jnp.zeros((t_max,), jnp.int32).at[jnp.where(starts, idx, t_max)].set(pos, mode="drop")
+    return HSMMSample(jnp.where(valid, states, -1).astype(jnp.int32), seg_state, seg_start, seg_len, num)
+
+
+def _crt(key: Array, n: Array, c: Array) -> Array:
+    """Chinese-restaurant table counts ``sum_{k<n} Bernoulli(c / (c + k))``, elementwise."""
+    ks = jnp.arange(_CRT_EXACT, dtype=c.dtype)
+    k1, k2 = jax.random.split(key)
+    u = jax.random.uniform(k1, (*n.shape, _CRT_EXACT), c.dtype)
+    p = c[..., None] / (c[..., None] + ks)
+    exact = jnp.sum((u < p) & (ks < n[..., None]), axis=-1).astype(c.dtype)
+    # Tail k = CAP..n-1: mean c (psi(c + n) - psi(c + CAP)), variance mean - c^2 (psi1(c+CAP) - psi1(c+n)).
+    nf = n.astype(c.dtype)
+    cap = jnp.asarray(_CRT_EXACT, c.dtype)
+    big = nf > cap
+    nn = jnp.where(big, nf, cap + 1.0)
+    mu = c * (digamma(c + nn) - digamma(c + cap))
+    var = jnp.maximum(mu - c * c * (polygamma(1, c + cap) - polygamma(1, c + nn)), 0.0)
+    tail = jnp.round(jnp.maximum(mu + jnp.sqrt(var) * jax.random.normal(k2, n.shape, c.dtype), 0.0))
+    return exact + jnp.where(big, tail, 0.0)
+
+
+class HSMMGibbs(MCMCKernel):
+    """Blocked Gibbs sampler of the weak-limit sticky HDP-HSMM for ``numpyro.infer.MCMC``.
+
+    Args:
+        x: (N, T, F) standardised observations, padded to a common T.
+        lengths: (N,) valid samples per sequence.
+        config: the model and sampler configuration.
+
+    ``init_params`` of ``MCMC.run`` may be initial labels, (N, T) ints (or (C, N, T) for C
+    chains); without them the sampler starts from a prior draw of the parameters.
+    """
+
+    sample_field = "draw"
+
+    def __init__(self, x: Array, lengths: Array, config: HSMMConfig) -> None:
+        self.config = config
+        self.family: AbstractDuration = duration_family(config.duration)
+        self.x = jnp.asarray(x)
+        self.dtype = self.x.dtype
+        self.lengths = jnp.asarray(lengths, jnp.int32)
+        n, t, f = self.x.shape
+        self.num_features = f
+        mask = (jnp.arange(t)[None, :] < self.lengths[:, None]).astype(self.dtype)
+        self.mask = mask
+        self.xx = jnp.einsum("ntf,ntg->ntfg", self.x, self.x).reshape(n, t, f * f)
+        self.label_dtype = jnp.int8 if config.max_states < 127 else jnp.int16
+        self._init_jit = jax.jit(self._init_impl)
+
+    # ----------------------------------------------------------------------------- numpyro API
+    @property
+    def model(self) -> None:
+        """No numpyro model: the kernel samples its own parameterisation."""
+        return None
+
+    def postprocess_fn(self, model_args: tuple, model_kwargs: dict) -> object:
+        """Identity: draws are already constrained."""
+        return lambda x: x
+
+    def init(
+        self, rng_key: Array, num_warmup: int, init_params: Array | None, model_args: tuple, model_kwargs: dict
+    ) -> GibbsState:
+        """Start one chain from initial labels (``init_params``) or from a prior draw."""
+        labels = None if init_params is None else jnp.asarray(init_params, jnp.int32)
+        return self._init_jit(rng_key, labels)
+
+    def _init_impl(self, rng_key: Array, labels: Array | None) -> GibbsState:
+        k_prior, k_upd, k_run = jax.random.split(rng_key, 3)
+        params = self._prior_params(k_prior)
+        if labels is not None:
+            segs = jax.vmap(_segments_from_states)(labels, self.lengths)
+            params = self._update_params(k_upd, params, labels, segs)
+        draw = self._empty_draw(params)
+        return GibbsState(params, draw, k_run)
+
+    def sample(self, state: GibbsState, model_args: tuple, model_kwargs: dict) -> GibbsState:
+        """One blocked Gibbs sweep."""
+        return self._sweep_impl(state)
+
+    # ----------------------------------------------------------------------------- pieces
+    def _prior_params(self, key: Array) -> GibbsParams:
+        cfg, num, f, dt = self.config, self.config.max_states, self.num_features, self.dtype
+        kb, kr, ki, kd, ke = jax.random.split(key, 5)
+        log_beta = _log_dirichlet(kb, jnp.full((num,), cfg.gamma / num, dt))
+        conc = cfg.alpha * jnp.exp(log_beta)[None, :] + cfg.kappa * jnp.eye(num, dtype=dt)
+        log_rows = _log_dirichlet(kr, conc)
+        log_initial = _log_dirichlet(ki, jnp.full((num,), cfg.init_concentration / num, dt))
+        duration = self.family.sample_prior(kd, num, cfg, dt)
+        if cfg.duration == "geometric":
+            duration = jnp.exp(jnp.diagonal(log_rows))[:, None]
+        zero_n = jnp.zeros((num,), dt)
+        mean, cov = self._sample_emissions(ke, zero_n, jnp.zeros((num, f), dt), jnp.zeros((num, f, f), dt))
+        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov)
+
+    def _empty_draw(self, params: GibbsParams) -> GibbsDraw:
+        n, t, _ = self.x.shape
+        geometric = self.config.duration == "geometric"
+        return GibbsDraw(
+            jnp.exp(params.log_beta),
+            jnp.exp(_hsmm_transition(params.log_rows, geometric)),
+            jnp.exp(params.log_initial),
+            params.duration,
+            params.mean,
+            params.cov,
+            jnp.zeros((n, t), self.label_dtype),
+            jnp.zeros((n,), self.dtype),
+            jnp.zeros((), self.dtype),
+            jnp.zeros((n,), jnp.int32),
+        )
+
+    def _sample_emissions(self, key: Array, count: Array, sx: Array, sxx: Array) -> tuple[Array, Array]:
+        """NIW (or NIG) posterior draws of every state's mean and covariance, vectorised over states."""
+        cfg, f, dt = self.config, self.num_features, self.dtype
+        num = count.shape[0]
+        k_cov, k_mean = jax.random.split(key)
+        kappa_n = cfg.niw_kappa0 + count
+        nu0 = f + cfg.niw_nu0_extra
+        nu_n = nu0 + count
+        m_n = sx / kappa_n[:, None]
+        if cfg.emission == "full":
+            psi0 = (nu0 - f - 1.0) * jnp.eye(f, dtype=dt) if nu0 - f - 1.0 > 0 else jnp.eye(f, dtype=dt)
+            psi_n = psi0[None] + sxx - kappa_n[:, None, None] * m_n[:, :, None] * m_n[:, None, :]
+            psi_n = 0.5 * (psi_n + jnp.swapaxes(psi_n, 1, 2))
+            u = jnp.linalg.cholesky(psi_n)
+            # Bartlett: A lower triangular, A_ii^2 ~ chi2(nu - i), A_ij ~ N(0, 1) below the diagonal.
+            k1, k2 = jax.random.split(k_cov)
+            dof = nu_n[:, None] - jnp.arange(f, dtype=dt)[None, :]
+            diag = jnp.sqrt(2.0 * _gamma(k1, 0.5 * dof))
+            low = jnp.tril(jax.random.normal(k2, (num, f, f), dt), -1)
+            a = low + diag[:, :, None] * jnp.eye(f, dtype=dt)[None]
+            # Sigma = X X^T with X = U A^{-T}  (Sigma^{-1} = U^{-T} A A^T U^{-1} ~ Wishart(nu, Psi^{-1})).
+            xt = jax.scipy.linalg.solve_triangular(a, jnp.swapaxes(u, 1, 2), lower=True)
+            xf = jnp.swapaxes(xt, 1, 2)
+            cov = xf @ jnp.swapaxes(xf, 1, 2)
+            cov = 0.5 * (cov + jnp.swapaxes(cov, 1, 2))
+            z = jax.random.normal(k_mean, (num, f), dt)
+            mean = m_n + jnp.einsum("lfg,lg->lf", xf, z) / jnp.sqrt(kappa_n)[:, None]
+        else:
+            psi0 = max(nu0 - 2.0, 1e-3)
+            sxx_d = jnp.diagonal(sxx, axis1=1, axis2=2) if sxx.ndim == 3 else sxx
+            b_n = 0.5 * (psi0 + sxx_d - kappa_n[:, None] * m_n**2)
+            a_n = 0.5 * nu_n[:, None]
+            var = b_n / _gamma(k_cov, jnp.broadcast_to(a_n, b_n.shape))
+            z = jax.random.normal(k_mean, (num, f), dt)
+            mean = m_n + jnp.sqrt(var / kappa_n[:, None]) * z
+            cov = var[:, :, None] * jnp.eye(f, dtype=dt)[None]
+        return mean, cov
+
+    def _emission_stats(self, labels: Array) -> tuple[Array, Array, Array]:
+        num, f = self.config.max_states, self.num_features
+        w = jax.nn.one_hot(labels, num, dtype=self.dtype) * self.mask[..., None]  # (N, T, L)
+        count = jnp.sum(w, axis=(0, 1))
+        sx = jnp.einsum("ntl,ntf->lf", w, self.x)
+        sxx = jnp.einsum("ntl,ntk->lk", w, self.xx).reshape(num, f, f)
+        return count, sx, sxx
+
+    def _update_params(
+        self, key: Array, params: GibbsParams, labels: Array, segs: HSMMSample, stats: tuple | None = None
+    ) -> GibbsParams:
+        """Conjugate (and MH-corrected) updates of every parameter given the segmentation."""
+        cfg, num, dt = self.config, self.config.max_states, self.dtype
+        geometric = cfg.duration == "geometric"
+        k_em, k_imp, k_dur, k_aux, k_crt, k_ovr, k_beta, k_rows, k_mh, k_init = jax.random.split(key, 10)
+        stats = self._emission_stats(labels) if stats is None else stats
+        mean, cov = self._sample_emissions(k_em, *stats)
+
+        t_max = labels.shape[1]
+        pos = jnp.arange(t_max)[None, :]
+        seg_valid = pos < segs.num_segments[:, None]  # (N, T) over segment slots
+        is_last = pos == (segs.num_segments[:, None] - 1)
+        s_state = jnp.maximum(segs.seg_state, 0)
+        onehot = jax.nn.one_hot(s_state, num, dtype=dt) * seg_valid[..., None]  # (N, S, L)
+
+        # Transition counts between consecutive segments and the initial states.
+        nxt_state = jnp.concatenate([s_state[:, 1:], jnp.zeros_like(s_state[:, :1])], axis=1)
+        has_next = seg_valid & ~is_last
+        counts = jnp.einsum("nsl,nsm->lm", onehot * has_next[..., None], jax.nn.one_hot(nxt_state, num, dtype=dt))
+        init_counts = jnp.sum(jax.nn.one_hot(s_state[:, 0], num, dtype=dt), axis=0)
+
+        if geometric:
+            duration = params.duration
+            self_counts = jnp.einsum("nsl,ns->l", onehot, (segs.seg_length - 1).astype(dt))
+        else:
+            duration = self._update_durations(k_imp, k_dur, k_mh, params.duration, segs, onehot, is_last, seg_valid)
+            # Self-transitions rejected before each observed exit: z_i ~ NegBin(n_exit_i, 1 - pi_ii).
+            n_exit = jnp.sum(counts, axis=1)
+            p_self = jnp.exp(jnp.diagonal(params.log_rows))
+            odds = jnp.minimum(p_self / jnp.maximum(1.0 - p_self, 1e-30), 1e6)
+            k1, k2 = jax.random.split(k_aux)
+            lam = _gamma(k1, jnp.maximum(n_exit, 1e-6)) * odds
+            self_counts = jnp.where(n_exit > 0, jax.random.poisson(k2, lam).astype(dt), 0.0)
+
+        full_counts = counts + jnp.diag(self_counts)
+        # Table counts and the global weights.
+        beta = jnp.exp(params.log_beta)
+        conc = cfg.alpha * beta[None, :] + cfg.kappa * jnp.eye(num, dtype=dt)
+        m = _crt(k_crt, full_counts.astype(jnp.int32), conc)
+        if cfg.kappa > 0:
+            rho = cfg.kappa / (cfg.alpha + cfg.kappa)
+            md = jnp.diagonal(m)
+            w = jax.random.binomial(k_ovr, md, rho / (rho + beta * (1.0 - rho))).astype(dt)
+            m = m - jnp.diag(jnp.minimum(w, md))
+        log_beta = _log_dirichlet(k_beta, cfg.gamma / num + jnp.sum(m, axis=0))
+        beta = jnp.exp(log_beta)
+        conc = cfg.alpha * beta[None, :] + cfg.kappa * jnp.eye(num, dtype=dt)
+        log_rows = _log_dirichlet(k_rows, conc + full_counts)
+        if geometric:
+            log_rows, duration = self._geometric_mh(k_mh, params.log_rows, log_rows, segs, onehot, is_last)
+        log_initial = _log_dirichlet(k_init, cfg.init_concentration / num + init_counts)
+        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov)
+
+    def _geometric_mh(
+        self, key: Array, old_rows: Array, new_rows: Array, segs: HSMMSample, onehot: Array, is_last: Array
+    ) -> tuple[Array, Array]:
+        """Accept each proposed row with the truncation correction of the geometric durations."""
+        d_max, dt = self.config.max_duration, self.dtype
+        complete = (~is_last) if self.config.censored else jnp.ones_like(is_last)
+        n_complete = jnp.einsum("nsl,ns->l", onehot, complete.astype(dt))
+        censored_len = jnp.where(is_last, segs.seg_length, 0).astype(dt)
+
+        def corr(log_rows: Array) -> Array:
+            log_p = jnp.diagonal(log_rows)
+            log_z = jnp.log(-jnp.expm1(d_max * log_p))  # log(1 - p^D)
+            out = -n_complete * log_z
+            if self.config.censored:
+                # Censored segment: survival (p^(d-1) - p^D) / Z against p^(d-1) in the proposal.
+                rest = jnp.maximum(d_max - censored_len + 1.0, 1.0)  # (N, S)
+                tail = jnp.log(-jnp.expm1(rest[..., None] * log_p[None, None]))  # (N, S, L)
+                out = out + jnp.einsum("nsl,nsl->l", onehot * is_last[..., None], tail - log_z[None, None])
+            return out
+
+        log_acc = corr(new_rows) - corr(old_rows)
+        accept = jnp.log(jax.random.uniform(key, log_acc.shape, dt)) < log_acc
+        rows = jnp.where(accept[:, None], new_rows, old_rows)
+        return rows, jnp.exp(jnp.diagonal(rows))[:, None]
+
+    def _update_durations(
+        self,
+        k_imp: Array,
+        k_dur: Array,
+        k_mh: Array,
+        duration: Array,
+        segs: HSMMSample,
+        onehot: Array,
+        is_last: Array,
+        seg_valid: Array,
+    ) -> Array:
+        cfg, dt, d_max = self.config, self.dtype, self.config.max_duration
+        log_pmf, _, log_norm = duration_tables(self.family, duration, d_max)
+        lengths = segs.seg_length
+        if cfg.censored:
+            # Impute the full duration of each censored last segment: p(d | d >= observed).
+            last_idx = jnp.maximum(segs.num_segments - 1, 0)
+            last_state = jnp.take_along_axis(jnp.maximum(segs.seg_state, 0), last_idx[:, None], 1)[:, 0]
+            last_len = jnp.take_along_axis(lengths, last_idx[:, None], 1)[:, 0]
+            d = jnp.arange(1, d_max + 1)
+            w = jnp.where(d[None, :] >= last_len[:, None], log_pmf[last_state], -jnp.inf)
+            full = jax.random.categorical(k_imp, w, axis=-1).astype(jnp.int32) + 1
+            lengths = jnp.where(is_last, full[:, None], lengths)
+        k = (lengths - 1).astype(dt) * seg_valid
+        n_i = jnp.sum(onehot, axis=(0, 1))
+        s_i = jnp.einsum("nsl,ns->l", onehot, k)
+        k1, k2, k3 = jax.random.split(k_dur, 3)
+        if cfg.duration == "poisson":
+            a = cfg.duration_shape + s_i
+            b = cfg.duration_rate + n_i
+            prop = (_gamma(k1, a) / b)[:, None]
+            prop = jnp.maximum(prop, jnp.asarray(1e-6, dt))
+            _, _, log_norm_new = duration_tables(self.family, prop, d_max)
+            log_acc = n_i * (log_norm - log_norm_new)
+            accept = jnp.log(jax.random.uniform(k_mh, n_i.shape, dt)) < log_acc
+            return jnp.where(accept[:, None], prop, duration)
+        # Negative binomial: r exactly on its grid given p, then p by MH-corrected Beta proposal.
+        r_grid = jnp.arange(1, cfg.nb_r_max + 1, dtype=dt)  # (R,)
+        p = duration[:, 1]
+        lg = gammaln(k[..., None] + r_grid)  # (N, S, R)
+        sum_lg = jnp.einsum("nsl,nsr->lr", onehot, lg)
+        dgrid = jnp.arange(1, d_max + 1)
+        grid_params = jnp.stack(
+            [
+                jnp.broadcast_to(r_grid[None, :], (p.shape[0], r_grid.shape[0])),
+                jnp.broadcast_to(p[:, None], (p.shape[0], r_grid.shape[0])),
+            ],
+            axis=-1,
+        ).reshape(-1, 2)
+        log_z_grid = jax.nn.logsumexp(self.family.log_pmf(grid_params, dgrid), axis=1).reshape(p.shape[0], -1)
+        loglik_r = (
+            sum_lg
+            - n_i[:, None] * gammaln(r_grid)[None, :]
+            + n_i[:, None] * r_grid[None, :] * jnp.log1p(-p)[:, None]
+            - n_i[:, None] * log_z_grid
+        )
+        r_idx = jax.random.categorical(k2, loglik_r, axis=-1)
+        r = r_grid[r_idx]
+        g = log_gamma_sample(k3, jnp.stack([cfg.nb_prob_a + s_i, cfg.nb_prob_b + n_i * r]))
+        prop_p = jax.nn.sigmoid(g[0] - g[1])  # Beta(a, b) = Ga / (Ga + Gb)
+        prop_p = jnp.clip(prop_p, 1e-6, 1.0 - 1e-6)
+        _, _, log_norm_old = duration_tables(self.family, jnp.stack([r, p], axis=1), d_max)
+        _, _, log_norm_new = duration_tables(self.family, jnp.stack([r, prop_p], axis=1), d_max)
+        log_acc = n_i * (log_norm_old - log_norm_new)
+        accept = jnp.log(jax.random.uniform(k_mh, n_i.shape, dt)) < log_acc
+        return jnp.stack([r, jnp.where(accept, prop_p, p)], axis=1)
+
+    def _collapsed_emission(self, count: Array, sx: Array, sxx: Array) -> Array:
+        """(L,) log marginal likelihood of each state's frames with its NIW (NIG) prior integrated out."""
+        cfg, f, dt = self.config, self.num_features, self.dtype
+        kappa_n = cfg.niw_kappa0 + count
+        nu0 = f + cfg.niw_nu0_extra
+        nu_n = nu0 + count
+        m_n = sx / kappa_n[:, None]
+        half_log_kappa = 0.5 * f * (jnp.log(cfg.niw_kappa0) - jnp.log(kappa_n))
+        if cfg.emission == "full":
+            psi_s = nu0 - f - 1.0 if nu0 - f - 1.0 > 0 else 1.0
+            psi0 = psi_s * jnp.eye(f, dtype=dt)
+            psi_n = psi0[None] + sxx - kappa_n[:, None, None] * m_n[:, :, None] * m_n[:, None, :]
+            psi_n = 0.5 * (psi_n + jnp.swapaxes(psi_n, 1, 2))
+            logdet_n = 2.0 * jnp.sum(jnp.log(jnp.diagonal(jnp.linalg.cholesky(psi_n), axis1=1, axis2=2)), axis=1)
+            i = jnp.arange(f, dtype=dt)
+            mvlgamma = lambda v: jnp.sum(gammaln(0.5 * (v[:, None] - i[None, :])), axis=1)  # noqa: E731
+            return (
+                -0.5 * count * f * math.log(math.pi)
+                + mvlgamma(nu_n)
+                - mvlgamma(jnp.full_like(nu_n, nu0))
+                + 0.5 * nu0 * f * math.log(psi_s)
+                - 0.5 * nu_n * logdet_n
+                + half_log_kappa
+            )
+        psi0 = max(nu0 - 2.0, 1e-3)
+        sxx_d = jnp.diagonal(sxx, axis1=1, axis2=2)
+        b0, a0 = 0.5 * psi0, 0.5 * nu0
+        b_n = 0.5 * (psi0 + sxx_d - kappa_n[:, None] * m_n**2)
+        a_n = a0 + 0.5 * count[:, None]
+        per_dim = a0 * jnp.log(b0) - a_n * jnp.log(b_n) + gammaln(a_n) - gammaln(a0)
+        return -0.5 * count * f * math.log(2.0 * math.pi) + half_log_kappa + jnp.sum(per_dim, axis=1)
+
+    def _log_joint(self, params: GibbsParams, log_tr: Array, tables: tuple, stats: tuple, smp: HSMMSample) -> Array:
+        """Reference score of one draw.
+
+        ``log p(y, z)`` with the emissions integrated out, plus the complete-data log density of
+        durations, transitions and initial states under ``params``.
+        """
+        cfg = self.config
+        log_pmf, log_surv, _ = tables
+        lp_emis = jnp.sum(self._collapsed_emission(*stats))
+        t_max = smp.states.shape[1]
+        pos = jnp.arange(t_max)[None, :]
+        valid = pos < smp.num_segments[:, None]
+        last = pos == smp.num_segments[:, None] - 1
+        st = jnp.maximum(smp.seg_state, 0)
+        dlen = jnp.maximum(smp.seg_length - 1, 0)
+        dur_tab = log_pmf[st, dlen]
+        if cfg.censored:
+            dur_tab = jnp.where(last, log_surv[st, dlen], dur_tab)
+        lp_dur = jnp.sum(jnp.where(valid, dur_tab, 0.0))
+        nxt = jnp.concatenate([st[:, 1:], st[:, :1]], axis=1)
+        lp_tr = jnp.sum(jnp.where(valid & ~last, log_tr[st, nxt], 0.0))
+        lp_init = jnp.sum(params.log_initial[st[:, 0]])
+        return lp_emis + lp_dur + lp_tr + lp_init
+
+    def _sweep_impl(self, state: GibbsState) -> GibbsState:
+        cfg = self.config
+        params = state.params
+        key, k_ffbs, k_upd = jax.random.split(state.rng_key, 3)
+        geometric = cfg.duration == "geometric"
+        ll = emission_log_likelihoods(self.x, params.mean, params.cov)
+        log_tr = _hsmm_transition(params.log_rows, geometric)
+        tables = duration_tables(self.family, params.duration, cfg.max_duration)
+        smp, loglik = hsmm_sample(
+            k_ffbs,
+            params.log_initial,
+            log_tr,
+            tables[0],
+            tables[1],
+            ll,
+            length=self.lengths,
+            censored=cfg.censored,
+        )
+        labels = jnp.maximum(smp.states, 0)
+        stats = self._emission_stats(labels)
+        log_joint = self._log_joint(params, log_tr, tables, stats, smp)
+        draw = GibbsDraw(
+            jnp.exp(params.log_beta),
+            jnp.exp(log_tr),
+            jnp.exp(params.log_initial),
+            params.duration,
+            params.mean,
+            params.cov,
+            smp.states.astype(self.label_dtype),
+            loglik,
+            log_joint,
+            smp.num_segments,
+        )
+        new_params = self._update_params(k_upd, params, labels, smp, stats)
+        return GibbsState(new_params, draw, key)

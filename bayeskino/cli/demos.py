@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -15,7 +16,7 @@ def demos_command(
     n: int = typer.Option(5, "--n", "-n", help="Number of synthetic demonstrations."),
     seed: int = typer.Option(0, "--seed", help="Random seed of the synthetic demonstrations."),
     rate_hz: float = typer.Option(50.0, "--rate-hz", help="Sampling rate, Hz (recordings: resampled to it)."),
-    recordings: list[Path] = typer.Option(  # noqa: B008
+    recordings: list[Path] = typer.Option(
         [], "--from", help="Convert these CSV/NPZ recordings instead of generating (repeat the option)."
     ),
     angle_unit: str = typer.Option("rad", "--angle-unit", help="Unit of recorded angles: rad or deg."),
@@ -23,6 +24,14 @@ def demos_command(
         [], "--from-bvh", help="Retarget the arm of these BVH motion-capture files to the Gen3 (repeatable)."
     ),
     arm: str = typer.Option("right", "--arm", help="Arm to retarget from BVH files: right or left."),
+    bottle: str | None = typer.Option(
+        None, "--bottle", help="Cut into pick/place/reset at this bottle point X,Y,Z (m, robot base frame)."
+    ),
+    tray: str | None = typer.Option(None, "--tray", help="... and this tray point X,Y,Z (m, robot base frame)."),
+    slice_by_goals: bool = typer.Option(
+        False, "--slice-by-goals", help="Cut at the nominal bartender bottle and tray points (or --bottle/--tray)."
+    ),
+    capture_radius: float = typer.Option(0.08, "--capture-radius", help="Goal capture radius for slicing, m."),
 ) -> None:
     """Write bartender demonstrations (synthetic by default) as a DemoSet artifact."""
     from rich.console import Console
@@ -51,6 +60,8 @@ def demos_command(
         else:
             with console.status(f"generating {n} demonstrations"):
                 demos = make_bartender_demos(n, seed=seed, rate_hz=rate_hz)
+        if slice_by_goals or bottle is not None or tray is not None:
+            demos = _slice(demos, bottle, tray, capture_radius, console, nominal=slice_by_goals)
         save_demos(demos, out)
     except BayeskinoError as exc:
         console.print(f"[red]error:[/red] {exc}")
@@ -65,3 +76,33 @@ def demos_command(
             d.demo_id, str(d.num_samples), f"{d.t[-1]:.1f}", *spans, "-" if shake is None else f"{shake[i]:.2f}"
         )
     Console().print(table)
+
+
+def _slice(demos: Any, bottle: str | None, tray: str | None, radius: float, console: Any, *, nominal: bool) -> Any:
+    """Cut ``demos`` at the bottle and tray points (with ``nominal``, the task's where not given)."""
+    import numpy as np
+
+    from bayeskino.demos import bartender_task
+    from bayeskino.demos.slicing import slice_by_goals
+
+    points = {}
+    for name, text in (("bottle", bottle), ("tray", tray)):
+        if text is None:
+            continue
+        try:
+            xyz = [float(x) for x in text.split(",")]
+        except ValueError:
+            xyz = []
+        if len(xyz) != 3:
+            raise typer.BadParameter(f"--{name} needs X,Y,Z (three numbers in m), got {text!r}.")
+        points[name] = np.array(xyz)
+    for name in ("bottle", "tray"):
+        if name not in points and not nominal:
+            raise typer.BadParameter(f"give --{name} too, or --slice-by-goals for the nominal {name} point.")
+        points.setdefault(name, bartender_task().goals[name])
+    sliced = slice_by_goals(demos, points, capture_radius=radius)
+    for n, d in enumerate(sliced.demos):
+        miss = [f"{g} {1000 * np.linalg.norm(sliced.goals[g][n] - points[g]):.0f} mm" for g in points]
+        t1, t2 = d.t[sliced.slices["pick"][n][1]], d.t[sliced.slices["place"][n][1]]
+        console.print(f"{d.demo_id}: cut at t = {t1:.2f} s and {t2:.2f} s, goals reached within {', '.join(miss)}")
+    return sliced

@@ -129,7 +129,7 @@ def figure_success(trials: TrialResults, out_dir: str | os.PathLike[str], *, dpi
     fig, ax = plt.subplots(figsize=(1.4 * len(rates) + 2, 3.2))
     x = np.arange(len(rates))
     r = np.array([v[0] for v in rates])
-    err = np.array([[v[0] - v[1] for v in rates], [v[2] - v[0] for v in rates]])
+    err = np.clip(np.array([[v[0] - v[1] for v in rates], [v[2] - v[0] for v in rates]]), 0.0, None)
     ax.bar(x, 100 * r, color=["tab:blue"] + ["tab:gray"] * (len(r) - 1), yerr=100 * err, capsize=4)
     ax.axhline(91, color="tab:red", ls="--", lw=1, label="paper: 91 %")
     ax.set_xticks(x, trials.methods, rotation=20, ha="right")

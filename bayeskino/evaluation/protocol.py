@@ -5,9 +5,11 @@
    its arm (elbow, wrist) in the middle part of a task slice, so that it intersects the
    demonstrated trajectory; no candidate comes within ``goal_clearance`` of any goal point
    (bottle, tray, rest of every demonstration), none touches the table, none collides with
-   the arm at the start posture or at the demonstrated goal postures, and candidates are
-   spread out (centres at least ``min_separation`` apart). The candidates are spread evenly
-   over the three slices.
+   the arm (with ``start_clearance``) at the start posture or at any demonstrated goal
+   posture — so every goal stays reachable in a demonstrated posture — and candidates are
+   spread out (centres at least ``min_separation`` apart). The candidates are spread as
+   evenly over the three slices as the geometry admits (a slice whose path runs close to
+   its goals admits fewer).
 2. Each trial draws two different candidates at random (its own seed, derived from the
    evaluation seed and the trial index, so a trial's outcome does not depend on which
    worker runs it).
@@ -48,9 +50,9 @@ class ObstacleProtocol:
 
     num_candidates: int = 12
     radius: tuple[float, float] = (0.05, 0.08)
-    goal_clearance: float = 0.10
-    min_separation: float = 0.12
-    start_clearance: float = 0.02
+    goal_clearance: float = 0.03
+    min_separation: float = 0.10
+    start_clearance: float = 0.015
     edge_fraction: float = 0.2
     arm_fraction: float = 0.3
     slices: tuple[str, ...] = ("pick", "place", "reset")
@@ -97,10 +99,16 @@ def make_candidate_obstacles(
     if not slices:
         raise ValidationError("the demonstrations have no task slices to place obstacles along.")
     out: list[np.ndarray] = []
-    tries = 0
-    while len(out) < protocol.num_candidates and tries < max_tries:
-        tries += 1
-        s = slices[len(out) % len(slices)]
+    per_slice = {s: 0 for s in slices}
+    tries = {s: 0 for s in slices}
+    budget = max_tries // len(slices)
+    while len(out) < protocol.num_candidates:
+        open_slices = [s for s in slices if tries[s] < budget]
+        if not open_slices:
+            break
+        # spread the candidates evenly over the slices that still admit some
+        s = min(open_slices, key=lambda name: (per_slice[name], slices.index(name)))
+        tries[s] += 1
         n = int(rng.integers(len(demos.demos)))
         a, b = demos.slices[s][n]
         lo = a + int(protocol.edge_fraction * (b - a))
@@ -123,6 +131,7 @@ def make_candidate_obstacles(
         if is_free is not None and not is_free(sphere, key_q):  # type: ignore[operator]
             continue
         out.append(sphere)
+        per_slice[s] += 1
     if len(out) < 2:
         raise ValidationError(
             f"could place only {len(out)} candidate obstacles; relax ObstacleProtocol (goal_clearance, radius)."

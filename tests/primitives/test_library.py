@@ -175,3 +175,16 @@ def test_replace_config_keeps_weights_loadable(place_library):
     bad = replace(place_library, config=replace(LIB_CONFIG, latent_size=8))
     with pytest.raises(ValidationError, match="does not match"):
         load_network(bad)
+
+
+def test_fig5_panels_plot():
+    pytest.importorskip("matplotlib")
+    from bayeskino.viz.primitives import PrimitivePanel, plot_primitives
+
+    paths = [np.cumsum(np.full((10, 3), 0.01), 0) + j * 0.01 for j in range(3)]
+    fig = plot_primitives([PrimitivePanel("a", paths, paths[:1], np.array([0.2, 0.3, 0.5]))] * 2)
+    assert len(fig.axes) == 2
+    with pytest.raises(ValidationError, match="\\(T, 3\\)"):
+        plot_primitives([PrimitivePanel("bad", [np.zeros((5, 2))])])
+    with pytest.raises(ValidationError):
+        plot_primitives([])

@@ -10,11 +10,9 @@ artifacts behind and a rerun picks up where it stopped.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import os
-import platform
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -31,6 +29,7 @@ from bayeskino.containers.primitives import CNMPConfig, PrimitiveLibrary
 from bayeskino.errors import ArtifactError, ConfigError
 from bayeskino.evaluation.run import EvaluationConfig
 from bayeskino.io import content_hash, load, save
+from bayeskino.report import _config_json
 
 __all__ = ["PipelineConfig", "PipelineResult", "run"]
 
@@ -111,16 +110,6 @@ class PipelineResult:
     timings: Mapping[str, float]
     reused: tuple[str, ...] = ()
     config: PipelineConfig | None = None
-
-
-def _config_json(obj: Any) -> Any:
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: _config_json(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, tuple | list):
-        return [_config_json(v) for v in obj]
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return repr(obj)
-    return obj
 
 
 def _key(*parts: Any) -> str:
@@ -322,16 +311,3 @@ def _build_space(posterior: HSMMPosterior, library: PrimitiveLibrary, config: Pi
     from bayeskino.planning import build_sample_space
 
     return build_sample_space(posterior, library, p_min=config.p_min, num_draws=config.num_draws, seed=seed)
-
-
-def versions() -> dict[str, str]:
-    """Versions of Python and of the libraries the run used (for report.json)."""
-    import importlib.metadata as md
-
-    out = {"python": platform.python_version()}
-    for name in ("bayeskino", "numpy", "scipy", "jax", "numpyro", "torch", "pyro-ppl", "pytorch-kinematics", "mujoco"):
-        try:
-            out[name] = md.version(name)
-        except md.PackageNotFoundError:
-            out[name] = "not installed"
-    return out

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
+import platform
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -13,6 +15,29 @@ import numpy as np
 from bayeskino.containers.evaluation import TrialResults
 
 __all__ = ["method_summary", "trial_table_markdown", "write_report"]
+
+
+def _config_json(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _config_json(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple | list):
+        return [_config_json(v) for v in obj]
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return repr(obj)
+    return obj
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and of the libraries the run used (for report.json)."""
+    import importlib.metadata as md
+
+    out = {"python": platform.python_version()}
+    for name in ("bayeskino", "numpy", "scipy", "jax", "numpyro", "torch", "pyro-ppl", "pytorch-kinematics", "mujoco"):
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
 
 
 def _finite(values: list[float]) -> np.ndarray:
@@ -100,8 +125,6 @@ def write_report(result: Any, config: Any, *, seed: int, figures: bool = True) -
     Returns:
         The content of ``report.json``.
     """
-    from bayeskino.pipeline import _config_json, versions
-
     run_dir = Path(result.run_dir)
     slices: dict[str, Any] = {}
     for s, post in result.posteriors.items():

@@ -7,6 +7,7 @@ from bayeskino.containers.demos import SLICE_GOALS as SLICE_GOALS
 from bayeskino.containers.demos import SLICE_NAMES as SLICE_NAMES
 from bayeskino.containers.demos import Demonstration as Demonstration
 from bayeskino.containers.demos import DemoSet as DemoSet
+from bayeskino.containers.demos import TaskGeometry as TaskGeometry
 from bayeskino.containers.evaluation import TrialResult as TrialResult
 from bayeskino.containers.evaluation import TrialResults as TrialResults
 from bayeskino.containers.hsmm import HSMMConfig as HSMMConfig
@@ -22,6 +23,7 @@ from bayeskino.containers.planning import TaskPlan as TaskPlan
 from bayeskino.containers.primitives import CNMPConfig as CNMPConfig
 from bayeskino.containers.primitives import PrimitiveInstance as PrimitiveInstance
 from bayeskino.containers.primitives import PrimitiveLibrary as PrimitiveLibrary
+from bayeskino.containers.primitives import PrimitivePrediction as PrimitivePrediction
 from bayeskino.containers.primitives import Variant as Variant
 from bayeskino.containers.robot import Obstacle as Obstacle
 from bayeskino.containers.robot import RobotSpec as RobotSpec
@@ -45,6 +47,7 @@ __all__ = [
     "PlannerConfig",
     "PlanningProblem",
     "PrimitiveInstance",
+    "PrimitivePrediction",
     "PrimitiveLibrary",
     "RobotSpec",
     "SampleSpace",
@@ -53,6 +56,7 @@ __all__ = [
     "Segment",
     "SimConfig",
     "SimResult",
+    "TaskGeometry",
     "TaskPlan",
     "TrialResult",
     "TrialResults",

@@ -21,12 +21,18 @@ from bayeskino.containers import PlanningProblem as PlanningProblem
 from bayeskino.containers import PlanStatus as PlanStatus
 from bayeskino.containers import PrimitiveInstance as PrimitiveInstance
 from bayeskino.containers import PrimitiveLibrary as PrimitiveLibrary
+from bayeskino.containers import PrimitivePrediction as PrimitivePrediction
 from bayeskino.containers import RobotSpec as RobotSpec
 from bayeskino.containers import SampleSpace as SampleSpace
 from bayeskino.containers import Scene as Scene
 from bayeskino.containers import SearchTree as SearchTree
 from bayeskino.containers import Segment as Segment
+from bayeskino.containers import SimConfig as SimConfig
+from bayeskino.containers import SimResult as SimResult
+from bayeskino.containers import TaskGeometry as TaskGeometry
 from bayeskino.containers import TaskPlan as TaskPlan
+from bayeskino.containers import TrialResult as TrialResult
+from bayeskino.containers import TrialResults as TrialResults
 from bayeskino.containers import Variant as Variant
 from bayeskino.io import load as load
 from bayeskino.io import save as save
@@ -52,12 +58,18 @@ __all__ = [
     "PlannerConfig",
     "PlanningProblem",
     "PrimitiveInstance",
+    "PrimitivePrediction",
     "PrimitiveLibrary",
     "RobotSpec",
     "SampleSpace",
     "Scene",
     "SearchTree",
     "Segment",
+    "SimConfig",
+    "SimResult",
+    "TaskGeometry",
     "TaskPlan",
+    "TrialResult",
+    "TrialResults",
     "Variant",
 ]

@@ -26,9 +26,7 @@ __all__ = ["demo_features", "fit", "fit_arrays", "fit_slices", "kmeans_labels"]
 @contextlib.contextmanager
 def _precision(config: HSMMConfig) -> Iterator[None]:
     if config.float64:
-        from jax.experimental import enable_x64
-
-        with enable_x64():
+        with jax.enable_x64(True):
             yield
     else:
         yield
@@ -102,6 +100,33 @@ def _init_clusters(config: HSMMConfig, num_frames: int) -> list[int]:
         lo, hi = max(2, config.max_states // 3), max(2, config.max_states // 2)
         ks = [round(float(v)) for v in np.linspace(hi, lo, config.num_chains)]
     return [min(k, num_frames) for k in ks]
+
+
+def chain_mapper(method: str, num_chains: int) -> object:
+    """A numpyro ``chain_method`` that compiles the chain once.
+
+    numpyro's ``"sequential"`` re-traces (and re-compiles, ~10-30 s here) the sampler for every
+    chain; ``lax.map`` runs the chains one after another inside one compiled program, and
+    ``"parallel"`` splits them over the local devices (``pmap``) with ``lax.map`` inside each.
+    ``"vectorized"`` is passed through (``vmap``; slower here: batched gathers in the backtrack).
+    """
+    if method == "vectorized" or num_chains == 1:
+        return method
+    groups = jax.local_device_count() if method == "parallel" else 1
+    while groups > 1 and num_chains % groups:
+        groups -= 1
+
+    def mapper(fn: object) -> object:
+        def run(args: object) -> object:
+            if groups == 1:
+                return jax.lax.map(fn, args)
+            split = jax.tree.map(lambda a: a.reshape(groups, num_chains // groups, *a.shape[1:]), args)
+            out = jax.pmap(lambda a: jax.lax.map(fn, a))(split)
+            return jax.tree.map(lambda a: a.reshape(num_chains, *a.shape[2:]), out)
+
+        return run
+
+    return mapper
 
 
 def _split_rhat_ess(x: np.ndarray) -> tuple[float, float]:
@@ -235,11 +260,46 @@ def _run_gibbs(
     resume: HSMMPosterior | None,
     dtype: jnp.dtype,
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    from numpyro.infer import MCMC
-
     from bayeskino.hsmm.gibbs import HSMMGibbs
 
-    kernel = HSMMGibbs(jnp.asarray(xpad, dtype), jnp.asarray(lengths), config)
+    c = config.num_chains
+    total = c * ((0 if resume is not None else config.num_warmup) + num_samples * config.thinning)
+    with _progress(progress_bar, total, "HSMM Gibbs") as tick:
+        kernel = HSMMGibbs(jnp.asarray(xpad, dtype), jnp.asarray(lengths), config, on_sweep=tick)
+        return _run_mcmc(kernel, xpad, lengths, config, key, num_samples, resume, dtype)
+
+
+@contextlib.contextmanager
+def _progress(enabled: bool, total: int, label: str) -> Iterator[object]:
+    """A rich progress bar advanced from inside the compiled sampler (``None`` when disabled)."""
+    if not enabled:
+        yield None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(
+        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), transient=False
+    ) as bar:
+        task = bar.add_task(label, total=total)
+
+        def tick(loglik: object) -> None:
+            bar.update(task, advance=1, description=f"{label} loglik {float(loglik):.1f}")
+
+        yield tick
+
+
+def _run_mcmc(
+    kernel: object,
+    xpad: np.ndarray,
+    lengths: np.ndarray,
+    config: HSMMConfig,
+    key: jax.Array,
+    num_samples: int,
+    resume: HSMMPosterior | None,
+    dtype: jnp.dtype,
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    from numpyro.infer import MCMC
+
     c = config.num_chains
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*There are not enough devices.*")
@@ -249,8 +309,8 @@ def _run_gibbs(
             num_samples=num_samples,
             num_chains=c,
             thinning=config.thinning,
-            chain_method=config.chain_method,
-            progress_bar=progress_bar,
+            chain_method=chain_mapper(config.chain_method, c),
+            progress_bar=False,
         )
         if resume is not None:
             if not resume.sampler_state:
@@ -270,7 +330,7 @@ def _run_gibbs(
                     labels[ci, i, : s.size] = s
             init = jnp.asarray(labels if c > 1 else labels[0])
             mcmc.run(key, init_params=init)
-    samples = mcmc.get_samples(group_by_chain=True)
+    samples = jax.block_until_ready(mcmc.get_samples(group_by_chain=True))
     samples = jax.device_get(samples)
     draws = {name: np.asarray(getattr(samples, name)) for name in type(samples)._fields}
     return draws, _state_to_numpy(mcmc.last_state, c)

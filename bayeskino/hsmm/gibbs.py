@@ -169,6 +169,8 @@ class HSMMGibbs(MCMCKernel):
         x: (N, T, F) standardised observations, padded to a common T.
         lengths: (N,) valid samples per sequence.
         config: the model and sampler configuration.
+        on_sweep: optional host function called after every sweep with the summed marginal
+            log-likelihood (drives progress bars; ``jax.debug.callback``).
 
     ``init_params`` of ``MCMC.run`` may be initial labels, (N, T) ints (or (C, N, T) for C
     chains); without them the sampler starts from a prior draw of the parameters.
@@ -176,8 +178,9 @@ class HSMMGibbs(MCMCKernel):
 
     sample_field = "draw"
 
-    def __init__(self, x: Array, lengths: Array, config: HSMMConfig) -> None:
+    def __init__(self, x: Array, lengths: Array, config: HSMMConfig, *, on_sweep: object = None) -> None:
         self.config = config
+        self.on_sweep = on_sweep  # host callback after each sweep (progress bars), or None
         self.family: AbstractDuration = duration_family(config.duration)
         self.x = jnp.asarray(x)
         self.dtype = self.x.dtype
@@ -205,6 +208,10 @@ class HSMMGibbs(MCMCKernel):
     ) -> GibbsState:
         """Start one chain from initial labels (``init_params``) or from a prior draw."""
         labels = None if init_params is None else jnp.asarray(init_params, jnp.int32)
+        if jnp.shape(rng_key) != ():  # chain_method="vectorized": a batch of chains
+            if labels is None:
+                return jax.jit(jax.vmap(lambda k: self._init_impl(k, None)))(rng_key)
+            return jax.jit(jax.vmap(self._init_impl))(rng_key, labels)
         return self._init_jit(rng_key, labels)
 
     def _init_impl(self, rng_key: Array, labels: Array | None) -> GibbsState:
@@ -217,7 +224,9 @@ class HSMMGibbs(MCMCKernel):
         return GibbsState(params, draw, k_run)
 
     def sample(self, state: GibbsState, model_args: tuple, model_kwargs: dict) -> GibbsState:
-        """One blocked Gibbs sweep."""
+        """One blocked Gibbs sweep (of every chain at once under ``chain_method="vectorized"``)."""
+        if jnp.shape(state.rng_key) != ():
+            return jax.vmap(self._sweep_impl)(state)
         return self._sweep_impl(state)
 
     # ----------------------------------------------------------------------------- pieces
@@ -534,4 +543,6 @@ class HSMMGibbs(MCMCKernel):
             smp.num_segments,
         )
         new_params = self._update_params(k_upd, params, labels, smp, stats)
+        if self.on_sweep is not None:
+            jax.debug.callback(self.on_sweep, loglik.sum())
         return GibbsState(new_params, draw, key)

@@ -36,7 +36,7 @@ def log_joint(durs, states, log_pi, log_a, log_dur, log_surv, ll, *, censored: b
     t = 0
     for k, (d, j) in enumerate(zip(durs, states)):
         last = k == len(durs) - 1
-        total += (log_surv[j, d - 1] if (last and censored) else log_dur[j, d - 1])
+        total += log_surv[j, d - 1] if (last and censored) else log_dur[j, d - 1]
         total += ll[t : t + d, j].sum()
         if not last:
             total += log_a[j, states[k + 1]]

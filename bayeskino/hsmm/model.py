@@ -1,0 +1,239 @@
+"""The weak-limit sticky HDP-HSMM as a NumPyro model (marginal likelihood by the forward filter).
+
+``hsmm_model(x, lengths, config)`` with data: the state sequences are summed out by
+:func:`~bayeskino.hsmm.messages.hsmm_log_likelihood` inside ``numpyro.factor``, so NUTS samples
+the continuous parameters (``run_nuts``). With ``x=None`` it also simulates state sequences and
+observations (``numpyro.infer.Predictive`` gives prior predictive draws).
+
+Sites: ``beta (L,)``, ``rows (L, L)`` (full rows; the HSMM removes the diagonal), ``initial (L,)``,
+``rate (L,)`` (Poisson) -- geometric durations use the rows' diagonal --, ``mean (L, F)`` and
+``cov (L, F, F)`` (full) or ``var (L, F)`` (diag).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import numpyro
+import numpyro.distributions as dist
+from jax import lax
+
+from bayeskino.containers.hsmm import HSMMConfig
+from bayeskino.errors import ConfigError
+from bayeskino.hsmm.durations import duration_family, duration_tables
+from bayeskino.hsmm.gibbs import emission_log_likelihoods
+from bayeskino.hsmm.messages import hsmm_log_likelihood, hsmm_sample
+
+__all__ = ["hsmm_model", "model_parameters", "run_nuts"]
+
+Array = jax.Array
+
+
+def model_parameters(config: HSMMConfig, num_features: int) -> dict[str, Array]:
+    """Sample the HDP-HSMM parameters (inside a numpyro model); returns the derived arrays.
+
+    Returns:
+        dict with ``log_initial (L,)``, ``log_transition (L, L)`` (zero diagonal), ``duration (L, P)``,
+        ``mean (L, F)``, ``cov (L, F, F)``, ``beta (L,)``.
+    """
+    num, f = config.max_states, num_features
+    if config.duration == "negbin":
+        raise ConfigError("NUTS cannot sample the NB shape r (discrete); use sampler='gibbs' or another family.")
+    beta = numpyro.sample("beta", dist.Dirichlet(jnp.full((num,), config.gamma / num)))
+    conc = config.alpha * beta[None, :] + config.kappa * jnp.eye(num)
+    rows = numpyro.sample("rows", dist.Dirichlet(conc).to_event(1))
+    initial = numpyro.sample("initial", dist.Dirichlet(jnp.full((num,), config.init_concentration / num)))
+    if config.duration == "poisson":
+        rate = numpyro.sample("rate", dist.Gamma(config.duration_shape, config.duration_rate).expand([num]).to_event(1))
+        duration = rate[:, None]
+    else:
+        duration = jnp.clip(jnp.diagonal(rows), 1e-12, 1.0 - 1e-7)[:, None]
+    nu0 = f + config.niw_nu0_extra
+    if config.emission == "full":
+        psi = max(nu0 - f - 1.0, 1.0) * jnp.eye(f)
+        cov = numpyro.sample("cov", dist.InverseWishart(nu0, psi).expand([num]).to_event(1))
+        chol = jnp.linalg.cholesky(cov)
+        mean = numpyro.sample(
+            "mean", dist.MultivariateNormal(jnp.zeros(f), scale_tril=chol / math.sqrt(config.niw_kappa0)).to_event(1)
+        )
+    else:
+        psi = max(nu0 - 2.0, 1e-3)
+        var = numpyro.sample("var", dist.InverseGamma(0.5 * nu0, 0.5 * psi).expand([num, f]).to_event(2))
+        mean = numpyro.sample("mean", dist.Normal(0.0, jnp.sqrt(var / config.niw_kappa0)).to_event(2))
+        cov = var[:, :, None] * jnp.eye(f)[None]
+    eye = jnp.eye(num, dtype=bool)
+    off = jnp.where(eye, -jnp.inf, jnp.log(rows))
+    log_tr = off - jax.nn.logsumexp(off, axis=1, keepdims=True)
+    return {
+        "log_initial": jnp.log(initial),
+        "log_transition": log_tr,
+        "duration": duration,
+        "mean": mean,
+        "cov": cov,
+        "beta": beta,
+    }
+
+
+def hsmm_model(
+    x: Array | None,
+    lengths: Array,
+    config: HSMMConfig,
+    num_features: int,
+) -> None:
+    """The HDP-HSMM: parameters, then the marginal likelihood of ``x`` or simulated data.
+
+    Args:
+        x: (N, T, F) padded standardised observations, or None to simulate.
+        lengths: (N,) valid samples per sequence (with ``x=None``: lengths to simulate; T = max).
+        config: model settings (static).
+        num_features: F.
+    """
+    p = model_parameters(config, num_features)
+    tables = duration_tables(duration_family(config.duration), p["duration"], config.max_duration)
+    if x is not None:
+        ll = emission_log_likelihoods(x, p["mean"], p["cov"])
+        total = hsmm_log_likelihood(
+            p["log_initial"], p["log_transition"], tables[0], tables[1], ll, length=lengths, censored=config.censored
+        )
+        numpyro.factor("hsmm", jnp.sum(total))
+        return
+    t_max = int(np.max(np.asarray(lengths)))
+    key = numpyro.prng_key()
+    states, obs = _simulate(key, p, tables[0], len(np.asarray(lengths)), t_max)
+    mask = jnp.arange(t_max)[None, :] < jnp.asarray(lengths)[:, None]
+    numpyro.deterministic("states", jnp.where(mask, states, -1))
+    numpyro.deterministic("x", jnp.where(mask[..., None], obs, 0.0))
+
+
+def _simulate(key: Array, p: dict[str, Array], log_pmf: Array, n: int, t_max: int) -> tuple[Array, Array]:
+    """Simulate (N, T) states and (N, T, F) observations step by step (remaining-duration counter)."""
+    f = p["mean"].shape[1]
+    chol = jnp.linalg.cholesky(p["cov"])
+
+    def one(k: Array) -> tuple[Array, Array]:
+        k0, k1, k2 = jax.random.split(k, 3)
+        s0 = jax.random.categorical(k0, p["log_initial"])
+        d0 = jax.random.categorical(k1, log_pmf[s0]) + 1
+
+        def step(carry: tuple, kt: Array) -> tuple:
+            s, left = carry
+            ka, kb = jax.random.split(kt)
+            new_s = jax.random.categorical(ka, p["log_transition"][s])
+            new_d = jax.random.categorical(kb, log_pmf[new_s]) + 1
+            switch = left == 0
+            s = jnp.where(switch, new_s, s)
+            left = jnp.where(switch, new_d, left)
+            return (s, left - 1), s
+
+        (_, _), states = lax.scan(step, (s0, d0), jax.random.split(k2, t_max))
+        return states, jnp.zeros((t_max, f))
+
+    keys = jax.random.split(key, n + 1)
+    states, _ = jax.vmap(one)(keys[:n])
+    z = jax.random.normal(keys[n], (n, t_max, f))
+    obs = p["mean"][states] + jnp.einsum("ntfg,ntg->ntf", chol[states], z)
+    return states, obs
+
+
+def run_nuts(
+    xpad: np.ndarray,
+    lengths: np.ndarray,
+    config: HSMMConfig,
+    *,
+    key: Array,
+    num_samples: int,
+    progress_bar: bool = False,
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """NUTS on the marginal likelihood, initialised from a short Gibbs run (small data only).
+
+    Returns:
+        ``(draws, {})`` with the same fields as the Gibbs draws (state sequences drawn by FFBS
+        given each NUTS draw; ``log_joint`` = the model's log density).
+    """
+    from numpyro.infer import MCMC, NUTS, init_to_value
+
+    from bayeskino.hsmm.fit import _run_gibbs
+
+    c = config.num_chains
+    k_init, k_run, k_ffbs = jax.random.split(key, 3)
+    f = xpad.shape[2]
+    warm = HSMMConfig(**{**_asdict(config), "num_chains": 1, "num_warmup": 50, "sampler": "gibbs"})
+    gdraws, _ = _run_gibbs(xpad, lengths, warm, k_init, 1, False, None, jnp.float64 if config.float64 else jnp.float32)
+    init = {
+        "beta": np.clip(gdraws["beta"][0, -1], 1e-6, None),
+        "initial": np.clip(gdraws["initial"][0, -1], 1e-6, None),
+        "mean": gdraws["mean"][0, -1],
+    }
+    init = {k: v / v.sum() if k in ("beta", "initial") else v for k, v in init.items()}
+    rows = np.clip(gdraws["transition"][0, -1], 1e-6, None)
+    np.fill_diagonal(rows, 1e-3 if config.duration != "geometric" else 0.9)
+    init["rows"] = rows / rows.sum(1, keepdims=True)
+    if config.duration == "poisson":
+        init["rate"] = np.maximum(gdraws["duration"][0, -1, :, 0], 1e-2)
+    if config.emission == "full":
+        init["cov"] = gdraws["cov"][0, -1]
+    else:
+        init["var"] = np.diagonal(gdraws["cov"][0, -1], axis1=1, axis2=2)
+    kernel = NUTS(hsmm_model, init_strategy=init_to_value(values={k: jnp.asarray(v) for k, v in init.items()}))
+    mcmc = MCMC(
+        kernel,
+        num_warmup=config.num_warmup,
+        num_samples=num_samples,
+        num_chains=c,
+        chain_method="sequential",
+        progress_bar=progress_bar,
+    )
+    x = jnp.asarray(xpad)
+    lens = jnp.asarray(lengths)
+    mcmc.run(k_run, x, lens, config, f, extra_fields=("potential_energy",))
+    s = jax.block_until_ready(mcmc.get_samples(group_by_chain=True))
+    pe = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["potential_energy"])
+    flat = {k: v.reshape((-1, *v.shape[2:])) for k, v in s.items()}
+
+    def derived(sample: dict[str, Array], k: Array) -> tuple:
+        p = numpyro.handlers.substitute(model_parameters, data=sample)
+        with numpyro.handlers.seed(rng_seed=0):
+            par = p(config, f)
+        tables = duration_tables(duration_family(config.duration), par["duration"], config.max_duration)
+        ll = emission_log_likelihoods(x, par["mean"], par["cov"])
+        smp, loglik = hsmm_sample(
+            k,
+            par["log_initial"],
+            par["log_transition"],
+            tables[0],
+            tables[1],
+            ll,
+            length=lens,
+            censored=config.censored,
+        )
+        return par, smp, loglik
+
+    keys = jax.random.split(k_ffbs, pe.size)
+    par, smp, loglik = jax.jit(jax.vmap(derived))(flat, keys)
+
+    def shaped(a: Array) -> np.ndarray:
+        a = np.asarray(a)
+        return a.reshape((c, -1, *a.shape[1:]))
+
+    draws = {
+        "beta": shaped(par["beta"]),
+        "transition": shaped(jnp.exp(par["log_transition"])),
+        "initial": shaped(jnp.exp(par["log_initial"])),
+        "duration": shaped(par["duration"]),
+        "mean": shaped(par["mean"]),
+        "cov": shaped(par["cov"]),
+        "states": shaped(smp.states),
+        "log_likelihood": shaped(loglik),
+        "log_joint": -pe,
+        "num_segments": shaped(smp.num_segments),
+    }
+    return draws, {}
+
+
+def _asdict(config: HSMMConfig) -> dict:
+    import dataclasses
+
+    return {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}

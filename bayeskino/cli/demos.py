@@ -102,7 +102,7 @@ def _slice(demos: Any, bottle: str | None, tray: str | None, radius: float, cons
         points.setdefault(name, bartender_task().goals[name])
     sliced = slice_by_goals(demos, points, capture_radius=radius)
     for n, d in enumerate(sliced.demos):
-        miss = [f"{g} {1000 * np.linalg.norm(sliced.goals[g][n] - points[g]):.0f} mm" for g in points]
+        off = ", ".join(f"{g} {1000 * np.linalg.norm(sliced.goals[g][n] - points[g]):.0f} mm" for g in points)
         t1, t2 = d.t[sliced.slices["pick"][n][1]], d.t[sliced.slices["place"][n][1]]
-        console.print(f"{d.demo_id}: cut at t = {t1:.2f} s and {t2:.2f} s, goals reached within {', '.join(miss)}")
+        console.print(f"{d.demo_id}: cut at {t1:.2f} s, {t2:.2f} s ({off} off the points)")
     return sliced

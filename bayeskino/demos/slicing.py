@@ -11,14 +11,19 @@ not. :func:`slice_by_goals` finds them from the tool path (forward kinematics of
    comes from the recorded joint velocities through the Jacobian rather than from
    differentiated positions: at 50 Hz with 1.5 mrad angle noise, differentiated positions give
    ~0.04 m/s of noise at a standstill, ``J qd`` ~0.01 m/s.
-2. **Approaches.** An approach to a goal point is a maximal run of samples within
-   ``capture_radius`` of it. A *stop* is a run of at least ``min_stop`` seconds with the
-   smoothed speed below ``stop_speed``.
-3. **The bottle cut.** The first approach to the bottle that contains a stop (a pass that only
-   grazes the capture sphere is skipped); the pick slice ends where the tool leaves the stop
-   nearest the bottle, so the hold while the gripper closes belongs to picking, as in the
-   synthetic demonstrations (their pick slice ends where the lift begins). When no approach
-   contains a stop, the first approach's nearest sample is the cut.
+2. **Approaches and stops.** An approach to a goal point is a run of samples within
+   ``capture_radius`` of it (leaving the sphere for under 0.5 s and coming back does not end
+   it: noise at the surface). A *stop* is a run of at least ``min_stop`` seconds with the
+   smoothed speed below ``stop_speed`` (blips shorter than half a stop are bridged; an
+   oscillation such as the shake, whose speed only touches zero at its turning points, is not).
+3. **The bottle cut.** The first approach to the bottle with at least ``min_stop`` of a stop
+   inside the sphere (a pause that only grazes it, e.g. above the bottle, is skipped); of its
+   stops, the one nearest the bottle and any others within 2 cm of that, the pick slice ends
+   where the tool leaves the last. So the hold while the gripper closes belongs to picking, as
+   in the synthetic demonstrations (their pick slice ends where the lift begins); the cut lags
+   that boundary by the time the departing tool takes to exceed ``stop_speed`` (0.10-0.22 s on
+   the synthetic demonstrations). When no approach contains a stop, the first approach's
+   nearest sample is the last of the slice.
 4. **The tray cut.** The same, among the samples after the bottle cut; the place slice ends
    where the tool leaves the tray. Reset is the rest of the demonstration.
 
@@ -50,7 +55,7 @@ from bayeskino.errors import (
     SlicingError,
 )
 
-__all__ = ["GoalCut", "find_goal_cuts", "guess_goals", "slice_by_goals", "tool_path"]
+__all__ = ["CUT_GOALS", "GoalCut", "find_goal_cuts", "guess_goals", "slice_by_goals", "tool_path"]
 
 #: Goal points that :func:`slice_by_goals` needs, in the order the task reaches them.
 CUT_GOALS: tuple[str, str] = ("bottle", "tray")
@@ -112,6 +117,7 @@ def _stops(speed: np.ndarray, stop_speed: float, n_stop: int) -> list[tuple[int,
 
 def _moving_average(x: np.ndarray, width: int) -> np.ndarray:
     """Centred moving average of a (T,) signal over ``width`` samples (shorter windows at the ends)."""
+    width = min(width, x.size - 1 + x.size % 2)  # odd and no longer than x (np.convolve "same")
     if width <= 1:
         return x
     kern = np.ones(width)
@@ -185,7 +191,10 @@ def _goal_points(goals: Mapping[str, object], n: int) -> dict[str, np.ndarray]:
         )
     out = {}
     for g in CUT_GOALS:
-        v = np.asarray(goals[g], dtype=float)
+        try:
+            v = np.asarray(goals[g], dtype=float)
+        except (TypeError, ValueError):
+            v = np.full(1, np.nan)
         if v.shape == (3,):
             v = np.broadcast_to(v, (n, 3))
         if v.shape != (n, 3) or not np.all(np.isfinite(v)):

@@ -98,29 +98,38 @@ err = np.abs(res.q - truth.demos[0].q)
 print("joint error vs the true angles (rad):", np.round(err.max(axis=0), 4))
 
 # %% [markdown]
-# ## 4. A DemoSet from the recordings
+# ## 4. A DemoSet from the recordings, cut at its goal points
 #
-# `demos_from_bvh` does steps 1–3 for every file. Recordings carry no task slices or goals; a
-# user marks where picking, placing and resetting start (here we copy them from the synthetic
-# demonstrations the files were made from, which also gives us phase labels to check against).
+# `demos_from_bvh` does steps 1–3 for every file. Recordings carry no task slices or goals.
+# The paper cuts each demonstration "based on the significant goal points of the
+# demonstration, i.e., the bottle position and the tray position" into picking, placing and
+# resetting; `slice_by_goals` does that from the tool path (forward kinematics of the
+# retargeted angles): the pick slice ends where the tool leaves its stop at the bottle (within
+# `capture_radius` of the point), the place slice where it leaves the tray, reset is the rest.
+# The points are the tool (TCP) positions in the robot base frame, m — here the nominal task
+# geometry; with your own workcell, measure them, or let `guess_goals` propose them from where
+# the demonstrations stop (`bayeskino demos --from-bvh ... --bottle X,Y,Z --tray X,Y,Z` or
+# `--slice-by-goals` does the same on the command line).
 
 # %%
-from bayeskino.containers import Demonstration, DemoSet
+from bayeskino.demos import bartender_task
 from bayeskino.demos.retarget import demos_from_bvh
+from bayeskino.demos.slicing import find_goal_cuts, guess_goals, slice_by_goals
 
 recorded, results = demos_from_bvh(paths, seed=0, rate_hz=RATE_HZ)
 print(len(recorded), "demonstrations,", recorded.rate_hz, "Hz, joints", recorded.joint_names)
-demos = DemoSet(
-    demos=tuple(
-        Demonstration(t=r.t, q=r.q, qd=r.qd, phase=s.phase, demo_id=r.demo_id)
-        for r, s in zip(recorded.demos, truth.demos, strict=True)
-    ),
-    joint_names=recorded.joint_names,
-    slices=truth.slices,
-    phase_names=truth.phase_names,
-    goals=truth.goals,
-    task=truth.task,
-)
+print("slices:", dict(recorded.slices), "goals:", dict(recorded.goals))
+goal_points = {k: bartender_task().goals[k] for k in ("bottle", "tray")}
+print("guessed from the stops:", {k: np.round(v, 3) for k, v in guess_goals(recorded).items()})
+print("nominal:               ", {k: np.round(v, 3) for k, v in goal_points.items()})
+demos = slice_by_goals(recorded, goal_points)
+for c, d, s1, s2 in zip(
+    find_goal_cuts(recorded, goal_points), truth.demos, truth.slices["pick"], truth.slices["place"], strict=True
+):
+    print(
+        f"{c.demo_id}: pick ends {(c.pick_stop - s1[1]) * d.dt:+.2f} s, place {(c.place_stop - s2[1]) * d.dt:+.2f} s "
+        f"from the truth; tool {c.bottle_distance * 1e3:.0f} mm / {c.tray_distance * 1e3:.0f} mm from the points"
+    )
 print(
     "worst joint error over all takes (rad):",
     max(float(np.abs(a.q - b.q).max()) for a, b in zip(demos.demos, truth.demos, strict=True)),
@@ -129,28 +138,38 @@ print(
 # %% [markdown]
 # ## Primitives from the recordings
 #
-# With phase labels the primitives stage can run on its own (`posterior_from_labels` turns the
-# labels into a one-draw posterior); without them, the HSMM below finds the segments.
+# A recording has no phase labels; the HSMM below finds the segments. Because these takes were
+# made from synthetic demonstrations we do know the phases, and with them the primitives stage
+# can run on its own (`posterior_from_labels` turns the labels into a one-draw posterior).
 
 # %%
+import dataclasses
+
 import torch
 
 from bayeskino import primitives
 from bayeskino.containers import CNMPConfig
 
 torch.set_num_threads(1)
-labelled = primitives.posterior_from_labels(demos, "pick")
+labelled = dataclasses.replace(
+    demos,
+    demos=tuple(dataclasses.replace(r, phase=s.phase) for r, s in zip(demos.demos, truth.demos, strict=True)),
+    phase_names=truth.phase_names,
+)
+posterior = primitives.posterior_from_labels(labelled, "pick")
 library = primitives.build_library(
-    demos, labelled, CNMPConfig(steps=CNMP_STEPS), seed=0, num_variants=5, on_few="drop", progress=False
+    labelled, posterior, CNMPConfig(steps=CNMP_STEPS), seed=0, num_variants=5, on_few="drop", progress=False
 )
 print("pick: primitive types", library.states, "instances", library.num_instances)
 
 # %% [markdown]
 # ## The HSMM, sample spaces and a plan
 #
-# `bayeskino.pipeline.run` fits one HSMM per slice, builds the libraries and the sample spaces;
-# `bayeskino.planning.plan_task` then strings primitives together from the rest posture to the
-# bottle, the tray and back. (Skipped in smoke mode; set `BAYESKINO_NOTEBOOK_PLAN=1` to run it.)
+# `bayeskino.pipeline.run` fits one HSMM per slice of the sliced recordings (no labels used),
+# builds the libraries and the sample spaces; `bayeskino.planning.plan_task` then strings
+# primitives together from the recordings' mean start posture to the goal points they reached
+# (`demos.goals`: bottle, tray, rest). (Skipped in smoke mode; set `BAYESKINO_NOTEBOOK_PLAN=1`
+# to run it.)
 
 # %%
 if PLAN:

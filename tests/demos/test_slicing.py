@@ -4,11 +4,12 @@ Tolerance of the recovered boundaries. The synthetic pick slice ends where the l
 after the gripper has held still at the bottle for ~0.7 s (the place slice likewise at the
 tray). ``slice_by_goals`` cuts where the tool leaves that stop, i.e. where the smoothed tool
 speed rises past ``stop_speed`` (0.03 m/s). A minimum-jerk lift (16 cm in ~1.5 s, peak
-~0.2 m/s) needs ~0.1-0.2 s to get there, so the cut lands 0.10-0.22 s after the true boundary
-(measured over 240 cuts, seeds 10-29), never before it: the whole hold stays in the slice that
-reaches the goal. The tests allow 0 to 0.25 s and check that the last sample of the slice is
-still in the hold (the grasp/place phase or the first 0.25 s of the next, the tool within 6 mm
-of the true goal: ~2 mm of sensor noise on the angles plus at most ~3 mm of lift).
+~0.2 m/s) needs ~0.1-0.2 s to get there, so the cut lands 0.08-0.25 s after the true boundary
+(684 cuts at 20, 50 and 100 Hz, ``benchmarks/bench_slicing.py``), never before it: the whole
+hold stays in the slice that reaches the goal. The tests allow 0 to 0.3 s (one 20 Hz sample of
+slack) and check that the last sample of the slice is still in the hold (the grasp/place phase
+or the start of the next, the tool within 6 mm of the true goal, 4.8 mm at worst measured:
+~2 mm of sensor noise on the angles plus a few mm of lift).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ from bayeskino.errors import (
 
 SPEC = gen3_spec()
 GOALS = bartender_task().goals
-MAX_LAG_S = 0.25
+MAX_LAG_S = 0.3
 GOAL_TOL = 0.006
 
 

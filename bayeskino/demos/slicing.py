@@ -22,8 +22,8 @@ not. :func:`slice_by_goals` finds them from the tool path (forward kinematics of
    where the tool leaves the last. So the hold while the gripper closes belongs to picking, as
    in the synthetic demonstrations (their pick slice ends where the lift begins); the cut lags
    that boundary by the time the departing tool takes to exceed ``stop_speed`` (0.08-0.25 s on
-   the synthetic demonstrations, ``benchmarks/bench_slicing.py``). When no approach contains a stop, the first approach's
-   nearest sample is the last of the slice.
+   the synthetic demonstrations, ``benchmarks/bench_slicing.py``). When no approach contains
+   a stop, the first approach's nearest sample is the last of the slice.
 4. **The tray cut.** The same, among the samples after the bottle cut; the place slice ends
    where the tool leaves the tray. Reset is the rest of the demonstration.
 

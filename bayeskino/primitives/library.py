@@ -50,6 +50,7 @@ def build_library(
     temperature: float | None = None,
     on_few: Literal["raise", "drop"] = "raise",
     progress: bool | None = None,
+    endpoint_spread: float = 1.0,
 ) -> PrimitiveLibrary:
     """Build the primitive library of the posterior's task slice.
 
@@ -64,6 +65,10 @@ def build_library(
         on_few: what to do with types with fewer than ``config.min_instances`` instances:
             ``"raise"`` or ``"drop"`` (with a warning; listed in ``dropped_states``).
         progress: show a progress bar (default: only on a terminal).
+        endpoint_spread: endpoints are drawn from N(μ_i, s² Σ_i) with s = ``endpoint_spread``;
+            1 is the paper's N(μ_i, σ_i). A wider draw gives the planner variants that reach
+            further from the demonstrated endpoints (to get around obstacles); the score still
+            ranks them by how familiar the CNMP finds them.
 
     Returns:
         The library.
@@ -89,6 +94,7 @@ def build_library(
         temperature=temperature,
         dropped_states=dropped,
         progress=progress,
+        endpoint_spread=endpoint_spread,
     )
 
 
@@ -103,12 +109,14 @@ def build_library_from_instances(
     temperature: float | None = None,
     dropped_states: Sequence[int] = (),
     progress: bool | None = None,
+    endpoint_spread: float = 1.0,
 ) -> PrimitiveLibrary:
     """:func:`build_library` from already extracted (raw, unaligned) instances.
 
     Args:
         instances: raw instances of the slice, several types.
-        config, seed, num_variants, score, temperature, progress: as :func:`build_library`.
+        config, seed, num_variants, score, temperature, progress, endpoint_spread: as
+            :func:`build_library`.
         slice_name: the task slice.
         dropped_states: types left out upstream, recorded in the library.
 
@@ -118,6 +126,8 @@ def build_library_from_instances(
     config = config or CNMPConfig()
     if num_variants < 1:
         raise ConfigError(f"num_variants (n_e) must be >= 1, got {num_variants}.")
+    if not endpoint_spread > 0:
+        raise ConfigError(f"endpoint_spread must be > 0, got {endpoint_spread}.")
     rule = score_rule(score, temperature=temperature)
     check_instances(instances, min_instances=config.min_instances)
     aligned, _ = align(instances, num_phase=config.num_phase, window=config.dtw_window)
@@ -139,7 +149,7 @@ def build_library_from_instances(
         endpoint_cov.append(cov)
         report[f"{s}/shrinkage"] = lam
         report[f"{s}/n_train"] = float(len(y[s]))
-        e = sample_endpoints(mu, cov, num_variants, seed=rng)
+        e = sample_endpoints(mu, endpoint_spread**2 * cov, num_variants, seed=rng)
         mean, std = predict_arrays(trained, [m] * num_variants, [np.array([[1.0, *ei]]) for ei in e])
         variants.extend(make_variants(s, mean, std, e, rule))
     weights = {f"{s}/{n}": w for s in states for n, w in trained.weights(s).items()}

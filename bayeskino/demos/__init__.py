@@ -7,6 +7,8 @@ Public API:
 - :func:`load_demos` -- recordings from CSV / NPZ files or arrays, validated and resampled;
 - :func:`save_demos` / :func:`read_demos` -- a :class:`~bayeskino.containers.DemoSet` to and from
   a bayeskino artifact (the same as ``DemoSet.save`` / ``DemoSet.load``);
+- :func:`slice_by_goals` / :func:`guess_goals` -- cut real recordings into the pick / place /
+  reset slices at their nearest approach to the bottle and the tray (the paper's section III.B);
 - :func:`write_csv` -- one demonstration as a CSV recording that :func:`load_demos` reads back.
 """
 
@@ -18,6 +20,8 @@ from bayeskino.demos.loaders import load_demos as load_demos
 from bayeskino.demos.loaders import read_demos as read_demos
 from bayeskino.demos.loaders import save_demos as save_demos
 from bayeskino.demos.loaders import write_csv as write_csv
+from bayeskino.demos.slicing import guess_goals as guess_goals
+from bayeskino.demos.slicing import slice_by_goals as slice_by_goals
 from bayeskino.demos.synthetic import KEYPOSE_NAMES as KEYPOSE_NAMES
 from bayeskino.demos.synthetic import PHASE_NAMES as PHASE_NAMES
 from bayeskino.demos.synthetic import PHASE_SEQUENCE as PHASE_SEQUENCE
@@ -39,9 +43,11 @@ __all__ = [
     "bartender_task",
     "hermite_resample",
     "load_demos",
+    "guess_goals",
     "make_bartender_demos",
     "read_demos",
     "save_demos",
+    "slice_by_goals",
     "tool_pose",
     "write_csv",
 ]

@@ -255,7 +255,7 @@ def run(
         spec = gen3_spec()
         geometry = bartender_task(spec)
         goals = {k: np.mean(np.asarray(v), axis=0) for k, v in demos.goals.items()} or dict(geometry.goals)
-        start_q = np.mean([d.q[0] for d in demos.demos], axis=0)
+        start_q = _start_posture(demos, spec.continuous)
         t0 = time.perf_counter()
         ctx = make_context(
             demos, spec, Scene((), bartender_table(), "bartender"), posteriors, libraries, spaces,
@@ -291,6 +291,15 @@ def run(
 
         write_report(result, config, seed=seed, figures=config.figures)
     return result
+
+
+def _start_posture(demos: DemoSet, continuous: np.ndarray) -> np.ndarray:
+    """(J,) mean start posture of the demonstrations; continuous joints averaged on the circle."""
+    q0 = np.stack([d.q[0] for d in demos.demos])
+    ref = q0[0]
+    diff = q0 - ref
+    diff[:, continuous] = (diff[:, continuous] + np.pi) % (2 * np.pi) - np.pi
+    return ref + diff.mean(axis=0)
 
 
 def _fit_hsmm(demos: DemoSet, config: HSMMConfig, slice_name: str, seed: int) -> HSMMPosterior:

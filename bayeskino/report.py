@@ -45,6 +45,11 @@ def _finite(values: list[float]) -> np.ndarray:
     return a[np.isfinite(a)]
 
 
+def _median(values: list[float]) -> float:
+    a = _finite(values)
+    return float(np.median(a)) if a.size else float("nan")
+
+
 def method_summary(trials: TrialResults) -> dict[str, dict[str, Any]]:
     """Per method: success rate with its 95 % Wilson interval, failure causes, times, dynamics metrics."""
     out: dict[str, dict[str, Any]] = {}
@@ -62,13 +67,9 @@ def method_summary(trials: TrialResults) -> dict[str, dict[str, Any]]:
             "time_median_s": float(np.median(times)) if times.size else float("nan"),
             "time_p90_s": float(np.percentile(times, 90)) if times.size else float("nan"),
             "shake_present": float(np.mean([r.shake_present for r in rs])),
-            "shake_peak_hz_median": float(np.median(_finite([r.shake_peak_hz for r in rs]))) if rs else float("nan"),
-            "shake_amplitude_ratio_median": float(np.median(_finite([r.shake_amplitude_ratio for r in ok])))
-            if ok and _finite([r.shake_amplitude_ratio for r in ok]).size
-            else float("nan"),
-            "dtw_to_demo_median_m": float(np.median(_finite([r.dtw_to_demo for r in ok])))
-            if ok and _finite([r.dtw_to_demo for r in ok]).size
-            else float("nan"),
+            "shake_peak_hz_median": _median([r.shake_peak_hz for r in rs]),
+            "shake_amplitude_ratio_median": _median([r.shake_amplitude_ratio for r in ok]),
+            "dtw_to_demo_median_m": _median([r.dtw_to_demo for r in ok]),
         }
     return out
 

@@ -10,6 +10,7 @@ artifacts behind and a rerun picks up where it stopped.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -119,8 +120,8 @@ def _key(*parts: Any) -> str:
 class _Stages:
     """Cache of stage artifacts in ``run_dir/stages`` keyed by input hashes."""
 
-    def __init__(self, run_dir: Path, *, force: bool) -> None:
-        self.dir = run_dir / "stages"
+    def __init__(self, stage_dir: Path, *, force: bool) -> None:
+        self.dir = stage_dir
         self.dir.mkdir(parents=True, exist_ok=True)
         self.force = force
         self.reused: list[str] = []
@@ -171,6 +172,7 @@ def run(
     force: bool = False,
     progress: bool = True,
     evaluate: bool = True,
+    cache_dir: str | os.PathLike[str] | None = None,
 ) -> PipelineResult:
     """Run every stage of bayeskino on a set of demonstrations.
 
@@ -183,6 +185,8 @@ def run(
         force: recompute every stage even when its artifact exists.
         progress: show progress bars.
         evaluate: run the evaluation trials and write the report.
+        cache_dir: folder of the stage artifacts (default ``<run folder>/stages``); runs that
+            share it share their finished stages.
 
     Returns:
         The :class:`PipelineResult`; the run folder holds every artifact, the figures,
@@ -198,7 +202,10 @@ def run(
 
     run_dir = Path(out_dir) if out_dir is not None else Path("runs") / config.name
     _check_writable(run_dir)
-    stages = _Stages(run_dir, force=force)
+    stage_dir = Path(cache_dir) if cache_dir is not None else run_dir / "stages"
+    if cache_dir is not None:
+        _check_writable(stage_dir)
+    stages = _Stages(stage_dir, force=force)
     seeds = np.random.SeedSequence(seed).generate_state(8)
     t_start = time.perf_counter()
     if demos is None:
@@ -207,6 +214,12 @@ def run(
             _key("demos", config.num_demos, seed),
             lambda: demos_stage.make_bartender_demos(config.num_demos, seed=int(seeds[0])),
             DemoSet,
+        )
+    spec = gen3_spec()
+    if demos.num_joints != spec.num_joints:
+        raise ValidationError(
+            f"the demonstrations have {demos.num_joints} joints but the {spec.name} has {spec.num_joints}; "
+            "record all joints of the arm (joint_1 ... joint_7)."
         )
     missing = [s for s in config.slices if s not in demos.slices]
     if missing:
@@ -252,7 +265,6 @@ def run(
         from bayeskino.evaluation.run import make_context, run_trials
         from bayeskino.scenes import bartender_table
 
-        spec = gen3_spec()
         geometry = bartender_task(spec)
         goals = {k: np.mean(np.asarray(v), axis=0) for k, v in demos.goals.items()} or dict(geometry.goals)
         start_q = _start_posture(demos, spec.continuous)
@@ -262,7 +274,8 @@ def run(
             config.evaluation, config.planner, start_q=start_q, goals=goals, seed=int(seeds[4]),
         )  # fmt: skip
         key = _key("trials", demos_hash, [content_hash(x) for x in (*posteriors.values(), *libraries.values())],
-                   config.planner, config.evaluation, int(seeds[5]), config.p_min, config.num_draws)  # fmt: skip
+                   config.planner, dataclasses.replace(config.evaluation, executor="any"), int(seeds[5]),
+                   config.p_min, config.num_draws)  # fmt: skip
         with _progress(progress) as bar:
             task = bar.add_task(f"{config.evaluation.num_trials} trials", total=config.evaluation.num_trials)
             trials = stages.get(

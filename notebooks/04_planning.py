@@ -11,6 +11,8 @@ import os
 
 SMOKE = os.environ.get("BAYESKINO_SMOKE") == "1"
 OUT = os.environ.get("BAYESKINO_NOTEBOOK_OUT", "runs/notebooks")
+# stage artifacts shared by every smoke run (the tests, the notebooks and the figure scripts)
+CACHE = os.environ.get("BAYESKINO_SMOKE_CACHE", "runs/smoke") + "/quick/stages" if SMOKE else None
 
 # %% [markdown]
 # First the learned stages: demonstrations → HSMM per slice → CNMP libraries → sample spaces
@@ -19,8 +21,8 @@ OUT = os.environ.get("BAYESKINO_NOTEBOOK_OUT", "runs/notebooks")
 # %%
 from bayeskino.pipeline import PipelineConfig, run
 
-config = PipelineConfig.quick("nb04") if SMOKE else PipelineConfig(name="nb04")
-result = run(None, config, seed=0, out_dir=f"{OUT}/nb04", evaluate=False, progress=False)
+config = PipelineConfig.quick("quick") if SMOKE else PipelineConfig(name="nb04")
+result = run(None, config, seed=0, out_dir=f"{OUT}/nb04", evaluate=False, progress=False, cache_dir=CACHE)
 for s, space in result.spaces.items():
     print(
         f"{s:5s}: {len(space.states)} primitive types, {space.p_next.shape[2]} variants, "

@@ -13,16 +13,18 @@ import os
 
 SMOKE = os.environ.get("BAYESKINO_SMOKE") == "1"
 OUT = os.environ.get("BAYESKINO_NOTEBOOK_OUT", "runs/notebooks")
+# stage artifacts shared by every smoke run (the tests, the notebooks and the figure scripts)
+CACHE = os.environ.get("BAYESKINO_SMOKE_CACHE", "runs/smoke") + "/quick/stages" if SMOKE else None
 
 # %%
 from bayeskino.pipeline import PipelineConfig, run
 
-config = PipelineConfig.quick("nb05") if SMOKE else PipelineConfig(name="nb05")
+config = PipelineConfig.quick("quick") if SMOKE else PipelineConfig(name="nb05")
 if SMOKE:
     config = dataclasses.replace(
-        config, evaluation=dataclasses.replace(config.evaluation, num_trials=4, executor="inline"), figures=False
+        config, evaluation=dataclasses.replace(config.evaluation, num_trials=3, executor="inline"), figures=False
     )
-result = run(None, config, seed=0, out_dir=f"{OUT}/nb05", progress=False)
+result = run(None, config, seed=0, out_dir=f"{OUT}/nb05", progress=False, cache_dir=CACHE)
 trials = result.trials
 
 # %% [markdown]

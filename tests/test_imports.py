@@ -17,8 +17,8 @@ HEAVY = ("jax", "jaxlib", "numpyro", "torch", "pyro", "pytorch_kinematics", "arv
 )
 def test_numpy_only_modules_load_no_framework(module: str) -> None:
     code = (
-        "import sys, importlib; importlib.import_module(%r); "
-        "heavy = [m for m in %r if m in sys.modules]; print(','.join(heavy))" % (module, HEAVY)
+        f"import sys, importlib; importlib.import_module({module!r}); "
+        f"heavy = [m for m in {HEAVY!r} if m in sys.modules]; print(','.join(heavy))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "", f"{module} imported {out.stdout.strip()}"

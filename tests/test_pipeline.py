@@ -1,0 +1,175 @@
+"""The whole pipeline on the built-in demonstrations (quick profile), its cache and its bad inputs."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bayeskino.containers import Demonstration, DemoSet
+from bayeskino.errors import ArtifactError, ValidationError
+from bayeskino.io import load
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Shared with the notebooks and figure scripts in smoke mode, so CI computes the stages once.
+SMOKE_DIR = Path(os.environ.get("BAYESKINO_SMOKE_CACHE", ROOT / "runs" / "ci-smoke")) / "quick"
+NUM_TRIALS = 3
+
+
+def quick_config():
+    from bayeskino.pipeline import PipelineConfig
+
+    cfg = PipelineConfig.quick("quick")
+    return dataclasses.replace(
+        cfg, evaluation=dataclasses.replace(cfg.evaluation, num_trials=NUM_TRIALS, executor="inline")
+    )
+
+
+@pytest.fixture(scope="module")
+def quick_run():
+    from bayeskino.pipeline import run
+
+    return run(None, quick_config(), seed=0, out_dir=SMOKE_DIR, progress=False, cache_dir=SMOKE_DIR / "stages")
+
+
+@pytest.mark.slow
+def test_quick_pipeline_writes_report_and_figures(quick_run) -> None:
+    report = json.loads((SMOKE_DIR / "report.json").read_text())
+    assert report["trials"]["num_trials"] == NUM_TRIALS
+    assert set(report["slices"]) == {"pick", "place", "reset"}
+    for s in report["slices"].values():
+        assert s["num_used_states"] >= 2
+    assert {"hsmm-pick", "library-place", "trials", "total"} <= set(report["timings_s"])
+    assert report["versions"]["numpy"] == np.__version__
+    md = (SMOKE_DIR / "report.md").read_text()
+    assert "Success rate" in md and f"{NUM_TRIALS} trials" in md
+    for rel in report["figures"]:
+        path = SMOKE_DIR / rel
+        assert path.is_file() and path.stat().st_size > 5000, rel
+    # every stage artifact in the folder loads
+    for path in (SMOKE_DIR / "stages").glob("*.npz"):
+        load(path)
+
+
+@pytest.mark.slow
+def test_rerun_reuses_every_stage(quick_run) -> None:
+    from bayeskino.pipeline import run
+
+    again = run(None, dataclasses.replace(quick_config(), figures=False), seed=0, out_dir=SMOKE_DIR, progress=False)
+    assert {"demos", "hsmm-pick", "hsmm-place", "hsmm-reset", "library-pick", "trials"} <= set(again.reused)
+    assert [r.success for r in again.trials.results] == [r.success for r in quick_run.trials.results]
+
+
+@pytest.mark.slow
+def test_same_seed_same_outcomes_with_local_processes_and_dask(quick_run) -> None:
+    distributed = pytest.importorskip("distributed")
+    from bayeskino.chain import gen3_spec
+    from bayeskino.containers import Scene
+    from bayeskino.evaluation import EvaluationConfig, make_context, run_trials
+    from bayeskino.pipeline import _start_posture
+    from bayeskino.scenes import bartender_table
+
+    cfg = EvaluationConfig(num_trials=4, methods=("bayeskino", "replay"), executor="inline")
+    demos = quick_run.demos
+    spec = gen3_spec()
+    goals = {k: v.mean(axis=0) for k, v in demos.goals.items()}
+    ctx = make_context(
+        demos, spec, Scene((), bartender_table()), quick_run.posteriors, quick_run.libraries, quick_run.spaces,
+        cfg, quick_run.config.planner, start_q=_start_posture(demos, spec.continuous), goals=goals, seed=5,
+    )  # fmt: skip
+
+    def outcomes(executor: str) -> list[tuple[int, str, bool, str, int]]:
+        tr = run_trials(ctx, cfg, seed=11, executor=executor)
+        return [(r.trial, r.method, r.success, r.failure, r.tree_size) for r in tr.results]
+
+    inline = outcomes("inline")
+    assert outcomes("local:2") == inline
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        assert outcomes(cluster.scheduler_address.replace("tcp://", "dask://")) == inline
+
+
+def _demo_set(num_joints: int) -> DemoSet:
+    t = np.arange(60) * 0.02
+    q = np.tile(np.linspace(0, 0.5, 60)[:, None], (1, num_joints))
+    demo = Demonstration(t, q, np.gradient(q, t, axis=0), demo_id="d")
+    names = tuple(f"joint_{i + 1}" for i in range(num_joints))
+    return DemoSet((demo, demo), names, slices={"pick": ((0, 20), (0, 20)), "place": ((20, 40),) * 2,
+                                                "reset": ((40, 60),) * 2})  # fmt: skip
+
+
+def test_wrong_joint_count_is_refused(tmp_path: Path) -> None:
+    from bayeskino.pipeline import run
+
+    with pytest.raises(ValidationError, match="6 joints"):
+        run(_demo_set(6), quick_config(), seed=0, out_dir=tmp_path / "run", progress=False)
+    # and through the command line
+    path = tmp_path / "six.npz"
+    _demo_set(6).save(str(path))
+    out = subprocess.run(
+        [sys.executable, "-m", "bayeskino.cli", "run", "--quick", "--demos", str(path), "--out", str(tmp_path / "r")],
+        capture_output=True, text=True, env={**os.environ, "JAX_PLATFORMS": "cpu"},
+    )  # fmt: skip
+    assert out.returncode == 2
+    assert "6 joints" in out.stderr
+
+
+def test_unwritable_run_folder_is_refused(tmp_path: Path) -> None:
+    from bayeskino.pipeline import run
+
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    with pytest.raises(ArtifactError, match="not writable"):
+        run(None, quick_config(), seed=0, out_dir=blocker / "run", progress=False)
+
+
+@pytest.mark.slow
+def test_interrupted_run_resumes(quick_run, tmp_path: Path) -> None:
+    from bayeskino.pipeline import run
+
+    out = tmp_path / "run"
+    (out / "stages").mkdir(parents=True)
+    for p in (SMOKE_DIR / "stages").glob("*.npz"):
+        if p.name.startswith(("demos", "hsmm")):
+            shutil.copy(p, out / "stages" / p.name)
+    cmd = [sys.executable, "-m", "bayeskino.cli", "run", "--quick", "--trials", str(NUM_TRIALS),
+           "--executor", "inline", "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ})
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline and not list((out / "stages").glob("library-pick-*.npz")):
+            time.sleep(0.1)
+        assert list((out / "stages").glob("library-pick-*.npz")), "the run never finished its first library"
+    finally:
+        proc.send_signal(signal.SIGKILL)  # killed while it trains the next library
+        proc.wait()
+    for p in (out / "stages").glob("*.npz"):  # no half-written artifact under a final name
+        load(p)
+    result = run(None, quick_config(), seed=0, out_dir=out, progress=False, evaluate=False)
+    assert {"demos", "hsmm-pick", "hsmm-place", "hsmm-reset", "library-pick"} <= set(result.reused)
+
+
+@pytest.mark.slow
+def test_corrupt_artifact_is_recomputed_not_read(quick_run, tmp_path: Path) -> None:
+    from bayeskino.pipeline import run
+
+    out = tmp_path / "run"
+    shutil.copytree(SMOKE_DIR / "stages", out / "stages")
+    victim = next((out / "stages").glob("library-reset-*.npz"))
+    victim.write_bytes(victim.read_bytes()[:300])  # what a crash of a non-atomic writer would leave
+    with pytest.raises(ArtifactError):
+        load(victim)
+    result = run(None, quick_config(), seed=0, out_dir=out, progress=False, evaluate=False)
+    assert "library-reset" not in result.reused and "library-pick" in result.reused
+    load(victim)  # rewritten whole
+    assert result.libraries["reset"].states == quick_run.libraries["reset"].states

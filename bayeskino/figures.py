@@ -61,6 +61,8 @@ def figure_plans(
     num_panels: int = 4,
     dpi: int = 150,
     pdf: bool = False,
+    posteriors: Mapping[str, Any] | None = None,
+    trajectory_out: str | os.PathLike[str] | None = None,
 ) -> list[Path]:
     """Fig. 6: the first successful trials, re-planned with their own seeds, beside the demonstrations.
 
@@ -73,6 +75,9 @@ def figure_plans(
         method: the method whose plans are drawn (blue paths).
         num_panels: scenes drawn (the paper: 4).
         dpi, pdf: output resolution; also write a PDF.
+        posteriors: per slice; with ``trajectory_out``, the plan of panel (b) (or (a)) is timed
+            and saved there (a JointTrajectory artifact) with its six Fig. 7 snapshot times in
+            ``<stem>_times.npy``: initial posture, during picking, three during shaking, during placing.
     """
     from bayeskino.chain import ee_pose, gen3_spec
     from bayeskino.containers.robot import Scene
@@ -99,6 +104,7 @@ def figure_plans(
     chosen = [r for r in rows if r.success][:num_panels] or list(rows[:num_panels])
     base = Scene((), bartender_table(), "bartender")
     panels = []
+    plans = []
     for k, r in enumerate(chosen):
         scene = trial_scene(base, trials.candidate_obstacles, r.obstacles)
         is_valid, check_motion, ee_position = make_validity(
@@ -108,6 +114,7 @@ def figure_plans(
             start_q, goals, spaces, libraries, is_valid=is_valid, check_motion=check_motion, ee_position=ee_position,
             config=spec_m.planner, seed=r.seed, tolerance=tol, slices=slices, attempts=spec_m.attempts,
         )  # fmt: skip
+        plans.append(tp)
         panels.append(
             PlanPanel(
                 [ee_position(p.q) for p in tp.plans],
@@ -118,7 +125,55 @@ def figure_plans(
             )
         )
     fig = plot_plan_grid(panels)
-    return _save(fig, Path(out_dir), "fig6_plans", dpi=dpi, pdf=pdf)
+    written = _save(fig, Path(out_dir), "fig6_plans", dpi=dpi, pdf=pdf)
+    good = [tp for tp in plans if tp.success]
+    if trajectory_out is not None and posteriors is not None and good:
+        _save_fig7_trajectory(good[1] if len(good) > 1 else good[0], demos, posteriors, Path(trajectory_out))
+    return written
+
+
+def _save_fig7_trajectory(task: Any, demos: DemoSet, posteriors: Mapping[str, Any], path: Path) -> None:
+    """Time a successful task plan and save it with its six Fig. 7 snapshot times."""
+    from bayeskino.chain import gen3_spec
+    from bayeskino.evaluation.run import find_shake_state
+    from bayeskino.io import save
+    from bayeskino.timing import time_plan
+
+    spec = gen3_spec()
+    traj = time_plan(task, dict(posteriors), spec)
+    counts = [p.nodes.size for p in task.plans]
+    names = [p.slice_name for p in task.plans]
+    starts = np.concatenate([[0], np.cumsum(counts)])
+    seg_t = traj.segment_times
+
+    def slice_window(name: str) -> tuple[float, float]:
+        i = names.index(name)
+        return float(seg_t[starts[i]]), float(seg_t[starts[i + 1]])
+
+    pick = slice_window("pick") if "pick" in names else (0.0, traj.duration)
+    place_a, place_b = slice_window("place") if "place" in names else (pick[1], traj.duration)
+    shake_state, _ = find_shake_state(demos, posteriors["place"]) if "place" in posteriors else (-1, 0.0)
+    shake = (place_a, place_b)
+    if "place" in names and shake_state >= 0:
+        i = names.index("place")
+        local = np.flatnonzero(task.plans[i].states == shake_state)
+        if local.size:
+            g = starts[i] + int(local[0])
+            shake = (float(seg_t[g]), float(seg_t[g + 1]))
+    # three shaking snapshots at the extremes of the most oscillating joint
+    sel = (traj.t >= shake[0]) & (traj.t <= shake[1])
+    idx = np.flatnonzero(sel)
+    qs = traj.q[idx] - traj.q[idx].mean(axis=0)
+    j = int(np.argmax(qs.std(axis=0)))
+    thirds = np.array_split(np.arange(idx.size), 3)
+    picks = [thirds[0][np.argmax(qs[thirds[0], j])], thirds[1][np.argmin(qs[thirds[1], j])],
+             thirds[2][np.argmax(qs[thirds[2], j])]]  # fmt: skip
+    times = np.array(
+        [0.0, 0.5 * (pick[0] + pick[1]), *(traj.t[idx[p]] for p in picks), place_b - 0.25 * (place_b - place_a)]
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save(traj, path)
+    np.save(path.with_name(f"{path.stem}_times.npy"), times)
 
 
 def figure_success(trials: TrialResults, out_dir: str | os.PathLike[str], *, dpi: int = 150) -> list[Path]:

@@ -6,7 +6,7 @@ Writes ``fig7_snapshots.png`` (and ``.pdf`` unless ``--quick``), optionally ``fi
 The paper's panels: (a) initial posture, (b) during picking, (c)-(e) during shaking, (f) during
 placing. The trajectory is ``paper_figures/_cache/fig7_trajectory.npz`` (a saved, timed
 JointTrajectory, e.g. the pipeline's plan of the Fig. 6(b) scene) when it exists, with its
-snapshot times in ``fig7_times.npy`` beside it; otherwise a demonstration of the bartender
+snapshot times in ``fig7_trajectory_times.npy`` beside it; otherwise a demonstration of the bartender
 task (seed 0, demo 1) resampled to 100 Hz, with the snapshot times from its phase labels.
 
 Offscreen rendering needs OpenGL: the script tries ``MUJOCO_GL`` = (already set), ``egl``,
@@ -149,8 +149,8 @@ def main(out_dir: str | os.PathLike[str], *, smoke: bool, gif: bool = False, fal
 
     spec = gen3_spec()
     cached = CACHE / "fig7_trajectory.npz"
-    if cached.is_file() and (CACHE / "fig7_times.npy").is_file():
-        traj, times, task, events = load(cached), np.load(CACHE / "fig7_times.npy"), None, None
+    if cached.is_file() and (CACHE / "fig7_trajectory_times.npy").is_file():
+        traj, times, task, events = load(cached), np.load(CACHE / "fig7_trajectory_times.npy"), None, None
     else:
         traj, times, task, events = demo_trajectory()
     # Two obstacles of the Fig. 6(b) kind, placed clear of the played path.

@@ -13,10 +13,16 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.py"))
+#: Notebooks that run the quick pipeline share its stage cache: run them in one xdist group.
+PIPELINE_NOTEBOOKS = ("04_planning", "05_evaluation")
+PARAMS = [
+    pytest.param(p, id=p.stem, marks=[pytest.mark.xdist_group("pipeline")] if p.stem in PIPELINE_NOTEBOOKS else [])
+    for p in NOTEBOOKS
+]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+@pytest.mark.parametrize("path", PARAMS)
 def test_notebook_runs_in_smoke_mode(path: Path, tmp_path: Path) -> None:
     jupytext = pytest.importorskip("jupytext")
     nbclient = pytest.importorskip("nbclient")

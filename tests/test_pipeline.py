@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 #: Shared with the notebooks and figure scripts in smoke mode, so CI computes the stages once.
 SMOKE_DIR = Path(os.environ.get("BAYESKINO_SMOKE_CACHE", ROOT / "runs" / "ci-smoke")) / "quick"
 NUM_TRIALS = 3
+pytestmark = pytest.mark.xdist_group("pipeline")  # one worker computes the quick stages, the others reuse them
 
 
 def quick_config():

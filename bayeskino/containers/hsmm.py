@@ -29,6 +29,9 @@ class HSMMConfig:
         init_concentration: Dirichlet concentration of the initial-state distribution.
         emission: ``"full"`` or ``"diag"`` Gaussian covariance.
         niw_kappa0, niw_nu0_extra: NIW prior strength; nu0 = F + niw_nu0_extra.
+        niw_scale: prior mean covariance ``niw_scale * I`` (standardised units) when
+            ``niw_nu0_extra > 1``, i.e. Psi0 = niw_scale (nu0 - F - 1) I; a large ``niw_nu0_extra``
+            holds state covariances near it (broad states that span whole motions).
         duration_shape, duration_rate: Gamma prior on the Poisson / NB rate (prior mean
             shape / rate samples).
         nb_r_max: largest NB shape r considered by its discrete update (prior uniform on 1..nb_r_max).
@@ -57,6 +60,7 @@ class HSMMConfig:
     emission: Literal["full", "diag"] = "full"
     niw_kappa0: float = 0.25
     niw_nu0_extra: float = 2.0
+    niw_scale: float = 1.0
     duration_shape: float = 2.0
     duration_rate: float = 0.04
     nb_r_max: int = 30
@@ -90,6 +94,7 @@ class HSMMConfig:
             "nb_prob_a",
             "nb_prob_b",
             "velocity_weight",
+            "niw_scale",
         ):
             if not getattr(self, n) > 0:
                 raise ConfigError(f"HSMMConfig.{n} must be > 0, got {getattr(self, n)}.")

@@ -270,7 +270,7 @@ class HSMMGibbs(MCMCKernel):
         nu_n = nu0 + count
         m_n = sx / kappa_n[:, None]
         if cfg.emission == "full":
-            psi0 = (nu0 - f - 1.0) * jnp.eye(f, dtype=dt) if nu0 - f - 1.0 > 0 else jnp.eye(f, dtype=dt)
+            psi0 = cfg.niw_scale * (nu0 - f - 1.0 if nu0 - f - 1.0 > 0 else 1.0) * jnp.eye(f, dtype=dt)
             psi_n = psi0[None] + sxx - kappa_n[:, None, None] * m_n[:, :, None] * m_n[:, None, :]
             psi_n = 0.5 * (psi_n + jnp.swapaxes(psi_n, 1, 2))
             u = jnp.linalg.cholesky(psi_n)
@@ -288,7 +288,7 @@ class HSMMGibbs(MCMCKernel):
             z = jax.random.normal(k_mean, (num, f), dt)
             mean = m_n + jnp.einsum("lfg,lg->lf", xf, z) / jnp.sqrt(kappa_n)[:, None]
         else:
-            psi0 = max(nu0 - 2.0, 1e-3)
+            psi0 = cfg.niw_scale * max(nu0 - 2.0, 1e-3)
             sxx_d = jnp.diagonal(sxx, axis1=1, axis2=2) if sxx.ndim == 3 else sxx
             b_n = 0.5 * (psi0 + sxx_d - kappa_n[:, None] * m_n**2)
             a_n = 0.5 * nu_n[:, None]
@@ -462,7 +462,7 @@ class HSMMGibbs(MCMCKernel):
         m_n = sx / kappa_n[:, None]
         half_log_kappa = 0.5 * f * (jnp.log(cfg.niw_kappa0) - jnp.log(kappa_n))
         if cfg.emission == "full":
-            psi_s = nu0 - f - 1.0 if nu0 - f - 1.0 > 0 else 1.0
+            psi_s = cfg.niw_scale * (nu0 - f - 1.0 if nu0 - f - 1.0 > 0 else 1.0)
             psi0 = psi_s * jnp.eye(f, dtype=dt)
             psi_n = psi0[None] + sxx - kappa_n[:, None, None] * m_n[:, :, None] * m_n[:, None, :]
             psi_n = 0.5 * (psi_n + jnp.swapaxes(psi_n, 1, 2))
@@ -477,7 +477,7 @@ class HSMMGibbs(MCMCKernel):
                 - 0.5 * nu_n * logdet_n
                 + half_log_kappa
             )
-        psi0 = max(nu0 - 2.0, 1e-3)
+        psi0 = cfg.niw_scale * max(nu0 - 2.0, 1e-3)
         sxx_d = jnp.diagonal(sxx, axis1=1, axis2=2)
         b0, a0 = 0.5 * psi0, 0.5 * nu0
         b_n = 0.5 * (psi0 + sxx_d - kappa_n[:, None] * m_n**2)

@@ -53,14 +53,14 @@ def model_parameters(config: HSMMConfig, num_features: int) -> dict[str, Array]:
         duration = jnp.clip(jnp.diagonal(rows), 1e-12, 1.0 - 1e-7)[:, None]
     nu0 = f + config.niw_nu0_extra
     if config.emission == "full":
-        psi = max(nu0 - f - 1.0, 1.0) * jnp.eye(f)
+        psi = config.niw_scale * max(nu0 - f - 1.0, 1.0) * jnp.eye(f)
         cov = numpyro.sample("cov", dist.InverseWishart(nu0, psi).expand([num]).to_event(1))
         chol = jnp.linalg.cholesky(cov)
         mean = numpyro.sample(
             "mean", dist.MultivariateNormal(jnp.zeros(f), scale_tril=chol / math.sqrt(config.niw_kappa0)).to_event(1)
         )
     else:
-        psi = max(nu0 - 2.0, 1e-3)
+        psi = config.niw_scale * max(nu0 - 2.0, 1e-3)
         var = numpyro.sample("var", dist.InverseGamma(0.5 * nu0, 0.5 * psi).expand([num, f]).to_event(2))
         mean = numpyro.sample("mean", dist.Normal(0.0, jnp.sqrt(var / config.niw_kappa0)).to_event(2))
         cov = var[:, :, None] * jnp.eye(f)[None]

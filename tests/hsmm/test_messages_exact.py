@@ -116,7 +116,6 @@ def test_float32_close_to_float64_on_long_sequence():
     """float32 (default) stays within 1e-3 relative of float64 at T=1500, D=250, L=20."""
     import jax
     import jax.numpy as jnp
-    import jax
 
     from bayeskino.hsmm.messages import hsmm_filter
 

@@ -1,0 +1,96 @@
+"""HSMM Gibbs benchmark on the anchor data (5 x 1500 x 14, L=20, D_max=250; see shared/data/hsmm_anchor).
+
+Prints, per seed: compile time and median seconds per sweep of one chain (jitted sweep, blocking),
+the wall time of a full fit (4 chains x 200 sweeps through numpyro's MCMC), bulk ESS per second of
+the summed log-likelihood, and the frame accuracy of the reference segmentation after optimal
+matching. The classical implementation (pyhsmm) took 1.81-2.71 s per iteration on this machine.
+
+Usage: ``python benchmarks/bench_hsmm.py [--seeds 0 1 2] [--sweeps 200] [--chains 4]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+import numpy as np
+
+ANCHOR = Path(__file__).resolve().parents[2] / "shared" / "data" / "hsmm_anchor"
+CLASSICAL_S_PER_ITER = {0: 1.81, 1: 1.92, 2: 1.85}
+CLASSICAL_ACC = {0: 0.9997, 1: 0.8189, 2: 0.9989}
+
+
+def sweep_timing(x: np.ndarray, config, repeats: int = 20) -> tuple[float, float]:
+    import jax
+    import jax.numpy as jnp
+
+    from bayeskino.hsmm.gibbs import HSMMGibbs
+
+    xs = (x - x.reshape(-1, x.shape[-1]).mean(0)) / x.reshape(-1, x.shape[-1]).std(0)
+    kernel = HSMMGibbs(jnp.asarray(xs, jnp.float32), jnp.full((x.shape[0],), x.shape[1]), config)
+    state = kernel.init(jax.random.key(0), 0, None, (), {})
+    sweep = jax.jit(kernel._sweep_impl)
+    t0 = time.perf_counter()
+    state = jax.block_until_ready(sweep(state))
+    compile_s = time.perf_counter() - t0
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        state = jax.block_until_ready(sweep(state))
+        times.append(time.perf_counter() - t0)
+    return compile_s, float(np.median(times))
+
+
+def main() -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    from bayeskino import hsmm
+    from bayeskino.containers.hsmm import HSMMConfig
+
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--sweeps", type=int, default=200)
+    ap.add_argument("--chains", type=int, default=4)
+    a = ap.parse_args()
+    console = Console()
+    cfg = HSMMConfig(
+        max_states=20, max_duration=250, num_chains=a.chains, num_warmup=a.sweeps // 2, num_samples=a.sweeps // 2
+    )
+    table = Table(
+        title=f"HSMM Gibbs on the anchor data (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
+    )
+    for col in (
+        "seed", "compile s", "s / sweep (1 chain)", "speed-up vs pyhsmm", "fit wall s", "ESS/s loglik",
+        "R-hat loglik", "accuracy", "pyhsmm accuracy", "states used",
+    ):  # fmt: skip
+        table.add_column(col, justify="right")
+    for seed in a.seeds:
+        data = np.load(ANCHOR / f"anchor_seed{seed}.npz")
+        compile_s, per_sweep = sweep_timing(data["X"], cfg)
+        t0 = time.perf_counter()
+        post = hsmm.fit_arrays(list(data["X"]), cfg, key=seed)
+        wall = time.perf_counter() - t0
+        acc = hsmm.frame_accuracy(list(post.reference_states), list(data["z"]))
+        d = post.diagnostics
+        table.add_row(
+            str(seed),
+            f"{compile_s:.1f}",
+            f"{per_sweep:.3f}",
+            f"{CLASSICAL_S_PER_ITER[seed] / per_sweep:.0f}x",
+            f"{wall:.0f}",
+            f"{d['ess_log_likelihood'] / wall:.2f}",
+            f"{d['rhat_log_likelihood']:.2f}",
+            f"{acc:.4f}",
+            f"{CLASSICAL_ACC[seed]:.4f}",
+            str(post.used_states.size),
+        )
+        console.print(table)
+
+
+if __name__ == "__main__":
+    main()

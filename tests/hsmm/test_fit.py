@@ -1,0 +1,146 @@
+"""fit_arrays: bad input, the D_max warning, relabelling, resume, containers."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import numpy as np
+import pytest
+
+from bayeskino.containers.hsmm import HSMMConfig, HSMMPosterior
+from bayeskino.errors import ConfigError, HSMMDurationWarning, InsufficientDataError, ValidationError
+
+SMALL = HSMMConfig(
+    max_states=4, max_duration=12, num_chains=2, num_warmup=15, num_samples=10, emission="diag", duration_rate=0.2
+)
+
+
+def planted(rng: np.random.Generator, n: int = 2, seg: int = 20):
+    """Sequences of 3 planted states (one-hot means, noise 0.3), segments of ``seg`` samples."""
+    seqs, labels = [], []
+    for _ in range(n):
+        z = np.repeat(rng.permutation(3), seg)
+        seqs.append(np.eye(3)[z] * 3.0 + 0.3 * rng.normal(size=(z.size, 3)))
+        labels.append(z)
+    return seqs, labels
+
+
+@pytest.fixture(scope="module")
+def small_fit():
+    from bayeskino import hsmm
+
+    seqs, labels = planted(np.random.default_rng(0))
+    with pytest.warns(HSMMDurationWarning):  # segments of 20 samples, max_duration 12
+        post = hsmm.fit_arrays(seqs, SMALL, key=0)
+    return seqs, labels, post
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error"),
+    [
+        ({"max_states": 1}, ConfigError),
+        ({"max_duration": 0}, ConfigError),
+        ({"alpha": 0.0}, ConfigError),
+        ({"gamma": -1.0}, ConfigError),
+        ({"duration_rate": 0.0}, ConfigError),
+        ({"niw_kappa0": 0.0}, ConfigError),
+        ({"kappa": -0.5}, ConfigError),
+        ({"duration": "weibull"}, ConfigError),
+    ],
+)
+def test_bad_config(kwargs, error):
+    with pytest.raises(error):
+        HSMMConfig(**kwargs)
+
+
+def test_bad_sequences():
+    from bayeskino import hsmm
+
+    rng = np.random.default_rng(1)
+    good = rng.normal(size=(30, 3))
+    bad_nan = good.copy()
+    bad_nan[5, 1] = np.nan
+    with pytest.raises(ValidationError, match="NaN"):
+        hsmm.fit_arrays([good, bad_nan], SMALL, key=0)
+    with pytest.raises(ValidationError, match="features"):
+        hsmm.fit_arrays([good, rng.normal(size=(30, 4))], SMALL, key=0)
+    with pytest.raises(InsufficientDataError, match="min_length"):
+        hsmm.fit_arrays([good, good[:2]], SMALL, key=0)
+    with pytest.raises(InsufficientDataError):
+        hsmm.fit_arrays([], SMALL, key=0)
+    with pytest.raises(ValidationError, match=r"\(T, F\)"):
+        hsmm.fit_arrays([good[:, 0]], SMALL, key=0)
+    with pytest.raises(ValidationError, match="key"):
+        hsmm.fit_arrays([good], SMALL, key="seed")
+
+
+def test_posterior_layout_and_invariants(small_fit):
+    seqs, _labels, post = small_fit
+    c, d = SMALL.num_chains, SMALL.num_samples
+    k = SMALL.max_states
+    assert isinstance(post, HSMMPosterior)
+    assert post.transition.shape == (c, d, k, k)
+    np.testing.assert_allclose(post.transition.sum(-1), 1.0, atol=1e-6)
+    np.testing.assert_allclose(np.diagonal(post.transition, axis1=2, axis2=3), 0.0, atol=1e-6)
+    assert [s.shape for s in post.state_draws] == [(c, d, x.shape[0]) for x in seqs]
+    assert post.log_likelihood.shape == (c, d, len(seqs))
+    # reference: renumbered by first appearance, segments tile every sequence
+    assert int(post.reference_states[0][0]) == 0
+    for n, r in enumerate(post.reference_states):
+        segs = [s for s in post.reference if s.demo == n]
+        assert segs[0].start == 0 and segs[-1].stop == r.size
+        assert all(a.stop == b.start for a, b in itertools.pairwise(segs))
+        assert all(np.all(r[s.start : s.stop] == s.state) for s in segs)
+    assert set(post.finishing_states()) <= set(post.used_states)
+    assert set(post.start_states()) <= set(post.used_states)
+
+
+def test_relabelled_draws_agree_with_reference(small_fit):
+    """After relabelling, every draw's labels agree with the reference on most frames."""
+    _, _, post = small_fit
+    ref = np.concatenate(post.reference_states)
+    for c in range(post.state_draws[0].shape[0]):
+        for d in range(post.state_draws[0].shape[1]):
+            lab = np.concatenate([s[c, d] for s in post.state_draws])
+            assert np.mean(lab == ref) > 0.8
+
+
+def test_relabel_recovers_a_permutation():
+    from bayeskino.hsmm.relabel import match_permutation
+
+    rng = np.random.default_rng(5)
+    ref = np.repeat(rng.integers(0, 6, size=30), 7)
+    perm = rng.permutation(6)
+    inv = np.argsort(perm)
+    got = match_permutation(inv[ref], ref, 6)  # labels inv[ref] map back by got[old] = new
+    assert np.array_equal(got[inv[ref]], ref)
+
+
+def test_resume_continues_chains(small_fit, tmp_path):
+    from bayeskino import hsmm
+    from bayeskino.io import load, save
+
+    seqs, _, post = small_fit
+    path = save(post, tmp_path / "post.npz")
+    loaded = load(path)
+    assert loaded.sampler_state.keys() == post.sampler_state.keys()
+    with pytest.warns(HSMMDurationWarning):
+        more = hsmm.fit_arrays(seqs, SMALL, key=1, num_samples=5, resume=loaded)
+    assert more.state_draws[0].shape[:2] == (SMALL.num_chains, 5)
+    # continued from the saved state: the first new draw's parameters are the state's parameters
+    np.testing.assert_allclose(
+        np.sort(more.emission_mean[:, 0].ravel()),
+        np.sort(np.asarray(post.sampler_state["params.mean"]).ravel() * 1.0),
+        rtol=1e-5,
+        atol=1e-5,
+    )
+
+
+def test_resume_needs_sampler_state(small_fit):
+    from bayeskino import hsmm
+
+    seqs, _, post = small_fit
+    empty = dataclasses.replace(post, sampler_state={})
+    with pytest.raises(ValidationError, match="sampler state"):
+        hsmm.fit_arrays(seqs, SMALL, key=1, resume=empty)

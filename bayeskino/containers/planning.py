@@ -130,6 +130,17 @@ class PlannerConfig:
             one ``is_valid`` call per extension; 1 = Algorithm 1's one child per iteration
             through ``check_motion``.
         shortcut_rounds: most shortcuts accepted by the post-processing (``postprocess="shortcut"``).
+        goal_completion: when a candidate child is of a finishing-state type, also try it with
+            its endpoint moved by the least-Mahalanobis δ that puts the end effector on the
+            goal (:func:`bayeskino.planning.deform.complete_to_goal`); the primitive is deformed
+            as dq(s) + m(s) δ, m the minimum-jerk blend, so its residual (its dynamics) is kept.
+        perturbations: per candidate child, this many extra copies with the endpoint moved by
+            δ ~ N(0, perturbation_scale² Σ_k) (the variant as the centre of a local continuous
+            family, deformed the same way); 0 = only the library's variants.
+        perturbation_scale: s of the perturbations, in endpoint standard deviations.
+        max_mahalanobis: r, a deformed endpoint e + δ must lie within Mahalanobis distance r of
+            the type's endpoint mean under its endpoint covariance (what the CNMP supports);
+            undeformed variants are always allowed.
     """
 
     max_children: int = 10
@@ -143,6 +154,10 @@ class PlannerConfig:
     postprocess: str = "none"
     batch_children: int = 1
     shortcut_rounds: int = 2
+    goal_completion: bool = False
+    perturbations: int = 0
+    perturbation_scale: float = 1.0
+    max_mahalanobis: float = 3.0
 
     def __post_init__(self) -> None:
         for n in ("max_children", "max_depth", "max_iterations", "batch_children", "shortcut_rounds"):
@@ -158,6 +173,10 @@ class PlannerConfig:
             raise ConfigError("PlannerConfig.draws must be 'per_tree' or 'per_extension'.")
         if self.postprocess not in ("none", "shortcut"):
             raise ConfigError("PlannerConfig.postprocess must be 'none' or 'shortcut'.")
+        if self.perturbations < 0:
+            raise ConfigError(f"PlannerConfig.perturbations must be >= 0, got {self.perturbations}.")
+        if not (self.perturbation_scale > 0 and self.max_mahalanobis > 0):
+            raise ConfigError("PlannerConfig.perturbation_scale and max_mahalanobis must be > 0.")
 
 
 class PlanStatus(enum.Enum):
@@ -227,6 +246,8 @@ class Plan:
         num_motion_checks: primitives (candidate extensions) checked.
         cost: joint-space path length of ``q``, rad (the post-processing objective).
         goal_position: (3,) the goal point, m.
+        endpoint_offsets: (M, J) endpoint offset δ of each primitive of the path (zero for an
+            undeformed variant; see ``PlannerConfig.goal_completion``), rad, or None.
     """
 
     status: PlanStatus
@@ -246,6 +267,7 @@ class Plan:
     num_motion_checks: int = 0
     cost: float = float("nan")
     goal_position: np.ndarray | None = None
+    endpoint_offsets: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         check(isinstance(self.status, PlanStatus), self, "status must be a PlanStatus.")
@@ -257,6 +279,8 @@ class Plan:
         frozen_array(self, "variants", self.variants, shape=(m,), dtype=np.int64)
         frozen_array(self, "q", self.q, ndim=2)
         frozen_array(self, "segment_bounds", self.segment_bounds, shape=(m + 1,), dtype=np.int64)
+        if self.endpoint_offsets is not None:
+            frozen_array(self, "endpoint_offsets", self.endpoint_offsets, shape=(m, None))
 
     @property
     def success(self) -> bool:

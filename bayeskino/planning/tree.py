@@ -62,6 +62,7 @@ from bayeskino.containers import (
 )
 from bayeskino.errors import GoalUnreachableError, InvalidStartError, SampleSpaceError, ValidationError
 from bayeskino.interfaces import EndEffectorFn, MotionValidator, StateValidityChecker
+from bayeskino.planning.deform import complete_to_goal, deform, mahalanobis, min_jerk_blend, sample_offsets
 from bayeskino.planning.sample_space import path_log_prob
 from bayeskino.planning.termination import Progress, Termination, from_config
 
@@ -158,8 +159,22 @@ class _Tree:
     children: list[int] = field(default_factory=list)
     dist: list[float] = field(default_factory=list)
     remaining: dict[int, np.ndarray] = field(default_factory=dict)
+    traj: list[np.ndarray | None] = field(default_factory=list)
+    offset: list[np.ndarray | None] = field(default_factory=list)
 
-    def add(self, q: np.ndarray, parent: int, col: int, kidx: int, depth: int, dist: float) -> int:
+    def add(
+        self,
+        q: np.ndarray,
+        parent: int,
+        col: int,
+        kidx: int,
+        depth: int,
+        dist: float,
+        traj: np.ndarray | None = None,
+        offset: np.ndarray | None = None,
+    ) -> int:
+        self.traj.append(traj)
+        self.offset.append(offset)
         self.q.append(q)
         self.parent.append(parent)
         self.col.append(col)
@@ -305,6 +320,36 @@ def plan(
         p_start[hit[0]] = 1.0
     start_pmf = p_start[space.variant_state] * col_score
 
+    deforming = config.goal_completion or config.perturbations > 0
+    if deforming:
+        blend = min_jerk_blend(library.phase)
+        cov = np.asarray(library.endpoint_cov, float)
+        mu = np.asarray(library.endpoint_mean, float)
+        jit = 1e-12 * np.maximum(np.trace(cov, axis1=1, axis2=2), 1e-12)[:, None, None] * np.eye(cov.shape[-1])
+        prec = np.linalg.inv(cov + jit)
+        hit_tol = min(1e-3, 0.1 * tol)
+
+    def candidates(cols: np.ndarray, q_par: np.ndarray) -> tuple[list[int], list[np.ndarray | None]]:
+        """The candidate children of the drawn columns: the variants and their deformations."""
+        if not deforming:
+            return [int(c) for c in cols], [None] * len(cols)
+        out_c: list[int] = []
+        out_o: list[np.ndarray | None] = []
+        for c in cols:
+            k, e = int(space.variant_state[c]), dq[c, -1]
+            offs = np.zeros((1, e.size))
+            if config.perturbations:
+                extra = sample_offsets(cov[k], config.perturbations, scale=config.perturbation_scale, rng=rng)
+                offs = np.concatenate([offs, extra])
+            if config.goal_completion and finishing[k]:
+                d_goal, res = complete_to_goal(q_par + e + offs, goal, cov[k], ee_position)
+                offs = np.concatenate([offs, (offs + d_goal)[res <= hit_tol]])
+            keep = np.ones(offs.shape[0], bool)
+            keep[1:] = mahalanobis(e + offs[1:], mu[k], prec[k]) <= config.max_mahalanobis
+            out_c += [int(c)] * int(keep.sum())
+            out_o += [None] + [o for o in offs[1:][keep[1:]]]
+        return out_c, out_o
+
     informed = config.node_selection == "informed"
     if informed:
         hops = _hops_to_finish(space, space.p_next[draw] if per_tree else mean_table).astype(float)
@@ -367,22 +412,29 @@ def plan(
         cols = rng.choice(n_cols, size=b, replace=False, p=w / total)  # SELECT_CHILD, without replacement
         rem[cols] = False
         q_par = tree.q[node]
-        paths = [densify(q_par + dq[c], config.waypoint_step) for c in cols]
-        n_motion_checks += b
+        cand_cols, cand_offs = candidates(cols, q_par)
+        trajs = [dq[c] if o is None else deform(dq[c], o, blend) for c, o in zip(cand_cols, cand_offs, strict=True)]
+        paths = [densify(q_par + t, config.waypoint_step) for t in trajs]
+        n_motion_checks += len(paths)
         n_state_checks += sum(p.shape[0] for p in paths)
-        if b == 1:
+        if len(paths) == 1:
             ok = [bool(check_motion(paths[0]))]
         else:
             flags = np.asarray(is_valid(np.concatenate(paths, axis=0)), bool)
             splits = np.cumsum([p.shape[0] for p in paths])[:-1]
             ok = [bool(f.all()) for f in np.split(flags, splits)]
-        good = [c for c, o in zip(cols, ok, strict=True) if o]
+        good = [i for i, o in enumerate(ok) if o]
         if good:
-            q_new = np.stack([q_par + dq[c][-1] for c in good])
+            q_new = np.stack([q_par + trajs[i][-1] for i in good])
             dist = np.linalg.norm(np.asarray(ee_position(q_new), float) - goal, axis=1)
-            for c, qn, dn in zip(good, q_new, dist, strict=True):
+            if deforming:  # a node keeps at most K children: the ones nearest the goal
+                order = np.argsort(dist, kind="stable")[: max(0, max_k - tree.children[node])]
+                good, q_new, dist = [good[i] for i in order], q_new[order], dist[order]
+            for i, qn, dn in zip(good, q_new, dist, strict=True):
+                c = cand_cols[i]
                 ck = int(space.variant_state[c])
-                child = tree.add(qn, node, int(c), ck, tree.depth[node] + 1, float(dn))
+                traj = trajs[i] if deforming else None
+                child = tree.add(qn, node, int(c), ck, tree.depth[node] + 1, float(dn), traj, cand_offs[i])
                 tree.children[node] += 1
                 if dn <= tol and finishing[ck]:
                     found = child
@@ -405,10 +457,16 @@ def plan(
     return _make_plan(tree, nodes, dq, space, draw, status, n_state_checks, n_motion_checks, n_iter, t_start, problem)
 
 
+def _traj(tree: _Tree, node: int, dq: np.ndarray) -> np.ndarray:
+    """The (possibly deformed) primitive trajectory that produced ``node``."""
+    t = tree.traj[node]
+    return dq[tree.col[node]] if t is None else t
+
+
 def _stitch(tree: _Tree, nodes: list[int], dq: np.ndarray, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     parts, bounds, row = [q0[None]], [0], 0
     for n in nodes:
-        parts.append(tree.q[tree.parent[n]] + dq[tree.col[n]][1:])
+        parts.append(tree.q[tree.parent[n]] + _traj(tree, n, dq)[1:])
         row += dq.shape[1] - 1
         bounds.append(row)
     return np.concatenate(parts, axis=0), np.array(bounds if nodes else [0], np.int64)
@@ -441,6 +499,10 @@ def _make_plan(
         depth=np.array(tree.depth, np.int64),
     )
     end = nodes[-1] if nodes else 0
+    offsets = np.zeros((len(nodes), dq.shape[2]))
+    for m, n in enumerate(nodes):
+        if tree.offset[n] is not None:
+            offsets[m] = tree.offset[n]
     return Plan(
         status=status,
         nodes=np.array(nodes, np.int64),
@@ -459,6 +521,7 @@ def _make_plan(
         num_motion_checks=int(n_motion_checks),
         cost=path_length(q),
         goal_position=problem.goal_position,
+        endpoint_offsets=offsets,
     )
 
 
@@ -491,18 +554,17 @@ def _shortcut(
             return p_start[space.variant_state[nxt_col]] * col_score[nxt_col] > 0
         return table[space.variant_state[prev_col], nxt_col] > 0
 
-    def cost_of(cols: list[int]) -> float:
-        return sum(path_length(dq[c]) for c in cols)
-
     for _ in range(config.shortcut_rounds):
         improved = False
         cols = [tree.col[n] for n in nodes]
+        trajs = [_traj(tree, n, dq) for n in nodes]
+        lengths = [path_length(t) for t in trajs]
         m = len(cols)
         for span in range(m - 1, 0, -1):
             for a in range(0, m - span + 1):
                 b = a + span
                 new = cols[:a] + cols[b:]
-                if not new or cost_of(new) >= cost_of(cols):
+                if not new or sum(lengths[:a]) + sum(lengths[b:]) >= sum(lengths):
                     continue
                 prev = cols[a - 1] if a > 0 else -1
                 if b < m and not allowed(prev, cols[b]):
@@ -511,12 +573,12 @@ def _shortcut(
                     continue
                 q = tree.q[nodes[a - 1]] if a > 0 else tree.q[0]
                 ok, qs = True, []
-                for c in cols[b:]:
+                for t in trajs[b:]:
                     checks += 1
-                    if not bool(check_motion(densify(q + dq[c], config.waypoint_step))):
+                    if not bool(check_motion(densify(q + t, config.waypoint_step))):
                         ok = False
                         break
-                    q = q + dq[c][-1]
+                    q = q + t[-1]
                     qs.append(q)
                 if not ok:
                     continue
@@ -526,9 +588,12 @@ def _shortcut(
                 parent = nodes[a - 1] if a > 0 else 0
                 new_nodes = nodes[:a]
                 dists = np.linalg.norm(np.asarray(ee_position(np.stack(qs)), float) - goal, axis=1) if qs else []
-                for c, qn, dn in zip(cols[b:], qs, dists, strict=True):
+                for n_old, qn, dn in zip(nodes[b:], qs, dists, strict=True):
+                    c = tree.col[n_old]
                     ck = int(space.variant_state[c])
-                    parent = tree.add(qn, parent, c, ck, tree.depth[parent] + 1, float(dn))
+                    parent = tree.add(
+                        qn, parent, c, ck, tree.depth[parent] + 1, float(dn), tree.traj[n_old], tree.offset[n_old]
+                    )
                     tree.children[tree.parent[parent]] += 1
                     new_nodes.append(parent)
                 nodes = new_nodes

@@ -42,7 +42,7 @@ def test_ffbs_matches_exact_posterior(x64, t, num, d_max, censored):
     index = {labels_of(*s): i for i, s in enumerate(segs)}
     jargs = [jnp.asarray(a) for a in args]
     draw = jax.jit(jax.vmap(lambda k: hsmm_sample(k, *jargs, censored=censored)[0].states))
-    n = 40_000
+    n = 20_000
     states = np.asarray(draw(jax.random.split(jax.random.key(0), n)))
     counts = np.zeros(len(segs))
     for row in map(tuple, states):

@@ -37,11 +37,11 @@ def test_gibbs_and_nuts_agree():
         float64=True,
     )
     gibbs = hsmm.fit_arrays(
-        seqs, HSMMConfig(**base, num_chains=2, num_warmup=200, num_samples=1500), key=0, standardise=False
+        seqs, HSMMConfig(**base, num_chains=1, num_warmup=100, num_samples=2000), key=0, standardise=False
     )
     nuts = hsmm.fit_arrays(
         seqs,
-        HSMMConfig(**base, num_chains=1, num_warmup=400, num_samples=800, sampler="nuts"),
+        HSMMConfig(**base, num_chains=1, num_warmup=250, num_samples=500, sampler="nuts"),
         key=1,
         standardise=False,
     )

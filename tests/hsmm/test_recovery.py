@@ -1,0 +1,76 @@
+"""Recovery of known segmentations: the anchor data (seed 1 trapped the classical sampler) and the
+bartender demonstrations' ground-truth phases."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bayeskino.containers.hsmm import HSMMConfig
+
+ANCHOR = Path(__file__).resolve().parents[3] / "shared" / "data" / "hsmm_anchor"
+
+
+@pytest.mark.slow
+def test_anchor_seed1_recovered():
+    """L=20, D_max=250, 4 chains x 100 sweeps (the benchmark runs 200 sweeps on all seeds)."""
+    from bayeskino import hsmm
+
+    path = ANCHOR / "anchor_seed1.npz"
+    if not path.is_file():
+        pytest.skip(f"anchor data not found at {path}")
+    data = np.load(path)
+    cfg = HSMMConfig(max_states=20, max_duration=250, num_chains=4, num_warmup=60, num_samples=40)
+    post = hsmm.fit_arrays(list(data["X"]), cfg, key=1)
+    acc = hsmm.frame_accuracy(list(post.reference_states), list(data["z"]))
+    assert acc >= 0.99, acc
+    assert post.used_states.size >= 8  # 8 true states; at 100 sweeps the reference may keep 1-2 tiny extras
+    np.testing.assert_allclose(post.transition.sum(-1), 1.0, atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def bartender_fits():
+    from bayeskino import hsmm
+    from bayeskino.demos import make_bartender_demos
+
+    demos = make_bartender_demos(5, seed=0)
+    cfg = HSMMConfig(num_chains=2, num_warmup=60, num_samples=20)
+    fits = {name: hsmm.fit(demos, cfg, key=i, slice_name=name) for i, name in enumerate(demos.slices)}
+    return demos, fits
+
+
+def _truth(demos, name):
+    return [d.phase[a:b] for d, (a, b) in zip(demos.demos, demos.slices[name], strict=True)]
+
+
+@pytest.mark.slow
+def test_bartender_states_and_shake(bartender_fits):
+    """3-12 used states per slice; the shake frames are covered by states (almost) only the shake uses."""
+    demos, fits = bartender_fits
+    for post in fits.values():
+        assert 3 <= post.used_states.size <= 12
+    ref = np.concatenate(fits["place"].reference_states)
+    truth = np.concatenate(_truth(demos, "place"))
+    shake = truth == demos.phase_names.index("shake")
+    states, counts = np.unique(ref[shake], return_counts=True)
+    main = states[counts >= 0.2 * shake.sum()]
+    assert main.size >= 1
+    for s in main:
+        # purity: measured 0.89 (the rest are to_shake / carry frames at the blurred phase boundaries)
+        assert np.mean(shake[ref == s]) >= 0.85, (s, np.mean(shake[ref == s]))
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="Gaussian emissions split each 2-3 s joint-space motion phase (reach, to_shake, carry, reset) into "
+    "several states; one-to-one frame accuracy vs the phases is 0.47-0.71 (see the hsmm report)",
+)
+def test_bartender_phase_accuracy(bartender_fits):
+    from bayeskino import hsmm
+
+    demos, fits = bartender_fits
+    for name, post in fits.items():
+        assert hsmm.frame_accuracy(list(post.reference_states), _truth(demos, name)) >= 0.95, name

@@ -2,6 +2,8 @@ site_name: bayeskino
 site_description: Bayesian learning from demonstration with kinodynamic motion planning for robot arms
 repo_name: bayeskino
 strict: true
+exclude_docs: |
+  build.py
 theme:
   name: material
   features:
@@ -35,7 +37,7 @@ plugins:
   - search
   - mkdocs-jupyter:
       execute: false
-      include_source: true
+      include: ["*.ipynb"]
   - mkdocstrings:
       handlers:
         python:
@@ -46,6 +48,9 @@ plugins:
             show_root_heading: true
             members_order: source
             filters: ["!^_"]
+            docstring_options:
+              warn_unknown_params: false
+              warn_missing_types: false
 markdown_extensions:
   - admonition
   - tables

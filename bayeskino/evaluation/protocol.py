@@ -30,7 +30,7 @@ from bayeskino.containers.demos import DemoSet
 from bayeskino.containers.robot import Obstacle, RobotSpec, Scene
 from bayeskino.errors import ValidationError
 
-__all__ = ["ObstacleProtocol", "make_candidate_obstacles", "trial_draws", "trial_scene"]
+__all__ = ["ObstacleProtocol", "make_candidate_obstacles", "sphere_arm_clearance", "trial_draws", "trial_scene"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -40,22 +40,50 @@ class ObstacleProtocol:
     Attributes:
         num_candidates: size of the fixed candidate set.
         radius: (min, max) sphere radius, m.
+        depth: (min, max) penetration of the sphere into the demonstrated arm where it is
+            placed, m: how strongly it interferes.
+        min_penetration: a demonstration counts as blocked when the sphere penetrates its arm
+            by at least this much somewhere in the slice, m.
+        blocked_fraction: share of the demonstrations a candidate must block.
         goal_clearance: smallest distance from a sphere's surface to any goal point, m.
         min_separation: smallest distance between two candidate centres, m.
-        start_clearance: smallest clearance of the start and goal postures, m.
+        start_clearance: smallest clearance of the start and demonstrated goal postures, m.
         edge_fraction: share of each slice at its start and end where no anchor is taken.
-        arm_fraction: share of candidates anchored on the arm (elbow / wrist) rather than the tool.
-        slices: the slices to interfere with, candidates spread evenly over them.
+        tool_fraction: share of anchors on the gripper (the end-effector path) rather than
+            on the wrist and forearm.
+        slices: the slices to interfere with, candidates spread over them.
     """
 
     num_candidates: int = 12
-    radius: tuple[float, float] = (0.05, 0.08)
+    radius: tuple[float, float] = (0.04, 0.07)
+    depth: tuple[float, float] = (0.01, 0.03)
+    min_penetration: float = 0.005
+    blocked_fraction: float = 0.5
     goal_clearance: float = 0.03
     min_separation: float = 0.10
     start_clearance: float = 0.015
-    edge_fraction: float = 0.2
-    arm_fraction: float = 0.3
+    edge_fraction: float = 0.15
+    tool_fraction: float = 0.6
     slices: tuple[str, ...] = ("pick", "place", "reset")
+
+
+def _capsules_world(spec: RobotSpec, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Capsule segment end points in the world frame: (B, C, 3) each."""
+    frames = fk(spec, q)[:, spec.capsule_link]
+    rot, pos = frames[..., :3, :3], frames[..., :3, 3]
+    a = np.einsum("bcij,cj->bci", rot, spec.capsule_a) + pos
+    b = np.einsum("bcij,cj->bci", rot, spec.capsule_b) + pos
+    return a, b
+
+
+def sphere_arm_clearance(spec: RobotSpec, sphere: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Signed distance (m) between a sphere (x, y, z, r) and the arm's capsules, per configuration (B,)."""
+    a, b = _capsules_world(spec, np.atleast_2d(q))
+    c = np.asarray(sphere[:3], float)
+    ab = b - a
+    t = np.clip(np.einsum("bci,bci->bc", c - a, ab) / np.maximum(np.einsum("bci,bci->bc", ab, ab), 1e-12), 0, 1)
+    d = np.linalg.norm(a + t[..., None] * ab - c, axis=-1) - spec.capsule_radius - sphere[3]
+    return d.min(axis=1)
 
 
 def make_candidate_obstacles(
@@ -64,20 +92,23 @@ def make_candidate_obstacles(
     protocol: ObstacleProtocol,
     *,
     seed: int,
-    is_free: object | None = None,
-    max_tries: int = 20000,
+    max_tries: int = 6000,
 ) -> np.ndarray:
-    """Draw the fixed candidate set of interfering spheres.
+    """Draw the fixed candidate set of interfering spheres (see the module docstring).
+
+    Each candidate is placed against the arm of one demonstration at one instant in the
+    middle of a slice — on the gripper (the end-effector path) or on the wrist or forearm —
+    penetrating it by a depth drawn from ``protocol.depth``; it is kept when it blocks at
+    least ``blocked_fraction`` of the demonstrations in that slice, leaves every goal point
+    and every demonstrated start and goal posture clear, stays off the table and away from
+    the other candidates.
 
     Args:
         demos: the demonstrations (with slices and goals).
-        spec: the robot (FK of the demonstrations).
+        spec: the robot (FK and collision capsules).
         protocol: the settings.
         seed: seed of the draw.
-        is_free: optional ``is_free(sphere (4,), q (B, J)) -> bool`` that says whether the arm
-            at configurations ``q`` keeps ``start_clearance`` from the sphere; the evaluation
-            passes one built on :class:`bayeskino.robot.CollisionChecker`.
-        max_tries: give up after this many rejected draws.
+        max_tries: give up after this many draws.
 
     Returns:
         (M, 4) spheres as (x, y, z, radius), m.
@@ -86,10 +117,6 @@ def make_candidate_obstacles(
         ValidationError: fewer than two candidates could be placed.
     """
     rng = np.random.default_rng(seed)
-    ee = spec.ee_index
-    elbow = spec.link_names.index("forearm_link") if "forearm_link" in spec.link_names else ee
-    wrist = spec.link_names.index("spherical_wrist_2_link") if "spherical_wrist_2_link" in spec.link_names else ee
-    frames = [fk(spec, d.q)[:, :, :3, 3] for d in demos.demos]
     goals = np.concatenate([np.asarray(v) for v in demos.goals.values()], axis=0) if demos.goals else np.zeros((0, 3))
     key_q = np.stack(
         [d.q[0] for d in demos.demos]
@@ -98,6 +125,17 @@ def make_candidate_obstacles(
     slices = [s for s in protocol.slices if s in demos.slices] or list(demos.slices)
     if not slices:
         raise ValidationError("the demonstrations have no task slices to place obstacles along.")
+    tool_caps = np.flatnonzero(spec.capsule_link >= spec.num_joints)  # capsules on the fixed tool frames
+    arm_caps = np.flatnonzero((spec.capsule_link >= spec.num_joints - 3) & (spec.capsule_link < spec.num_joints))
+    if tool_caps.size == 0:
+        tool_caps = np.array([int(np.argmax(spec.capsule_link))])
+    if arm_caps.size == 0:
+        arm_caps = tool_caps
+    caps = {
+        s: [_capsules_world(spec, d.q[a:b]) for d, (a, b) in zip(demos.demos, demos.slices[s], strict=True)]
+        for s in slices
+    }
+    need = int(np.ceil(protocol.blocked_fraction * len(demos.demos)))
     out: list[np.ndarray] = []
     per_slice = {s: 0 for s in slices}
     tries = {s: 0 for s in slices}
@@ -110,31 +148,38 @@ def make_candidate_obstacles(
         s = min(open_slices, key=lambda name: (per_slice[name], slices.index(name)))
         tries[s] += 1
         n = int(rng.integers(len(demos.demos)))
-        a, b = demos.slices[s][n]
-        lo = a + int(protocol.edge_fraction * (b - a))
-        hi = b - int(protocol.edge_fraction * (b - a))
+        a_w, b_w = caps[s][n]
+        length = a_w.shape[0]
+        lo, hi = int(protocol.edge_fraction * length), length - int(protocol.edge_fraction * length)
         if hi <= lo:
             continue
         t = int(rng.integers(lo, hi))
-        link = ee if rng.random() >= protocol.arm_fraction else (elbow if rng.random() < 0.5 else wrist)
-        anchor = frames[n][t, link]
+        c = int(rng.choice(tool_caps if rng.random() < protocol.tool_fraction else arm_caps))
+        axis_point = a_w[t, c] + rng.uniform() * (b_w[t, c] - a_w[t, c])
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
         r = float(rng.uniform(*protocol.radius))
-        offset = rng.normal(size=3)
-        centre = anchor + offset / np.linalg.norm(offset) * rng.uniform(0.0, 0.5 * r)
+        depth = float(rng.uniform(*protocol.depth))
+        centre = axis_point + direction * (spec.capsule_radius[c] + r - depth)
+        sphere = np.array([*centre, r])
         if centre[2] - r < 0.02:
             continue
         if goals.size and np.min(np.linalg.norm(goals - centre, axis=1)) < r + protocol.goal_clearance:
             continue
         if out and np.min(np.linalg.norm(np.array(out)[:, :3] - centre, axis=1)) < protocol.min_separation:
             continue
-        sphere = np.array([*centre, r])
-        if is_free is not None and not is_free(sphere, key_q):  # type: ignore[operator]
+        if np.min(sphere_arm_clearance(spec, sphere, key_q)) < protocol.start_clearance:
+            continue
+        blocked = 0
+        for d, (a, b) in zip(demos.demos, demos.slices[s], strict=True):
+            blocked += bool(np.min(sphere_arm_clearance(spec, sphere, d.q[a:b])) < -protocol.min_penetration)
+        if blocked < need:
             continue
         out.append(sphere)
         per_slice[s] += 1
     if len(out) < 2:
         raise ValidationError(
-            f"could place only {len(out)} candidate obstacles; relax ObstacleProtocol (goal_clearance, radius)."
+            f"could place only {len(out)} candidate obstacles; relax ObstacleProtocol (depth, radius, goal_clearance)."
         )
     return np.array(out)
 

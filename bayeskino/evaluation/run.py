@@ -133,19 +133,10 @@ def make_context(
         goals: slice -> (3,) goal point, or goal name (bottle/tray/rest) -> point.
         seed: seed of the candidate obstacles.
     """
-    from bayeskino.robot import CollisionChecker
-
     slices = tuple(s for s in ("pick", "place", "reset") if s in spaces) or tuple(spaces)
     slice_goals = {s: np.asarray(goals[s] if s in goals else goals[SLICE_GOALS[s]], float) for s in slices}
 
-    def is_free(sphere: np.ndarray, q: np.ndarray) -> bool:
-        from bayeskino.containers.robot import Obstacle
-
-        scene = base_scene.with_obstacles((Obstacle.sphere(sphere[:3], float(sphere[3])),))
-        chk = CollisionChecker(spec, scene, margin=config.protocol.start_clearance, self_collision=False)
-        return not bool(np.any(chk.in_collision(q)))
-
-    candidates = make_candidate_obstacles(demos, spec, config.protocol, seed=seed, is_free=is_free)
+    candidates = make_candidate_obstacles(demos, spec, config.protocol, seed=seed)
     shake_state, amp = find_shake_state(demos, posteriors["place"]) if "place" in posteriors else (-1, np.nan)
     methods = default_methods(planner)
     if config.methods:

@@ -13,6 +13,7 @@ relabelled to the reference, ``duration_mean (state)``, ``transition (state, nex
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import arviz as az
@@ -70,7 +71,10 @@ def summary(posterior: HSMMPosterior, var_names: list[str] | None = None) -> Any
     idata = to_inference_data(posterior)
     names = var_names or ["log_likelihood", "num_segments", "num_used_states", "duration_mean"]
     names = [n for n in names if n in _group(idata).data_vars]
-    return az.summary(idata, var_names=names)
+    with warnings.catch_warnings():
+        # constant draws (e.g. the number of used states) have no variance: R-hat is NaN, not an error
+        warnings.filterwarnings("ignore", message="(invalid value|divide by zero) encountered", category=RuntimeWarning)
+        return az.summary(idata, var_names=names)
 
 
 def _group(idata: Any) -> Any:

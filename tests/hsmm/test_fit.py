@@ -144,3 +144,35 @@ def test_resume_needs_sampler_state(small_fit):
     empty = dataclasses.replace(post, sampler_state={})
     with pytest.raises(ValidationError, match="sampler state"):
         hsmm.fit_arrays(seqs, SMALL, key=1, resume=empty)
+
+
+def test_to_inference_data(small_fit):
+    from bayeskino import hsmm
+
+    _, _, post = small_fit
+    idata = hsmm.to_inference_data(post)
+    group = idata.posterior
+    assert group["log_likelihood"].shape == (SMALL.num_chains, SMALL.num_samples)
+    assert group["transition"].shape[2:] == (post.used_states.size, post.used_states.size)
+    table = hsmm.summary(post)
+    assert {"r_hat", "ess_bulk", "ess_tail"} <= set(table.columns)
+    assert "log_likelihood" in table.index
+
+
+def test_prior_predictive():
+    """numpyro Predictive simulates states and data from the model; durations respect D_max."""
+    import jax
+    import jax.numpy as jnp
+    from numpyro.infer import Predictive
+
+    from bayeskino.hsmm.model import hsmm_model
+
+    cfg = HSMMConfig(max_states=3, max_duration=5, emission="diag", duration_rate=0.5)
+    lengths = jnp.array([30, 30])
+    pred = Predictive(hsmm_model, num_samples=20)(jax.random.key(0), None, lengths, cfg, 2)
+    states = np.asarray(pred["states"])
+    assert states.shape == (20, 2, 30) and pred["x"].shape == (20, 2, 30, 2)
+    for row in states.reshape(-1, 30):
+        cut = np.r_[0, np.flatnonzero(np.diff(row)) + 1, 30]
+        assert np.all(np.diff(cut)[:-1] <= cfg.max_duration)  # complete segments <= D_max
+        assert np.all(row[cut[:-1][1:]] != row[cut[:-1][:-1]])  # no self-transitions

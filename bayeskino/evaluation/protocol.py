@@ -45,6 +45,9 @@ class ObstacleProtocol:
         min_penetration: a demonstration counts as blocked when the sphere penetrates its arm
             by at least this much somewhere in the slice, m.
         blocked_fraction: share of the demonstrations a candidate must block.
+        max_blocked_fraction: share of the demonstrations a candidate may block at most (below
+            1: some demonstration of the slice passes it, so the demonstrations themselves
+            show a way around).
         goal_clearance: smallest distance from a sphere's surface to any goal point, m.
         min_separation: smallest distance between two candidate centres, m.
         start_clearance: smallest clearance of the start and demonstrated goal postures, m.
@@ -59,6 +62,7 @@ class ObstacleProtocol:
     depth: tuple[float, float] = (0.01, 0.03)
     min_penetration: float = 0.005
     blocked_fraction: float = 0.5
+    max_blocked_fraction: float = 1.0
     goal_clearance: float = 0.03
     min_separation: float = 0.10
     start_clearance: float = 0.015
@@ -173,7 +177,7 @@ def make_candidate_obstacles(
         blocked = 0
         for d, (a, b) in zip(demos.demos, demos.slices[s], strict=True):
             blocked += bool(np.min(sphere_arm_clearance(spec, sphere, d.q[a:b])) < -protocol.min_penetration)
-        if blocked < need:
+        if blocked < need or blocked > protocol.max_blocked_fraction * len(demos.demos):
             continue
         out.append(sphere)
         per_slice[s] += 1

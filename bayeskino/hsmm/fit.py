@@ -136,8 +136,9 @@ def _split_rhat_ess(x: np.ndarray) -> tuple[float, float]:
     x = np.asarray(x, np.float64)
     if x.shape[1] < 4 or not np.all(np.isfinite(x)):
         return float("nan"), float("nan")
-    rhat = float(split_gelman_rubin(x)) if x.shape[0] * x.shape[1] >= 4 else float("nan")
-    return rhat, float(effective_sample_size(x))
+    with warnings.catch_warnings():  # constant draws have zero variance: NaN diagnostics, not errors
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return float(split_gelman_rubin(x)), float(effective_sample_size(x))
 
 
 def _segments(reference: list[np.ndarray]) -> tuple[Segment, ...]:

@@ -80,7 +80,7 @@ def test_spec_contents(spec):
     np.testing.assert_allclose(spec.q_max[[1, 3, 5]], [2.24, 2.57, 2.09])
     assert np.all(np.isinf(spec.q_max[spec.continuous]))
     np.testing.assert_allclose(spec.qd_max, [1.3963] * 4 + [1.2218] * 3)
-    np.testing.assert_allclose(spec.qdd_max, [4.94] * 4 + [9.5] * 3)
+    np.testing.assert_allclose(spec.qdd_max, [20.0] * 4 + [25.0] * 3)
     np.testing.assert_allclose(spec.effort_max, [39] * 4 + [9] * 3)
     assert len(spec.capsule_radius) == 9  # 8 arm links + gripper
     np.testing.assert_allclose(spec.capsule_a[1], [0, 0.002, -0.042])

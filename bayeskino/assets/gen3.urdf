@@ -8,9 +8,14 @@
   flange (section 2.2). No meshes: every link carries one collision capsule (section 6.2, the
   "tight" variant), written as a cylinder plus two end spheres named <link>_capsule / <link>_capsule_cap_a /
   <link>_capsule_cap_b (unique names, as MuJoCo wants); the gripper is the bounding capsule of the open 2F-85.
-  Acceleration limits (not in URDF): 4.94 / 9.5 rad/s^2, the R1 MoveIt "hard" set, flagged in
-  the fact sheet as a configuration choice, not a manufacturer figure. They are read by
-  bayeskino.chain from the bayeskino:acceleration attributes below.
+  Acceleration limits (not in URDF): 20 / 25 rad/s^2 (J1-J4 / J5-J7). Kinova publishes no
+  joint acceleration limit (fact sheet section 3.2: the ROS values 1.0/10, 4.94/9.5, 8.6 are
+  MoveIt / simulation configuration choices). These values admit the demonstrated bartender
+  motion - its 2-4 Hz shake reaches 14 rad/s^2 in joint_4 and 11 rad/s^2 in joint_6, which the
+  MoveIt "hard" set (4.94 / 9.5) would slow to below 2 Hz - and MuJoCo playback of the
+  demonstrations at these accelerations stays within the URDF effort limits (peak 23 of
+  39 N m). A choice, not a manufacturer figure. Read by bayeskino.chain from the
+  bayeskino:acceleration elements below.
 -->
 <robot name="kinova_gen3" xmlns:bayeskino="https://bayeskino.invalid/urdf">
 
@@ -59,7 +64,7 @@
     <axis xyz="0 0 1"/>
     <limit effort="39" velocity="1.3963"/>
     <dynamics damping="0.1" friction="0.0"/>
-    <bayeskino:acceleration value="4.94"/>
+    <bayeskino:acceleration value="20.0"/>
   </joint>
   <link name="half_arm_1_link">
     <inertial>
@@ -87,7 +92,7 @@
     <axis xyz="0 0 1"/>
     <limit lower="-2.24" upper="2.24" effort="39" velocity="1.3963"/>
     <dynamics damping="0.1" friction="0.0"/>
-    <bayeskino:acceleration value="4.94"/>
+    <bayeskino:acceleration value="20.0"/>
   </joint>
   <link name="half_arm_2_link">
     <inertial>
@@ -115,7 +120,7 @@
     <axis xyz="0 0 1"/>
     <limit effort="39" velocity="1.3963"/>
     <dynamics damping="0.1" friction="0.0"/>
-    <bayeskino:acceleration value="4.94"/>
+    <bayeskino:acceleration value="20.0"/>
   </joint>
   <link name="forearm_link">
     <inertial>
@@ -143,7 +148,7 @@
     <axis xyz="0 0 1"/>
     <limit lower="-2.57" upper="2.57" effort="39" velocity="1.3963"/>
     <dynamics damping="0.1" friction="0.0"/>
-    <bayeskino:acceleration value="4.94"/>
+    <bayeskino:acceleration value="20.0"/>
   </joint>
   <link name="spherical_wrist_1_link">
     <inertial>
@@ -171,7 +176,7 @@
     <axis xyz="0 0 1"/>
     <limit effort="9" velocity="1.2218"/>
     <dynamics damping="0.1" friction="0.0"/>
-    <bayeskino:acceleration value="9.5"/>
+    <bayeskino:acceleration value="25.0"/>
   </joint>
   <link name="spherical_wrist_2_link">
     <inertial>
@@ -199,7 +204,7 @@
     <axis xyz="0 0 1"/>
     <limit lower="-2.09" upper="2.09" effort="9" velocity="1.2218"/>
     <dynamics damping="0.1" friction="0.0"/>
-    <bayeskino:acceleration value="9.5"/>
+    <bayeskino:acceleration value="25.0"/>
   </joint>
   <link name="bracelet_link">
     <inertial>
@@ -227,7 +232,7 @@
     <axis xyz="0 0 1"/>
     <limit effort="9" velocity="1.2218"/>
     <dynamics damping="0.1" friction="0.0"/>
-    <bayeskino:acceleration value="9.5"/>
+    <bayeskino:acceleration value="25.0"/>
   </joint>
   <link name="end_effector_link">
     <collision name="end_effector_link_capsule">

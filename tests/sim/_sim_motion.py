@@ -27,7 +27,7 @@ def min_jerk(q0: np.ndarray, q1: np.ndarray, duration: float, rate: float = 100.
 def bartender_motion(rate: float = 100.0) -> JointTrajectory:
     """Home -> pick -> shake (2 s of 1.5 Hz elbow/wrist oscillation) -> home, exact derivatives.
 
-    Within the Gen3's velocity limits and the URDF's acceleration limits (4.94 / 9.5 rad/s^2).
+    Within the Gen3's velocity limits and well below the URDF's acceleration limits.
     """
     parts = [min_jerk(HOME, PICK, 2.0, rate), min_jerk(PICK, SHAKE, 2.0, rate)]
     ts = np.arange(round(2.0 * rate) + 1) / rate

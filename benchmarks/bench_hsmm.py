@@ -28,15 +28,20 @@ def sweep_timing(x: np.ndarray, config, repeats: int = 20) -> tuple[float, float
     import jax
     import jax.numpy as jnp
 
+    from bayeskino.hsmm.fit import kmeans_labels
     from bayeskino.hsmm.gibbs import HSMMGibbs
 
     xs = (x - x.reshape(-1, x.shape[-1]).mean(0)) / x.reshape(-1, x.shape[-1]).std(0)
     kernel = HSMMGibbs(jnp.asarray(xs, jnp.float32), jnp.full((x.shape[0],), x.shape[1]), config)
-    state = kernel.init(jax.random.key(0), 0, None, (), {})
+    labels = kmeans_labels(xs.reshape(-1, xs.shape[-1]), config.max_states // 2, seed=0).reshape(x.shape[:2])
+    state = kernel.init(jax.random.key(0), 0, jnp.asarray(labels), (), {})
     sweep = jax.jit(kernel._sweep_impl)
     t0 = time.perf_counter()
     state = jax.block_until_ready(sweep(state))
     compile_s = time.perf_counter() - t0
+    for _ in range(30):  # past the first sweeps, whose many short segments make the backtrack long
+        state = sweep(state)
+    jax.block_until_ready(state)
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()

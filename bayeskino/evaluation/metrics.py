@@ -18,11 +18,11 @@ def _spectrum(signal: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarra
         x = x[:, None]
     if x.shape[0] < 8:
         raise ValidationError(f"a spectrum needs at least 8 samples, got {x.shape[0]}.")
-    x = x - x.mean(axis=0)
-    # linear detrend so slow drifts do not leak into the low bins
-    t = np.arange(x.shape[0], dtype=float)
-    t = (t - t.mean()) / max(t.std(), 1e-12)
-    x = x - np.outer(t, (t @ x) / (t @ t))
+    # cubic detrend: the slow part of a primitive (its blend from start to end) must not leak
+    # into the low bins and hide an oscillation riding on it
+    t = np.linspace(-1.0, 1.0, x.shape[0])
+    basis = np.stack([t**k for k in range(4)], axis=1)
+    x = x - basis @ np.linalg.lstsq(basis, x, rcond=None)[0]
     w = np.hanning(x.shape[0])[:, None]
     n_fft = int(2 ** np.ceil(np.log2(4 * x.shape[0])))
     power = (np.abs(np.fft.rfft(x * w, n=n_fft, axis=0)) ** 2).sum(axis=1)

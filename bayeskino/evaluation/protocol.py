@@ -59,10 +59,10 @@ class ObstacleProtocol:
 
     num_candidates: int = 12
     radius: tuple[float, float] = (0.04, 0.07)
-    depth: tuple[float, float] = (0.01, 0.03)
+    depth: tuple[float, float] = (0.005, 0.02)
     min_penetration: float = 0.005
-    blocked_fraction: float = 0.5
-    max_blocked_fraction: float = 1.0
+    blocked_fraction: float = 0.2
+    max_blocked_fraction: float = 0.8
     goal_clearance: float = 0.03
     min_separation: float = 0.10
     start_clearance: float = 0.015

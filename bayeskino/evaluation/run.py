@@ -25,8 +25,10 @@ __all__ = ["EvaluationConfig", "default_methods", "find_shake_state", "make_cont
 def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
     """The comparison table: bayeskino's planner, Algorithm 1 (faithful and as published), baselines.
 
-    - ``bayeskino``: Algorithm 1 with the informed node choice, shortcut post-processing and
-      up to 3 attempts per slice (the paper's future work, section IV);
+    - ``bayeskino``: Algorithm 1 with the paper's future work (section IV): informed node
+      choice, goal-directed completion of the last primitive and local endpoint perturbations
+      (each primitive deformed as dq + m(s)·δ, its learnt residual kept, δ bounded by 6 in the
+      type's endpoint Mahalanobis metric), shortcut post-processing, 2 attempts of 5 s per slice;
     - ``algorithm1``: Algorithm 1 as the text describes it (every waypoint checked), 1 attempt;
     - ``algorithm1_published``: the pseudo-code, which checks only each primitive's endpoint
       (its plans are re-checked densely like all the others);
@@ -35,9 +37,17 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
     """
     from dataclasses import replace
 
-    improved = replace(planner, node_selection="informed", postprocess="shortcut")
+    improved = replace(
+        planner,
+        node_selection="informed",
+        postprocess="shortcut",
+        goal_completion=True,
+        perturbations=4,
+        max_mahalanobis=6.0,
+        time_limit_s=min(planner.time_limit_s or 5.0, 5.0),
+    )
     return (
-        MethodSpec("bayeskino", planner=improved, attempts=3),
+        MethodSpec("bayeskino", planner=improved, attempts=2),
         MethodSpec("algorithm1", planner=planner),
         MethodSpec("algorithm1_published", planner=planner, endpoint_only=True),
         MethodSpec("replay", kind="replay"),

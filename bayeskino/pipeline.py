@@ -84,6 +84,7 @@ class PipelineConfig:
             cnmp=CNMPConfig(steps=300),
             num_variants=10,
             num_draws=8,
+            planner=PlannerConfig(max_iterations=400),
             evaluation=EvaluationConfig(num_trials=6, methods=("bayeskino", "replay")),
         )
 

@@ -168,6 +168,14 @@ def main(out_dir: str | os.PathLike[str], *, smoke: bool, gif: bool = False, fal
     trails = [result.ee_path[: i + 1 : 5] for i in idx]
     written = []
     if backend is not None:
+        try:  # the backend rendered in a fresh process; this one may have imported MuJoCo with another
+            from bayeskino.sim.render import render_frames as _probe_render
+
+            _probe_render(spec, scene, result.q[:1], width=16, height=16)
+        except Exception as exc:
+            print(f"offscreen rendering failed here ({type(exc).__name__}); drawing the capsules instead")
+            backend = None
+    if backend is not None:
         w, h = (400, 300) if smoke else (800, 600)
         decos = bottle_and_tray(spec, result.t, result.q, idx, task, events) if task is not None else None
         view = CameraView(lookat=(0.3, 0.0, 0.38), distance=1.65, azimuth=210.0, elevation=-16.0)

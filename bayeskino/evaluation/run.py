@@ -28,12 +28,16 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
     - ``bayeskino``: Algorithm 1 with the paper's future work (section IV): informed node
       choice, goal-directed completion of the last primitive and local endpoint perturbations
       (each primitive deformed as dq + m(s)·δ, its learnt residual kept, δ bounded by 6 in the
-      type's endpoint Mahalanobis metric), shortcut post-processing, 2 attempts of 5 s per slice;
+      type's endpoint Mahalanobis metric), shortcut post-processing, 2 attempts of N_max/2
+      iterations per slice;
     - ``algorithm1``: Algorithm 1 as the text describes it (every waypoint checked), 1 attempt;
     - ``algorithm1_published``: the pseudo-code, which checks only each primitive's endpoint
       (its plans are re-checked densely like all the others);
     - ``replay``: the nearest demonstration unchanged;
     - ``rrtconnect``: OMPL RRTConnect in joint space between the demonstrated goal configurations.
+
+    The tree methods stop on iteration counts only (no wall-clock limit), so a trial's outcome
+    is the same on any machine and under any executor.
     """
     from dataclasses import replace
 
@@ -44,12 +48,15 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
         goal_completion=True,
         perturbations=4,
         max_mahalanobis=6.0,
-        time_limit_s=min(planner.time_limit_s or 5.0, 5.0),
+        max_iterations=max(1, planner.max_iterations // 2),
+        time_limit_s=None,
     )
+    # trials stop on iteration counts, never on wall time, so outcomes do not depend on the machine
+    faithful = replace(planner, time_limit_s=None)
     return (
         MethodSpec("bayeskino", planner=improved, attempts=2),
-        MethodSpec("algorithm1", planner=planner),
-        MethodSpec("algorithm1_published", planner=planner, endpoint_only=True),
+        MethodSpec("algorithm1", planner=faithful),
+        MethodSpec("algorithm1_published", planner=faithful, endpoint_only=True),
         MethodSpec("replay", kind="replay"),
         MethodSpec("rrtconnect", kind="rrtconnect"),
     )

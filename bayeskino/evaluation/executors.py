@@ -7,6 +7,7 @@ with one BLAS/torch thread.
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -93,7 +94,11 @@ def map_tasks(
         return results
     if kind == "local":
         workers = int(arg) if arg else max(1, min(len(tasks), os.cpu_count() or 1))
-        with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(context,)) as pool:
+        # spawn, not fork: JAX and torch run threads, and forking a threaded process can deadlock
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(
+            max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(context,)
+        ) as pool:
             futures = {pool.submit(_call, fn, t): i for i, t in enumerate(tasks)}
             from concurrent.futures import as_completed
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,6 +33,9 @@ class SampleSpace:
         finishing_states: (F,) labels of the valid finishing states.
         p_min: the pruning threshold used.
         dead_end: (K,) bool, states whose pruned row is empty.
+        visited_states: labels of the states that every demonstration of the slice visits in the
+            reference segmentation (the shake, in the placing slice); a planner option can
+            require a plan to visit them all.
     """
 
     slice_name: str
@@ -45,6 +48,7 @@ class SampleSpace:
     finishing_states: np.ndarray
     p_min: float
     dead_end: np.ndarray
+    visited_states: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
     def __post_init__(self) -> None:
         s = frozen_array(self, "states", self.states, ndim=1, dtype=np.int64)
@@ -57,6 +61,7 @@ class SampleSpace:
         frozen_array(self, "p_variant", self.p_variant, shape=(k, None))
         frozen_array(self, "finishing_states", self.finishing_states, ndim=1, dtype=np.int64)
         dead = frozen_array(self, "dead_end", self.dead_end, shape=(k,), dtype=bool)
+        frozen_array(self, "visited_states", self.visited_states, ndim=1, dtype=np.int64)
         sums = p.sum(-1)
         ok = np.where(dead[None, :], np.isclose(sums, 0.0) | np.isclose(sums, 1.0), np.isclose(sums, 1.0))
         check(bool(np.all(ok)), self, "every row of p_next must sum to 1.")
@@ -141,6 +146,10 @@ class PlannerConfig:
         max_mahalanobis: r, a deformed endpoint e + δ must lie within Mahalanobis distance r of
             the type's endpoint mean under its endpoint covariance (what the CNMP supports);
             undeformed variants are always allowed.
+        require_visits: a plan succeeds only when its path visits every state of
+            ``SampleSpace.visited_states`` (the states all demonstrations of the slice went
+            through): the HSMM's transition posterior keeps prior mass on edges that bypass
+            the shake, and this keeps the demonstrated task structure.
     """
 
     max_children: int = 10
@@ -158,6 +167,7 @@ class PlannerConfig:
     perturbations: int = 0
     perturbation_scale: float = 1.0
     max_mahalanobis: float = 3.0
+    require_visits: bool = False
 
     def __post_init__(self) -> None:
         for n in ("max_children", "max_depth", "max_iterations", "batch_children", "shortcut_rounds"):

@@ -28,7 +28,8 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
     - ``bayeskino``: Algorithm 1 with the paper's future work (section IV): informed node
       choice, goal-directed completion of the last primitive and local endpoint perturbations
       (each primitive deformed as dq + m(s)·δ, its learnt residual kept, δ bounded by 6 in the
-      type's endpoint Mahalanobis metric), shortcut post-processing, 2 attempts of N_max/2
+      type's endpoint Mahalanobis metric), plans must visit the states every demonstration of
+      the slice visited (the shake), shortcut post-processing, 2 attempts of N_max/2
       iterations per slice;
     - ``algorithm1``: Algorithm 1 as the text describes it (every waypoint checked), 1 attempt;
     - ``algorithm1_published``: the pseudo-code, which checks only each primitive's endpoint
@@ -48,6 +49,7 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
         goal_completion=True,
         perturbations=4,
         max_mahalanobis=6.0,
+        require_visits=True,
         max_iterations=max(1, planner.max_iterations // 2),
         time_limit_s=None,
     )

@@ -184,7 +184,16 @@ def build_sample_space(
         finishing_states=finishing,
         p_min=p_min,
         dead_end=dead,
+        visited_states=_visited_by_every_sequence(posterior, states),
     )
+
+
+def _visited_by_every_sequence(posterior: HSMMPosterior, states: np.ndarray) -> np.ndarray:
+    """Labels among ``states`` that occur in every sequence of the reference segmentation."""
+    common = set(int(s) for s in states)
+    for ref in posterior.reference_states:
+        common &= set(int(s) for s in np.unique(ref))
+    return np.array(sorted(common), dtype=np.int64)
 
 
 def path_log_prob(space: SampleSpace, columns: np.ndarray, *, draw: int | None = None) -> float:

@@ -21,8 +21,9 @@
   within joint limits) — the text's rule, not only the pseudo-code's endpoint test.
 * **Goal** (line 6): success when a new node's end effector (``ee_position`` of its end
   configuration) is within δ of the goal *and* its state is a valid finishing state of the
-  slice. The goal is tested at primitive ends only: stopping mid-primitive would cut its
-  dynamics.
+  slice (with ``config.require_visits``, also: its path visits every state that all
+  demonstrations of the slice visit, e.g. the shake). The goal is tested at primitive ends
+  only: stopping mid-primitive would cut its dynamics.
 * **Stop** at success, when the termination condition fires (N_max iterations, time limit;
   status TIMEOUT), or when the pool is empty (the discrete space is exhausted; status
   GOAL_UNREACHABLE). A failed plan still returns the path to the node nearest the goal.
@@ -161,6 +162,7 @@ class _Tree:
     remaining: dict[int, np.ndarray] = field(default_factory=dict)
     traj: list[np.ndarray | None] = field(default_factory=list)
     offset: list[np.ndarray | None] = field(default_factory=list)
+    visits: list[int] = field(default_factory=list)  # bit k set: the path to the node visits state k
 
     def add(
         self,
@@ -173,6 +175,7 @@ class _Tree:
         traj: np.ndarray | None = None,
         offset: np.ndarray | None = None,
     ) -> int:
+        self.visits.append((self.visits[parent] if parent >= 0 else 0) | (1 << kidx if kidx >= 0 else 0))
         self.traj.append(traj)
         self.offset.append(offset)
         self.q.append(q)
@@ -304,6 +307,10 @@ def plan(
     goal, tol = problem.goal_position, problem.goal_tolerance
     n_states, n_cols = space.states.size, space.variant_state.size
     finishing = np.isin(space.states, space.finishing_states)
+    required = 0
+    if config.require_visits:
+        for k in np.flatnonzero(np.isin(space.states, space.visited_states)):
+            required |= 1 << int(k)
     col_score = _column_scores(space)
     per_tree = config.draws == "per_tree"
     draw = int(rng.integers(space.num_draws)) if per_tree else -1
@@ -436,7 +443,7 @@ def plan(
                 traj = trajs[i] if deforming else None
                 child = tree.add(qn, node, int(c), ck, tree.depth[node] + 1, float(dn), traj, cand_offs[i])
                 tree.children[node] += 1
-                if dn <= tol and finishing[ck]:
+                if dn <= tol and finishing[ck] and tree.visits[child] & required == required:
                     found = child
                     break
                 if tree.depth[child] < max_d and not space.dead_end[ck]:
@@ -451,7 +458,20 @@ def plan(
     nodes = tree.path(end)
     if found >= 0 and config.postprocess == "shortcut":
         nodes, extra = _shortcut(
-            tree, nodes, dq, space, draw, config, check_motion, ee_position, goal, tol, finishing, col_score, p_start
+            tree,
+            nodes,
+            dq,
+            space,
+            draw,
+            config,
+            check_motion,
+            ee_position,
+            goal,
+            tol,
+            finishing,
+            col_score,
+            p_start,
+            required,
         )
         n_motion_checks += extra
     return _make_plan(tree, nodes, dq, space, draw, status, n_state_checks, n_motion_checks, n_iter, t_start, problem)
@@ -539,6 +559,7 @@ def _shortcut(
     finishing: np.ndarray,
     col_score: np.ndarray,
     p_start: np.ndarray,
+    required: int = 0,
 ) -> tuple[list[int], int]:
     """Drop runs of primitives when the state machine allows it and the path gets shorter.
 
@@ -571,6 +592,12 @@ def _shortcut(
                     continue
                 if b == m and not finishing[space.variant_state[new[-1]]]:
                     continue
+                if required:
+                    mask = 0
+                    for c_new in new:
+                        mask |= 1 << int(space.variant_state[c_new])
+                    if mask & required != required:
+                        continue
                 q = tree.q[nodes[a - 1]] if a > 0 else tree.q[0]
                 ok, qs = True, []
                 for t in trajs[b:]:

@@ -195,3 +195,16 @@ def test_bad_input(setup):
     with pytest.raises(SampleSpaceError, match="differ"):
         plan(PlanningProblem(Q0, GOAL, 0.08), sp, other, is_valid=world.is_valid, check_motion=world.check_motion,
              ee_position=ee_position, config=CFG, seed=0)  # fmt: skip
+
+
+def test_require_visits_keeps_the_demonstrated_states(setup):
+    sp, _ = setup
+    # every reference sequence visits 2, 5 and 7, although the posterior lets 2 -> 7 bypass 5
+    np.testing.assert_array_equal(sp.visited_states, [2, 5, 7])
+    world = CircleWorld(EASY)
+    strict = PlannerConfig(max_iterations=600, time_limit_s=None, waypoint_step=0.05, require_visits=True)
+    plain = [_plan(setup, world, seed=s) for s in range(30)]
+    kept = [_plan(setup, world, seed=s, config=strict) for s in range(30)]
+    assert any(p.success and 5 not in p.states for p in plain)  # without the option the bypass is taken
+    assert sum(p.success for p in kept) >= 20
+    assert all({2, 5, 7} <= set(p.states.tolist()) for p in kept if p.success)

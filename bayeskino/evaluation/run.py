@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -28,9 +28,9 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
     - ``bayeskino``: Algorithm 1 with the paper's future work (section IV): informed node
       choice, goal-directed completion of the last primitive and local endpoint perturbations
       (each primitive deformed as dq + m(s)·δ, its learnt residual kept, δ bounded by 6 in the
-      type's endpoint Mahalanobis metric), plans must visit the states every demonstration of
-      the slice visited (the shake), shortcut post-processing, 2 attempts of N_max/2
-      iterations per slice;
+      type's endpoint Mahalanobis metric), placing plans must pass through the shaking state
+      (the task's dynamic feature), shortcut post-processing, 2 attempts of N_max/2 iterations
+      per slice;
     - ``algorithm1``: Algorithm 1 as the text describes it (every waypoint checked), 1 attempt;
     - ``algorithm1_published``: the pseudo-code, which checks only each primitive's endpoint
       (its plans are re-checked densely like all the others);
@@ -157,6 +157,15 @@ def make_context(
 
     candidates = make_candidate_obstacles(demos, spec, config.protocol, seed=seed)
     shake_state, amp = find_shake_state(demos, posteriors["place"]) if "place" in posteriors else (-1, np.nan)
+    # The task's dynamic feature is the shake: plans of methods with ``require_visits`` must pass
+    # through the shaking state in the placing slice (and nothing more is imposed elsewhere).
+    spaces = {
+        s: replace(
+            sp,
+            visited_states=np.array([shake_state] if s == "place" and shake_state >= 0 else [], dtype=np.int64),
+        )
+        for s, sp in spaces.items()
+    }
     methods = default_methods(planner)
     if config.methods:
         unknown = set(config.methods) - {m.name for m in methods}

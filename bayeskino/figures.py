@@ -81,7 +81,7 @@ def figure_plans(
     """
     from bayeskino.chain import ee_pose, gen3_spec
     from bayeskino.containers.robot import Scene
-    from bayeskino.demos.task import bartender_task
+    from bayeskino.demos.task import bartender_task, mean_start_posture
     from bayeskino.evaluation.protocol import trial_scene
     from bayeskino.evaluation.run import default_methods
     from bayeskino.planning import plan_task
@@ -95,7 +95,7 @@ def figure_plans(
     slices = tuple(spaces)
     goals = {s: named[SLICE_GOALS[s]] for s in slices}
     crosses = np.stack([named["bottle"], geometry.shake, named["tray"], named["rest"]])
-    start_q = np.mean([d.q[0] for d in demos.demos], axis=0)
+    start_q = mean_start_posture(demos, spec.continuous)
     demo_paths = [ee_pose(spec, d.q)[:, :3, 3] for d in demos.demos]
     spec_m = next(m for m in default_methods(planner) if m.name == method)
     tol = float(trials.config.get("tolerance", 0.05))

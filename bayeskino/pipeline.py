@@ -262,13 +262,13 @@ def run(
     trials = None
     if evaluate:
         from bayeskino.containers.robot import Scene
-        from bayeskino.demos.task import bartender_task
+        from bayeskino.demos.task import bartender_task, mean_start_posture
         from bayeskino.evaluation.run import make_context, run_trials
         from bayeskino.scenes import bartender_table
 
         geometry = bartender_task(spec)
         goals = {k: np.mean(np.asarray(v), axis=0) for k, v in demos.goals.items()} or dict(geometry.goals)
-        start_q = _start_posture(demos, spec.continuous)
+        start_q = mean_start_posture(demos, spec.continuous)
         t0 = time.perf_counter()
         ctx = make_context(
             demos, spec, Scene((), bartender_table(), "bartender"), posteriors, libraries, spaces,
@@ -305,15 +305,6 @@ def run(
 
         write_report(result, config, seed=seed, figures=config.figures)
     return result
-
-
-def _start_posture(demos: DemoSet, continuous: np.ndarray) -> np.ndarray:
-    """(J,) mean start posture of the demonstrations; continuous joints averaged on the circle."""
-    q0 = np.stack([d.q[0] for d in demos.demos])
-    ref = q0[0]
-    diff = q0 - ref
-    diff[:, continuous] = (diff[:, continuous] + np.pi) % (2 * np.pi) - np.pi
-    return ref + diff.mean(axis=0)
 
 
 def _fit_hsmm(demos: DemoSet, config: HSMMConfig, slice_name: str, seed: int) -> HSMMPosterior:

@@ -33,7 +33,7 @@ def task_inputs(result):
     """Start posture, slice goals and the evaluation scenes' candidate obstacles."""
     from bayeskino.chain import gen3_spec
     from bayeskino.containers import SLICE_GOALS
-    from bayeskino.demos.task import bartender_task
+    from bayeskino.demos.task import bartender_task, mean_start_posture
     from bayeskino.evaluation.protocol import ObstacleProtocol, make_candidate_obstacles
 
     spec = gen3_spec()
@@ -42,7 +42,7 @@ def task_inputs(result):
     goals_by_name = {k: np.mean(np.asarray(v), axis=0) for k, v in demos.goals.items()} or dict(geometry.goals)
     slices = tuple(result.spaces)
     goals = {s: goals_by_name[SLICE_GOALS[s]] for s in slices}
-    start_q = np.mean([d.q[0] for d in demos.demos], axis=0)
+    start_q = mean_start_posture(demos, spec.continuous)
     candidates = make_candidate_obstacles(demos, spec, ObstacleProtocol(), seed=1)
     return spec, slices, goals, start_q, candidates
 

@@ -65,13 +65,14 @@ import numpy as np
 
 from bayeskino.chain import gen3_spec
 from bayeskino.containers import SLICE_GOALS, PlannerConfig
+from bayeskino.demos.task import mean_start_posture
 from bayeskino.planning import plan_task
 from bayeskino.robot import make_validity
 
 spec = gen3_spec()
 demos = result.demos
 goals = {s: demos.goals[SLICE_GOALS[s]].mean(axis=0) for s in result.spaces}
-start_q = np.mean([d.q[0] for d in demos.demos], axis=0)
+start_q = mean_start_posture(demos, spec.continuous)
 is_valid, check_motion, ee_position = make_validity(spec, scene, margin=0.01, step=0.02)
 planner = PlannerConfig(node_selection="informed", postprocess="shortcut")
 task = plan_task(

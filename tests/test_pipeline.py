@@ -75,8 +75,8 @@ def test_same_seed_same_outcomes_with_local_processes_and_dask(quick_run) -> Non
     distributed = pytest.importorskip("distributed")
     from bayeskino.chain import gen3_spec
     from bayeskino.containers import Scene
+    from bayeskino.demos.task import mean_start_posture
     from bayeskino.evaluation import EvaluationConfig, make_context, run_trials
-    from bayeskino.pipeline import _start_posture
     from bayeskino.scenes import bartender_table
 
     cfg = EvaluationConfig(num_trials=4, methods=("bayeskino", "replay"), executor="inline")
@@ -85,7 +85,7 @@ def test_same_seed_same_outcomes_with_local_processes_and_dask(quick_run) -> Non
     goals = {k: v.mean(axis=0) for k, v in demos.goals.items()}
     ctx = make_context(
         demos, spec, Scene((), bartender_table()), quick_run.posteriors, quick_run.libraries, quick_run.spaces,
-        cfg, quick_run.config.planner, start_q=_start_posture(demos, spec.continuous), goals=goals, seed=5,
+        cfg, quick_run.config.planner, start_q=mean_start_posture(demos, spec.continuous), goals=goals, seed=5,
     )  # fmt: skip
 
     def outcomes(executor: str) -> list[tuple[int, str, bool, str, int]]:

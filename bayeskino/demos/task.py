@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 
 from bayeskino.chain import ee_pose, gen3_spec
-from bayeskino.containers.demos import TaskGeometry
+from bayeskino.containers.demos import DemoSet, TaskGeometry
 from bayeskino.containers.robot import RobotSpec
 
-__all__ = ["GRASP_HEIGHT", "REST_Q", "bartender_task", "tool_pose"]
+__all__ = ["GRASP_HEIGHT", "REST_Q", "bartender_task", "mean_start_posture", "tool_pose"]
 
 #: Rest posture (rad): upper arm near vertical, forearm folded forward and down, gripper
 #: pointing at the table in front of the base, tool about 0.33 m ahead and 0.25 m above it.
@@ -83,3 +83,17 @@ def bartender_task(spec: RobotSpec | None = None) -> TaskGeometry:
         bottle_size=_BOTTLE_SIZE,
         tray_size=_TRAY_SIZE,
     )
+
+
+def mean_start_posture(demos: DemoSet, continuous: np.ndarray) -> np.ndarray:
+    """(J,) mean start posture of the demonstrations, rad; continuous joints averaged on the circle.
+
+    Args:
+        demos: the demonstrations.
+        continuous: (J,) bool, joints without position limits (``RobotSpec.continuous``).
+    """
+    q0 = np.stack([d.q[0] for d in demos.demos])
+    ref = q0[0]
+    diff = q0 - ref
+    diff[:, continuous] = (diff[:, continuous] + np.pi) % (2 * np.pi) - np.pi
+    return ref + diff.mean(axis=0)

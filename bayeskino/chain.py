@@ -380,25 +380,30 @@ def _lincomb(coef: np.ndarray, cols: list[np.ndarray]) -> np.ndarray | float:
     return out
 
 
-def fk_columns(spec: RobotSpec, q: np.ndarray) -> list[tuple[list[np.ndarray], np.ndarray]]:
+def fk_columns(
+    spec: RobotSpec, q: np.ndarray, *, component_first: bool = False
+) -> list[tuple[list[np.ndarray], np.ndarray]]:
     """FK as columns: the fast kernel behind :func:`fk`, without assembling 4x4 matrices.
 
     Args:
         spec: the robot.
         q: (B, J) joint angles, rad.
+        component_first: return (3, B) arrays (x, y, z rows contiguous) instead of (B, 3);
+            the batched collision kernels work in that layout.
 
     Returns:
         Per frame of ``spec.link_names``: ``([x, y, z], p)``, the rotation's columns and the
-        origin, each (B, 3) in the base frame.
+        origin, each (B, 3) in the base frame ((3, B) with ``component_first``).
     """
     q = _as_batch(spec, q)
     b, nj = q.shape
     kinds = _axis_kind(spec)
-    c, s = np.cos(q), np.sin(q)
-    cols = [np.zeros((b, 3)) for _ in range(3)]
+    # Computed in the (3, B) layout: every arithmetic step then runs on contiguous rows.
+    c, s = np.cos(q.T), np.sin(q.T)  # (J, B)
+    cols = [np.zeros((3, b)) for _ in range(3)]
     for k in range(3):
-        cols[k][:, k] = 1.0
-    pos = np.zeros((b, 3))
+        cols[k][k] = 1.0
+    pos = np.zeros((3, b))
     frames = [(cols, pos)]
 
     def step(cols: list[np.ndarray], pos: np.ndarray, origin: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
@@ -411,17 +416,19 @@ def fk_columns(spec: RobotSpec, q: np.ndarray) -> list[tuple[list[np.ndarray], n
         cols, pos = step(cols, pos, spec.joint_origins[j])
         if kinds[j] != 0:
             # Right-multiplying by Rz(q) mixes only the first two columns.
-            cj, sj = c[:, j, None], kinds[j] * s[:, j, None]
+            cj, sj = c[j], kinds[j] * s[j]
             x, y = cols[0], cols[1]
             cols = [x * cj + y * sj, y * cj - x * sj, cols[2]]
         else:
-            r = _axis_angle(spec.joint_axes[j], c[:, j], s[:, j])  # (B, 3, 3)
-            cols = [sum(r[:, m, k, None] * cols[m] for m in range(3)) for k in range(3)]
+            r = _axis_angle(spec.joint_axes[j], c[j], s[j])  # (B, 3, 3)
+            cols = [sum(r[:, m, k] * cols[m] for m in range(3)) for k in range(3)]
         frames.append((cols, pos))
     for k in range(len(spec.link_names) - nj - 1):
         cols, pos = step(cols, pos, spec.fixed_origins[k])
         frames.append((cols, pos))
-    return frames
+    if component_first:
+        return frames
+    return [([col.T for col in cols], pos.T) for cols, pos in frames]
 
 
 def fk(spec: RobotSpec, q: np.ndarray) -> np.ndarray:
@@ -435,12 +442,12 @@ def fk(spec: RobotSpec, q: np.ndarray) -> np.ndarray:
         (B, L, 4, 4) base-from-link transforms, m.
     """
     q = _as_batch(spec, q)
-    frames = fk_columns(spec, q)
+    frames = fk_columns(spec, q, component_first=True)
     out = np.zeros((q.shape[0], len(frames), 4, 4))
     for li, (cols, pos) in enumerate(frames):
         for k in range(3):
-            out[:, li, :3, k] = cols[k]
-        out[:, li, :3, 3] = pos
+            out[:, li, :3, k] = cols[k].T
+        out[:, li, :3, 3] = pos.T
     out[:, :, 3, 3] = 1.0
     return out
 

@@ -52,7 +52,7 @@ def scene(seed: int) -> Scene:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--min-time", type=float, default=0.6, help="seconds per measurement")
-    parser.add_argument("--batches", type=int, nargs="+", default=[1, 100, 10_000])
+    parser.add_argument("--batches", type=int, nargs="+", default=[1, 100, 1_000, 10_000])
     args = parser.parse_args()
     torch.set_num_threads(1)
     robot = Robot.gen3()

@@ -19,10 +19,13 @@ from bayeskino import chain as npchain
 from bayeskino.containers.robot import RobotSpec, Scene
 from bayeskino.errors import ValidationError
 from bayeskino.robot.geometry import (
+    _dot0,
+    box_sdf,
     point_segment_distance,
-    point_segment_distance2,
+    point_segment_distance2_cf,
     segment_box_sdf,
     segment_segment_distance,
+    segment_segment_distance2_cf,
 )
 
 __all__ = [
@@ -51,6 +54,10 @@ GEN3_SELF_PAIRS: tuple[tuple[str, str], ...] = (
     ("half_arm_2_link", "end_effector_link"),
     ("forearm_link", "end_effector_link"),
 )
+
+
+#: Configurations per block of :meth:`CollisionChecker.in_collision`.
+_BLOCK = 2048
 
 
 def resolve_spec(spec_or_robot: object) -> RobotSpec:
@@ -92,17 +99,18 @@ def default_self_pairs(spec: RobotSpec) -> np.ndarray:
     return np.array(pairs, dtype=np.int64).reshape(-1, 2)
 
 
-def capsule_points(spec: RobotSpec, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def capsule_points(spec: RobotSpec, q: np.ndarray, *, component_first: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Capsule segment end points in the world frame straight from the FK columns (the fast path).
 
     Args:
         spec: the robot.
         q: (B, J) joint angles, rad.
+        component_first: return (3, C, B) arrays (the layout of the batched kernels).
 
     Returns:
-        ``(a, b)``: (B, C, 3) each, m.
+        ``(a, b)``: (B, C, 3) each ((3, C, B) with ``component_first``), m.
     """
-    frames = npchain.fk_columns(spec, q)
+    frames = npchain.fk_columns(spec, q, component_first=True)
     a, b = [], []
     for c, li in enumerate(spec.capsule_link):
         cols, pos = frames[li]
@@ -112,7 +120,10 @@ def capsule_points(spec: RobotSpec, q: np.ndarray) -> tuple[np.ndarray, np.ndarr
                 if local[m] != 0.0:
                     p = p + local[m] * cols[m]
             ends.append(p)
-    return np.stack(a, axis=1), np.stack(b, axis=1)
+    a_cf, b_cf = np.stack(a, axis=1), np.stack(b, axis=1)  # (3, C, B)
+    if component_first:
+        return a_cf, b_cf
+    return a_cf.transpose(2, 1, 0), b_cf.transpose(2, 1, 0)
 
 
 def capsules_in_world(spec: RobotSpec, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -180,6 +191,9 @@ class CollisionChecker:
         self._box_h = np.array([0.5 * o.size for o, _ in boxes]).reshape(-1, 3)
         self._box_rot_all = np.concatenate(list(self._box_rot), axis=1) if boxes else np.zeros((3, 0))  # (3, 3K)
         self._box_c_local = np.einsum("ki,kij->kj", self._box_c, self._box_rot)  # c R per box
+        # Component-first forms: rows (component m, box k) of R_k^T, and c_k R_k as (3, K, 1, 1).
+        self._box_rot_cf = self._box_rot.transpose(2, 0, 1).reshape(-1, 3)
+        self._box_c_cf = self._box_c_local.T.reshape(3, -1, 1, 1)
         # (C, K) which capsule-box pairs are tested: not the base against the table.
         self._box_mask = np.ones((n_caps, len(boxes)), dtype=bool)
         for k, (_, is_table) in enumerate(boxes):
@@ -274,34 +288,68 @@ class CollisionChecker:
         Returns:
             (B,) bool.
         """
-        a, b = self._capsules(q)
-        margin, r = self.margin, self.radius
-        hit = np.zeros(a.shape[0], dtype=bool)
-        if len(self._sph_r):
-            d2 = point_segment_distance2(self._sph_c[None, None], a[:, :, None], b[:, :, None])
-            hit |= np.any(d2 < ((r[:, None] + self._sph_r[None] + margin) ** 2)[None], axis=(1, 2))
-        if len(self.self_pairs):
-            i, j = self.self_pairs[:, 0], self.self_pairs[:, 1]
-            d = segment_segment_distance(a[:, i], b[:, i], a[:, j], b[:, j])
-            hit |= np.any(d < (r[i] + r[j] + margin)[None], axis=1)
-        if len(self._box_h):
-            pa, pb = self._box_frame(a, b)
-            reach = (r + margin)[None, :, None, None]
-            h = self._box_h[None, None]
-            # Separated along a box face normal: both end points beyond the same face.
-            sep = np.any(((pa > h + reach) & (pb > h + reach)) | ((pa < -h - reach) & (pb < -h - reach)), axis=3)
-            # Bounding sphere of the box farther than the capsule can reach.
-            far = (
-                point_segment_distance2(np.zeros(3), pa, pb)
-                > (np.linalg.norm(self._box_h, axis=1) + reach[..., 0]) ** 2
-            )
-            undecided = ~(sep | far) & self._box_mask[None] & ~hit[:, None, None]
-            if np.any(undecided):
-                bi, ci, ki = np.nonzero(undecided)
-                d = segment_box_sdf(pa[bi, ci, ki], pb[bi, ci, ki], self._box_h[ki])
-                close = d < r[ci] + margin
-                hit[bi[close]] = True
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 2 or q.shape[1] != self.spec.num_joints:
+            raise ValidationError(f"q must have shape (B, {self.spec.num_joints}), got {q.shape}.")
+        if not np.all(np.isfinite(q)):
+            raise ValidationError("q contains NaN or inf.")
+        # Blocks of a few thousand configurations keep the temporaries in cache.
+        hit = (
+            np.concatenate([self._in_collision_block(q[i : i + _BLOCK]) for i in range(0, len(q), _BLOCK)])
+            if len(q)
+            else np.zeros(0, dtype=bool)
+        )
         if self._mesh_checker is not None and not np.all(hit):
             rest = np.flatnonzero(~hit)
-            hit[rest] = self._mesh_checker.in_collision(np.asarray(q, dtype=float)[rest])
+            hit[rest] = self._mesh_checker.in_collision(q[rest])
+        return hit
+
+    def _in_collision_block(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`in_collision` of the analytic pairs on (B, J) valid angles, component-first kernels."""
+        a, b = capsule_points(self.spec, q, component_first=True)  # (3, C, B)
+        margin, r = self.margin, self.radius
+        hit = np.zeros(a.shape[2], dtype=bool)
+        if len(self._sph_r):
+            reach2 = (r[:, None] + self._sph_r[None] + margin) ** 2  # (C, S)
+            for s_i, center in enumerate(self._sph_c):
+                d2 = point_segment_distance2_cf(center[:, None, None], a, b)  # (C, B)
+                hit |= np.any(d2 < reach2[:, s_i, None], axis=0)
+        if len(self.self_pairs):
+            i, j = self.self_pairs[:, 0], self.self_pairs[:, 1]
+            reach = r[i] + r[j] + margin  # (P,)
+            # Bounding spheres of the two segments apart: the pair is free, no exact distance needed.
+            mid, half = 0.5 * (a + b), 0.5 * np.sqrt(_dot0(b - a, b - a))  # (3, C, B), (C, B)
+            dm = mid[:, i] - mid[:, j]
+            near = _dot0(dm, dm) <= (half[i] + half[j] + reach[:, None]) ** 2  # (P, B)
+            near &= ~hit[None]
+            if np.any(near):
+                pi, bi = np.nonzero(near)
+                d2 = segment_segment_distance2_cf(a[:, i[pi], bi], b[:, i[pi], bi], a[:, j[pi], bi], b[:, j[pi], bi])
+                hit[bi[d2 < reach[pi] ** 2]] = True
+        k = len(self._box_h)
+        if k:
+            n_caps, bsz = a.shape[1:]
+            # p_box = R^T (p - c) for every box in one matrix product; rows (component, box).
+            pa = (self._box_rot_cf @ a.reshape(3, -1)).reshape(3, k, n_caps, bsz) - self._box_c_cf
+            pb = (self._box_rot_cf @ b.reshape(3, -1)).reshape(3, k, n_caps, bsz) - self._box_c_cf
+            reach = (r + margin)[None, None, :, None]
+            h = self._box_h.T[:, :, None, None]  # (3, K, 1, 1)
+            lim = h + reach
+            # Separated along a box face normal: both end points beyond the same face.
+            sep = np.any(((pa > lim) & (pb > lim)) | ((pa < -lim) & (pb < -lim)), axis=0)  # (K, C, B)
+            # Bounding sphere of the box farther than the capsule can reach.
+            far = point_segment_distance2_cf(np.zeros((3, 1, 1, 1)), pa, pb) > (
+                (np.linalg.norm(self._box_h, axis=1)[:, None, None] + reach[0]) ** 2
+            )
+            undecided = ~(sep | far) & self._box_mask.T[:, :, None] & ~hit[None, None]
+            if np.any(undecided):
+                ki, ci, bi = np.nonzero(undecided)
+                p0, p1, hk, rc = pa[:, ki, ci, bi].T, pb[:, ki, ci, bi].T, self._box_h[ki], r[ci] + margin
+                # An end point within reach decides the pair; the exact segment kernel runs on the rest.
+                ends = (box_sdf(p0, hk) < rc) | (box_sdf(p1, hk) < rc)
+                hit[bi[ends]] = True
+                rest = ~ends & ~hit[bi]
+                if np.any(rest):
+                    d = segment_box_sdf(p0[rest], p1[rest], hk[rest])
+                    hit[bi[rest][d < rc[rest]]] = True
         return hit

@@ -3,7 +3,9 @@
 Capsule distances are these minus the radii. All functions broadcast over leading batch
 dimensions and use no iteration: the segment-box distance evaluates the box's signed distance
 function at every breakpoint of its restriction to the segment (the restriction is convex, so
-its minimum is at one of them; see :func:`segment_box_sdf`).
+its minimum is at one of them; see :func:`segment_box_sdf`). The ``*_cf`` kernels take
+component-first arrays (3, ...): the collision checker's batched layout, in which every
+arithmetic step runs on contiguous rows.
 """
 
 from __future__ import annotations
@@ -14,8 +16,10 @@ __all__ = [
     "box_sdf",
     "point_segment_distance",
     "point_segment_distance2",
+    "point_segment_distance2_cf",
     "segment_box_sdf",
     "segment_segment_distance",
+    "segment_segment_distance2_cf",
 ]
 
 _EPS = 1e-12
@@ -26,8 +30,18 @@ def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1] + u[..., 2] * v[..., 2]
 
 
+def _dot0(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Dot product over the first axis (3) of component-first arrays."""
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
 def _norm(u: np.ndarray) -> np.ndarray:
     return np.sqrt(_dot(u, u))
+
+
+def _first(x: np.ndarray) -> np.ndarray:
+    """(..., 3) -> (3, ...) view."""
+    return np.moveaxis(np.asarray(x, dtype=float), -1, 0)
 
 
 def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -46,12 +60,16 @@ def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
 
 def point_segment_distance2(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Squared distance from points to segments, (..., 3) each -> (...,) m^2."""
+    return point_segment_distance2_cf(_first(p), _first(a), _first(b))
+
+
+def point_segment_distance2_cf(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`point_segment_distance2` on component-first arrays: (3, ...) each -> (...,) m^2."""
     d = b - a
-    dd = _dot(d, d)
     pa = p - a
-    t = np.clip(_dot(pa, d) / np.maximum(dd, _EPS), 0.0, 1.0)
-    e = pa - t[..., None] * d
-    return _dot(e, e)
+    t = np.clip(_dot0(pa, d) / np.maximum(_dot0(d, d), _EPS), 0.0, 1.0)
+    e = pa - t * d
+    return _dot0(e, e)
 
 
 def segment_segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
@@ -66,10 +84,16 @@ def segment_segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1:
     Returns:
         (...,) distances, m.
     """
+    return np.sqrt(segment_segment_distance2_cf(_first(a0), _first(a1), _first(b0), _first(b1)))
+
+
+def segment_segment_distance2_cf(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
+    """Squared :func:`segment_segment_distance` on component-first arrays: (3, ...) each -> (...,) m^2."""
     d1, d2, r = a1 - a0, b1 - b0, a0 - b0
-    a, e, f, c, bb = _dot(d1, d1), _dot(d2, d2), _dot(d2, r), _dot(d1, r), _dot(d1, d2)
+    a, e, f, c, bb = _dot0(d1, d1), _dot0(d2, d2), _dot0(d2, r), _dot0(d1, r), _dot0(d1, d2)
     denom = a * e - bb * bb
     a_ok, e_ok = a > _EPS, e > _EPS
+    a_safe = np.where(a_ok, a, 1.0)
     # s on the first segment for the closest points of the infinite lines (0 when parallel).
     s = np.where(denom > _EPS * np.maximum(a * e, _EPS), (bb * f - c * e) / np.where(denom > 0, denom, 1.0), 0.0)
     s = np.where(a_ok, np.clip(s, 0.0, 1.0), 0.0)
@@ -77,10 +101,11 @@ def segment_segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1:
     # Clamp t to [0, 1] and recompute s for the clamped t.
     t_lo, t_hi = t < 0.0, t > 1.0
     t = np.clip(t, 0.0, 1.0)
-    s = np.where(t_lo, np.clip(-c / np.where(a_ok, a, 1.0), 0.0, 1.0), s)
-    s = np.where(t_hi, np.clip((bb - c) / np.where(a_ok, a, 1.0), 0.0, 1.0), s)
+    s = np.where(t_lo, np.clip(-c / a_safe, 0.0, 1.0), s)
+    s = np.where(t_hi, np.clip((bb - c) / a_safe, 0.0, 1.0), s)
     s = np.where(a_ok, s, 0.0)
-    return _norm((r + s[..., None] * d1) - t[..., None] * d2)
+    w = r + s * d1 - t * d2
+    return _dot0(w, w)
 
 
 def box_sdf(p: np.ndarray, half: np.ndarray) -> np.ndarray:

@@ -39,17 +39,18 @@ def _random_scene(rng):
 
 
 @pytest.mark.parametrize("margin", [0.0, 0.03])
-def test_agrees_with_fcl_on_2000_configurations(spec, margin):
+def test_agrees_with_fcl_on_5000_configurations(spec, margin):
+    # 5,000 configurations: more than two blocks of the batched kernel.
     rng = np.random.default_rng(2024)
     scene = _random_scene(rng)
-    q = chain.sample_configurations(spec, 2000, seed=rng)
+    q = chain.sample_configurations(spec, 5000, seed=rng)
     fast = CollisionChecker(spec, scene, margin=margin)
     oracle = FCLCollisionChecker(spec, scene, margin=margin)
     hit, hit_fcl = fast.in_collision(q), oracle.in_collision(q)
     clearance = fast.clearance(q)
     # Exact agreement away from a 1 mm band around the margin.
     away = np.abs(clearance - margin) > 1e-3
-    assert away.sum() > 1900
+    assert away.sum() > 4750
     np.testing.assert_array_equal(hit[away], hit_fcl[away])
     assert 0.2 < hit.mean() < 0.8  # both verdicts well represented
     np.testing.assert_array_equal(hit, clearance < margin)

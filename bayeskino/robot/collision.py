@@ -24,6 +24,7 @@ from bayeskino.robot.geometry import (
     point_segment_distance,
     point_segment_distance2_cf,
     segment_box_sdf,
+    segment_hits_box,
     segment_segment_distance,
     segment_segment_distance2_cf,
 )
@@ -111,16 +112,12 @@ def capsule_points(spec: RobotSpec, q: np.ndarray, *, component_first: bool = Fa
         ``(a, b)``: (B, C, 3) each ((3, C, B) with ``component_first``), m.
     """
     frames = npchain.fk_columns(spec, q, component_first=True)
-    a, b = [], []
-    for c, li in enumerate(spec.capsule_link):
-        cols, pos = frames[li]
-        for ends, local in ((a, spec.capsule_a[c]), (b, spec.capsule_b[c])):
-            p = pos
-            for m in range(3):
-                if local[m] != 0.0:
-                    p = p + local[m] * cols[m]
-            ends.append(p)
-    a_cf, b_cf = np.stack(a, axis=1), np.stack(b, axis=1)  # (3, C, B)
+    # (C, 4, 3, B): the rotation columns and origin of every capsule's link, then both end
+    # points in one contraction with the homogeneous local end points (C, 4).
+    f = np.array([[*frames[li][0], frames[li][1]] for li in spec.capsule_link])
+    ones = np.ones((len(spec.capsule_link), 1))
+    a_cf = np.einsum("cm,cmkb->kcb", np.hstack([spec.capsule_a, ones]), f)  # (3, C, B)
+    b_cf = np.einsum("cm,cmkb->kcb", np.hstack([spec.capsule_b, ones]), f)
     if component_first:
         return a_cf, b_cf
     return a_cf.transpose(2, 1, 0), b_cf.transpose(2, 1, 0)
@@ -311,9 +308,9 @@ class CollisionChecker:
         hit = np.zeros(a.shape[2], dtype=bool)
         if len(self._sph_r):
             reach2 = (r[:, None] + self._sph_r[None] + margin) ** 2  # (C, S)
-            for s_i, center in enumerate(self._sph_c):
-                d2 = point_segment_distance2_cf(center[:, None, None], a, b)  # (C, B)
-                hit |= np.any(d2 < reach2[:, s_i, None], axis=0)
+            centers = self._sph_c.T[:, None, :, None]  # (3, 1, S, 1)
+            d2 = point_segment_distance2_cf(centers, a[:, :, None], b[:, :, None])  # (C, S, B)
+            hit |= np.any(d2 < reach2[..., None], axis=(0, 1))
         if len(self.self_pairs):
             i, j = self.self_pairs[:, 0], self.self_pairs[:, 1]
             reach = r[i] + r[j] + margin  # (P,)
@@ -337,11 +334,7 @@ class CollisionChecker:
             lim = h + reach
             # Separated along a box face normal: both end points beyond the same face.
             sep = np.any(((pa > lim) & (pb > lim)) | ((pa < -lim) & (pb < -lim)), axis=0)  # (K, C, B)
-            # Bounding sphere of the box farther than the capsule can reach.
-            far = point_segment_distance2_cf(np.zeros((3, 1, 1, 1)), pa, pb) > (
-                (np.linalg.norm(self._box_h, axis=1)[:, None, None] + reach[0]) ** 2
-            )
-            undecided = ~(sep | far) & self._box_mask.T[:, :, None] & ~hit[None, None]
+            undecided = ~sep & self._box_mask.T[:, :, None] & ~hit[None, None]
             if np.any(undecided):
                 ki, ci, bi = np.nonzero(undecided)
                 p0, p1, hk, rc = pa[:, ki, ci, bi].T, pb[:, ki, ci, bi].T, self._box_h[ki], r[ci] + margin
@@ -350,6 +343,14 @@ class CollisionChecker:
                 hit[bi[ends]] = True
                 rest = ~ends & ~hit[bi]
                 if np.any(rest):
-                    d = segment_box_sdf(p0[rest], p1[rest], hk[rest])
-                    hit[bi[rest][d < rc[rest]]] = True
+                    # Slab tests: through the box itself -> hit; missing the box grown by the
+                    # reach in every direction -> free; only the pairs in between (passing an
+                    # edge or a corner) need the exact kernel.
+                    p0, p1, hk, rc, bi = p0[rest], p1[rest], hk[rest], rc[rest], bi[rest]
+                    through = segment_hits_box(p0, p1, hk)
+                    hit[bi[through]] = True
+                    edge = ~through & segment_hits_box(p0, p1, hk + rc[:, None])
+                    if np.any(edge):
+                        d = segment_box_sdf(p0[edge], p1[edge], hk[edge])
+                        hit[bi[edge][d < rc[edge]]] = True
         return hit

@@ -18,6 +18,7 @@ __all__ = [
     "point_segment_distance2",
     "point_segment_distance2_cf",
     "segment_box_sdf",
+    "segment_hits_box",
     "segment_segment_distance",
     "segment_segment_distance2_cf",
 ]
@@ -122,6 +123,30 @@ def box_sdf(p: np.ndarray, half: np.ndarray) -> np.ndarray:
     outside = _norm(np.maximum(q, 0.0))
     inside = np.minimum(np.maximum(np.maximum(q[..., 0], q[..., 1]), q[..., 2]), 0.0)
     return outside + inside
+
+
+def segment_hits_box(p0: np.ndarray, p1: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Whether segments meet origin-centred axis-aligned boxes (slab test, boundary included).
+
+    Args:
+        p0: (N, 3) segment starts in the box frame, m.
+        p1: (N, 3) segment ends in the box frame, m.
+        half: (N, 3) or (3,) half edge lengths, m.
+
+    Returns:
+        (N,) bool.
+    """
+    d = p1 - p0
+    flat = np.abs(d) <= _EPS
+    inv = 1.0 / np.where(flat, 1.0, d)
+    t1, t2 = (-half - p0) * inv, (half - p0) * inv
+    # A segment parallel to a slab is inside it for every t or for none.
+    inside = np.abs(p0) <= half
+    lo = np.where(flat, np.where(inside, 0.0, np.inf), np.minimum(t1, t2))
+    hi = np.where(flat, np.where(inside, 1.0, -np.inf), np.maximum(t1, t2))
+    enter = np.maximum(lo.max(axis=1), 0.0)
+    leave = np.minimum(hi.min(axis=1), 1.0)
+    return enter <= leave
 
 
 def segment_box_sdf(p0: np.ndarray, p1: np.ndarray, half: np.ndarray) -> np.ndarray:

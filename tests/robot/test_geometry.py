@@ -9,6 +9,7 @@ from bayeskino.robot.geometry import (
     box_sdf,
     point_segment_distance,
     segment_box_sdf,
+    segment_hits_box,
     segment_segment_distance,
 )
 
@@ -26,6 +27,23 @@ def test_segment_box_sdf_matches_dense_sampling(rng):
     assert np.all(exact <= brute + 1e-12)
     np.testing.assert_allclose(exact, brute, atol=1e-3)
     assert np.mean(exact < 0) > 0.1  # penetrating cases are covered
+
+
+def test_segment_hits_box_equals_sign_of_exact_sdf(rng):
+    n = 3000
+    p0, p1 = rng.uniform(-1, 1, (n, 3)), rng.uniform(-1, 1, (n, 3))
+    half = rng.uniform(0.05, 0.6, (n, 3))
+    p1[:300, 1:] = p0[:300, 1:]  # parallel to an axis
+    p1[300:350] = p0[300:350]  # degenerate (a point)
+    sdf = segment_box_sdf(p0, p1, half)
+    hits = segment_hits_box(p0, p1, half)
+    away = np.abs(sdf) > 1e-9
+    np.testing.assert_array_equal(hits[away], sdf[away] < 0)
+    assert 0.2 < hits.mean() < 0.8
+    # Parallel to a face, just outside and just inside its slab.
+    h = np.array([[0.5, 0.5, 0.5]])
+    assert not segment_hits_box(np.array([[-2.0, 0, 0.51]]), np.array([[2.0, 0, 0.51]]), h)[0]
+    assert segment_hits_box(np.array([[-2.0, 0, 0.49]]), np.array([[2.0, 0, 0.49]]), h)[0]
 
 
 def test_segment_box_known_values():

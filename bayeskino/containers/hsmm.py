@@ -48,6 +48,15 @@ class HSMMConfig:
             guards against one chain's local mode.
         chain_method: numpyro chain method, ``"sequential"``, ``"parallel"`` (needs
             ``numpyro.set_host_device_count`` before JAX starts) or ``"vectorized"``.
+        ar_order: 0 (default) for i.i.d. Gaussian emissions per state; p >= 1 for vector
+            autoregressive emissions of order p (AR-HSMM): ``y_t = A_k [y_{t-1}; ...; y_{t-p}; 1] + e``,
+            ``e ~ N(0, Sigma_k)``, matrix-normal-inverse-Wishart prior; the first p frames of every
+            sequence are conditioned on (they carry no emission term). ``emission`` then sets a
+            full or diagonal ``Sigma_k``.
+        ar_prior_precision: lambda of the coefficient prior ``A_k | Sigma_k ~ MN(M0, Sigma_k,
+            (lambda I)^{-1})``, M0 = identity on the first lag (a random walk), zero elsewhere.
+        ar_noise_scale: prior mean of the innovation covariance ``Sigma_k`` is ``ar_noise_scale * I``
+            (standardised units squared; nu0 = F + niw_nu0_extra as for the Gaussian emissions).
     """
 
     max_states: int = 20
@@ -78,6 +87,9 @@ class HSMMConfig:
     min_length: int = 4
     init_clusters: int = 0
     chain_method: Literal["sequential", "parallel", "vectorized"] = "sequential"
+    ar_order: int = 0
+    ar_prior_precision: float = 1.0
+    ar_noise_scale: float = 0.01
 
     def __post_init__(self) -> None:
         if self.max_states < 2:
@@ -95,6 +107,8 @@ class HSMMConfig:
             "nb_prob_b",
             "velocity_weight",
             "niw_scale",
+            "ar_prior_precision",
+            "ar_noise_scale",
         ):
             if not getattr(self, n) > 0:
                 raise ConfigError(f"HSMMConfig.{n} must be > 0, got {getattr(self, n)}.")
@@ -124,6 +138,15 @@ class HSMMConfig:
         if self.chain_method not in ("sequential", "parallel", "vectorized"):
             raise ConfigError(
                 f"HSMMConfig.chain_method must be sequential, parallel or vectorized, got {self.chain_method!r}."
+            )
+        if self.ar_order < 0 or int(self.ar_order) != self.ar_order:
+            raise ConfigError(
+                f"HSMMConfig.ar_order must be an int >= 0 (0: Gaussian emissions, p: AR(p)), got {self.ar_order!r}."
+            )
+        if self.ar_order >= self.min_length:
+            raise ConfigError(
+                f"HSMMConfig.ar_order={self.ar_order} needs min_length > ar_order (got {self.min_length}): the first "
+                "ar_order frames of a sequence carry no emission term; raise min_length or lower ar_order."
             )
 
 

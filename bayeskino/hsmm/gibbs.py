@@ -16,6 +16,24 @@ One sweep (all jitted, float32 unless x64 is enabled):
    table counts ``m_ij ~ CRT(n_ij, alpha beta_j + kappa [i=j])`` (with the sticky override of Fox
    et al.) give ``beta ~ Dir(gamma / L + m_.j)``; the initial distribution is Dirichlet.
 
+Autoregressive emissions (``config.ar_order = p >= 1``; the AR-HSMM of Fox et al. 2011,
+"Bayesian nonparametric inference of switching dynamic linear models", IEEE TSP 59(4), and
+pyhsmm's ``autoregressive`` package; used for demonstration segmentation by Niekum et al. 2012,
+"Learning and generalization of complex tasks from unstructured demonstrations", IROS):
+``y_t | y_{t-1..t-p}, z_t = k ~ N(A_k x_t, Sigma_k)`` with regressors ``x_t = [y_{t-1}; ...;
+y_{t-p}; 1]`` (P = pF + 1) and the matrix-normal-inverse-Wishart prior ``Sigma_k ~ IW(nu0, Psi0)``,
+``A_k | Sigma_k ~ MN(M0, Sigma_k, K0^{-1})``, K0 = lambda I. One state then holds a whole linear
+dynamical regime (a movement converging on a goal, an oscillation) instead of one region of
+feature space. Given the labels the update is conjugate: ``K_n = K0 + sum x x^T``,
+``M_n = (M0 K0 + sum y x^T) K_n^{-1}``, ``Psi_n = Psi0 + sum y y^T + M0 K0 M0^T - M_n K_n M_n^T``,
+``nu_n = nu0 + n``; ``Sigma ~ IW(nu_n, Psi_n)``, ``A = M_n + Sigma^{1/2} Z K_n^{-1/2}``. The
+statistics are additive over frames (so split-merge moves can sum them) and taken of
+``y - M_ref x`` with M_ref the pooled least-squares fit of all frames: the same model with
+``A = M_ref + B``, ``B ~ MN(M0 - M_ref, ...)``, but ``Psi_n`` no longer cancels ``sum y y^T``
+down to the tiny innovations in float32. The first p frames of each sequence are conditioned
+on (emission log-density 0 under every state, outside the statistics).
+With ``emission="diag"`` each output dimension is an independent Normal-inverse-gamma regression.
+
 The kernel's collected sample (``sample_field = "draw"``) is a :class:`GibbsDraw`: the parameters
 *used* for the segmentation of the same sweep, so every draw is a consistent (theta, z) pair.
 """
@@ -35,7 +53,16 @@ from bayeskino.hsmm._random import log_gamma_sample
 from bayeskino.hsmm.durations import AbstractDuration, duration_family, duration_tables
 from bayeskino.hsmm.messages import HSMMSample, hsmm_sample
 
-__all__ = ["GibbsDraw", "GibbsParams", "GibbsState", "HSMMGibbs", "emission_log_likelihoods"]
+__all__ = [
+    "GibbsDraw",
+    "GibbsParams",
+    "GibbsState",
+    "HSMMGibbs",
+    "ar_emission_log_likelihoods",
+    "ar_prior_mean",
+    "emission_log_likelihoods",
+    "lagged_regressors",
+]
 
 Array = jax.Array
 
@@ -51,8 +78,11 @@ class GibbsParams(NamedTuple):
         log_rows: (L, L) log full transition rows pi_i (with the diagonal; the HSMM removes it).
         log_initial: (L,) log initial-state distribution.
         duration: (L, P) duration parameters.
-        mean: (L, F) emission means.
-        cov: (L, F, F) emission covariances.
+        mean: (L, F) emission means (AR emissions: the posterior mean of each state's frames,
+            a summary only).
+        cov: (L, F, F) emission covariances (AR emissions: innovation covariances Sigma_k).
+        ar: (L, F, P) AR coefficients A_k on ``[y_{t-1}; ...; y_{t-p}; 1]``; P = 0 for Gaussian
+            emissions.
     """
 
     log_beta: Array
@@ -61,6 +91,7 @@ class GibbsParams(NamedTuple):
     duration: Array
     mean: Array
     cov: Array
+    ar: Array | None = None
 
 
 class GibbsDraw(NamedTuple):
@@ -81,6 +112,7 @@ class GibbsDraw(NamedTuple):
     log_likelihood: Array
     log_joint: Array
     num_segments: Array
+    ar: Array | None = None
 
 
 class GibbsState(NamedTuple):
@@ -126,6 +158,60 @@ def emission_log_likelihoods(x: Array, mean: Array, cov: Array) -> Array:
     z = jnp.einsum("ntf,lgf->ntlg", x, inv) - jnp.einsum("lf,lgf->lg", mean, inv)[None, None]
     logdet = 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol, axis1=1, axis2=2)), axis=1)
     return -0.5 * (jnp.sum(z * z, axis=-1) + logdet[None, None] + f * math.log(2.0 * math.pi))
+
+
+def lagged_regressors(x: Array, order: int) -> Array:
+    """AR regressors ``[y_{t-1}; ...; y_{t-p}; 1]`` of every frame (zeros before the start).
+
+    Args:
+        x: (N, T, F) observations.
+        order: p >= 1.
+
+    Returns:
+        (N, T, p F + 1) regressors; rows t < p are incomplete (the sampler conditions on them).
+    """
+    lags = [jnp.pad(x, ((0, 0), (lag, 0), (0, 0)))[:, : x.shape[1]] for lag in range(1, order + 1)]
+    return jnp.concatenate([*lags, jnp.ones((*x.shape[:2], 1), x.dtype)], axis=-1)
+
+
+def ar_prior_mean(num_features: int, order: int, dtype: jnp.dtype = jnp.float32) -> Array:
+    """(F, pF + 1) prior mean M0 of the AR coefficients: identity on the first lag (random walk)."""
+    p = order * num_features + 1
+    return jnp.eye(num_features, p, dtype=dtype)
+
+
+def ar_emission_log_likelihoods(x: Array, reg: Array, coef: Array, cov: Array, order: int) -> Array:
+    """AR log densities ``log N(y_t; A_k x_t, Sigma_k)`` of every frame under every state.
+
+    Args:
+        x: (N, T, F) observations y.
+        reg: (N, T, P) regressors (:func:`lagged_regressors`).
+        coef: (L, F, P) coefficients A_k.
+        cov: (L, F, F) innovation covariances (positive definite).
+        order: p; frames t < p get log density 0 (conditioned on).
+
+    Returns:
+        (N, T, L) log densities.
+    """
+    f = x.shape[-1]
+    chol = jnp.linalg.cholesky(cov)
+    eye = jnp.broadcast_to(jnp.eye(f, dtype=x.dtype), cov.shape)
+    inv = jax.scipy.linalg.solve_triangular(chol, eye, lower=True)
+    pred = jnp.einsum("ntp,lfp->ntlf", reg, coef)
+    z = jnp.einsum("ntlf,lgf->ntlg", x[:, :, None, :] - pred, inv)
+    logdet = 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol, axis1=1, axis2=2)), axis=1)
+    ll = -0.5 * (jnp.sum(z * z, axis=-1) + logdet[None, None] + f * math.log(2.0 * math.pi))
+    return jnp.where((jnp.arange(x.shape[1]) >= order)[None, :, None], ll, 0.0)
+
+
+def _pooled_fit(x: Array, reg: Array, mask: Array) -> Array:
+    """(F, P) least-squares AR coefficients of all frames pooled (a reference point, any value is exact)."""
+    w = mask[..., None]
+    srr = jnp.einsum("ntp,ntq->pq", reg * w, reg)
+    syr = jnp.einsum("ntf,ntp->fp", x * w, reg)
+    scale = jnp.trace(srr) / srr.shape[0]
+    sol = jnp.linalg.solve(srr + 1e-6 * scale * jnp.eye(srr.shape[0], dtype=x.dtype), syr.T)
+    return sol.T
 
 
 def _segments_from_states(states: Array, length: Array) -> HSMMSample:
@@ -191,6 +277,20 @@ class HSMMGibbs(MCMCKernel):
         self.mask = mask
         self.xx = jnp.einsum("ntf,ntg->ntfg", self.x, self.x).reshape(n, t, f * f)
         self.label_dtype = jnp.int8 if config.max_states < 127 else jnp.int16
+        self.ar_order = int(config.ar_order)
+        if self.ar_order > 0:
+            self.reg = lagged_regressors(self.x, self.ar_order)  # (N, T, P)
+            p = self.reg.shape[-1]
+            self.num_regressors = p
+            self.mask_ar = mask * (jnp.arange(t) >= self.ar_order)[None, :].astype(self.dtype)
+            self.m_ref = _pooled_fit(self.x, self.reg, self.mask_ar)
+            resid = self.x - jnp.einsum("ntp,fp->ntf", self.reg, self.m_ref)
+            self.rr = jnp.einsum("ntp,ntq->ntpq", self.reg, self.reg).reshape(n, t, p * p)
+            self.yr = jnp.einsum("ntf,ntp->ntfp", resid, self.reg).reshape(n, t, f * p)
+            self.ryy = jnp.einsum("ntf,ntg->ntfg", resid, resid).reshape(n, t, f * f)
+            self.m0 = ar_prior_mean(f, self.ar_order, self.dtype) - self.m_ref  # prior mean of B = A - M_ref
+        else:
+            self.num_regressors = 0
         self._init_jit = jax.jit(self._init_impl)
 
     # ----------------------------------------------------------------------------- numpyro API
@@ -230,6 +330,12 @@ class HSMMGibbs(MCMCKernel):
         return self._sweep_impl(state)
 
     # ----------------------------------------------------------------------------- pieces
+    def emission_log_likelihoods(self, params: GibbsParams) -> Array:
+        """(N, T, L) emission log densities of the kernel's data under ``params`` (Gaussian or AR)."""
+        if self.ar_order > 0:
+            return ar_emission_log_likelihoods(self.x, self.reg, params.ar, params.cov, self.ar_order)
+        return emission_log_likelihoods(self.x, params.mean, params.cov)
+
     def _prior_params(self, key: Array) -> GibbsParams:
         cfg, num, f, dt = self.config, self.config.max_states, self.num_features, self.dtype
         kb, kr, ki, kd, ke = jax.random.split(key, 5)
@@ -241,8 +347,12 @@ class HSMMGibbs(MCMCKernel):
         if cfg.duration == "geometric":
             duration = jnp.exp(jnp.diagonal(log_rows))[:, None]
         zero_n = jnp.zeros((num,), dt)
-        mean, cov = self._sample_emissions(ke, zero_n, jnp.zeros((num, f), dt), jnp.zeros((num, f, f), dt))
-        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov)
+        zero_stats = (zero_n, jnp.zeros((num, f), dt), jnp.zeros((num, f, f), dt))
+        if self.ar_order > 0:
+            p = self.num_regressors
+            zero_stats += (zero_n, jnp.zeros((num, p, p), dt), jnp.zeros((num, f, p), dt), jnp.zeros((num, f, f), dt))
+        mean, cov, ar = self._sample_emissions(ke, *zero_stats)
+        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar)
 
     def _empty_draw(self, params: GibbsParams) -> GibbsDraw:
         n, t, _ = self.x.shape
@@ -258,9 +368,37 @@ class HSMMGibbs(MCMCKernel):
             jnp.zeros((n,), self.dtype),
             jnp.zeros((), self.dtype),
             jnp.zeros((n,), jnp.int32),
+            params.ar,
         )
 
-    def _sample_emissions(self, key: Array, count: Array, sx: Array, sxx: Array) -> tuple[Array, Array]:
+    def _sample_emissions(self, key: Array, *stats: Array) -> tuple[Array, Array, Array]:
+        """Conjugate posterior draws of every state's emission parameters, vectorised over states.
+
+        Gaussian: NIW (NIG) draws of ``(mean, cov)``; AR: MNIW draws of ``(A, Sigma)`` with the
+        frames' posterior mean as ``mean``. Returns ``(mean (L, F), cov (L, F, F), ar (L, F, P))``.
+        """
+        if self.ar_order > 0:
+            return self._sample_ar(key, *stats)
+        mean, cov = self._sample_niw(key, *stats)
+        return mean, cov, jnp.zeros((*mean.shape, 0), self.dtype)
+
+    def _inverse_wishart(self, key: Array, psi_n: Array, nu_n: Array) -> tuple[Array, Array]:
+        """``Sigma ~ IW(nu_n, Psi_n)`` per state (Bartlett) and a square root X (Sigma = X X^T)."""
+        num, f, dt = psi_n.shape[0], psi_n.shape[1], self.dtype
+        u = jnp.linalg.cholesky(psi_n)
+        # Bartlett: A lower triangular, A_ii^2 ~ chi2(nu - i), A_ij ~ N(0, 1) below the diagonal.
+        k1, k2 = jax.random.split(key)
+        dof = nu_n[:, None] - jnp.arange(f, dtype=dt)[None, :]
+        diag = jnp.sqrt(2.0 * _gamma(k1, 0.5 * dof))
+        low = jnp.tril(jax.random.normal(k2, (num, f, f), dt), -1)
+        a = low + diag[:, :, None] * jnp.eye(f, dtype=dt)[None]
+        # Sigma = X X^T with X = U A^{-T}  (Sigma^{-1} = U^{-T} A A^T U^{-1} ~ Wishart(nu, Psi^{-1})).
+        xt = jax.scipy.linalg.solve_triangular(a, jnp.swapaxes(u, 1, 2), lower=True)
+        xf = jnp.swapaxes(xt, 1, 2)
+        cov = xf @ jnp.swapaxes(xf, 1, 2)
+        return 0.5 * (cov + jnp.swapaxes(cov, 1, 2)), xf
+
+    def _sample_niw(self, key: Array, count: Array, sx: Array, sxx: Array) -> tuple[Array, Array]:
         """NIW (or NIG) posterior draws of every state's mean and covariance, vectorised over states."""
         cfg, f, dt = self.config, self.num_features, self.dtype
         num = count.shape[0]
@@ -273,18 +411,7 @@ class HSMMGibbs(MCMCKernel):
             psi0 = cfg.niw_scale * (nu0 - f - 1.0 if nu0 - f - 1.0 > 0 else 1.0) * jnp.eye(f, dtype=dt)
             psi_n = psi0[None] + sxx - kappa_n[:, None, None] * m_n[:, :, None] * m_n[:, None, :]
             psi_n = 0.5 * (psi_n + jnp.swapaxes(psi_n, 1, 2))
-            u = jnp.linalg.cholesky(psi_n)
-            # Bartlett: A lower triangular, A_ii^2 ~ chi2(nu - i), A_ij ~ N(0, 1) below the diagonal.
-            k1, k2 = jax.random.split(k_cov)
-            dof = nu_n[:, None] - jnp.arange(f, dtype=dt)[None, :]
-            diag = jnp.sqrt(2.0 * _gamma(k1, 0.5 * dof))
-            low = jnp.tril(jax.random.normal(k2, (num, f, f), dt), -1)
-            a = low + diag[:, :, None] * jnp.eye(f, dtype=dt)[None]
-            # Sigma = X X^T with X = U A^{-T}  (Sigma^{-1} = U^{-T} A A^T U^{-1} ~ Wishart(nu, Psi^{-1})).
-            xt = jax.scipy.linalg.solve_triangular(a, jnp.swapaxes(u, 1, 2), lower=True)
-            xf = jnp.swapaxes(xt, 1, 2)
-            cov = xf @ jnp.swapaxes(xf, 1, 2)
-            cov = 0.5 * (cov + jnp.swapaxes(cov, 1, 2))
+            cov, xf = self._inverse_wishart(k_cov, psi_n, nu_n)
             z = jax.random.normal(k_mean, (num, f), dt)
             mean = m_n + jnp.einsum("lfg,lg->lf", xf, z) / jnp.sqrt(kappa_n)[:, None]
         else:
@@ -298,13 +425,83 @@ class HSMMGibbs(MCMCKernel):
             cov = var[:, :, None] * jnp.eye(f, dtype=dt)[None]
         return mean, cov
 
-    def _emission_stats(self, labels: Array) -> tuple[Array, Array, Array]:
+    def _ar_noise_prior(self) -> tuple[float, float]:
+        """(nu0, psi_s): IW(nu0, psi_s I) (full) or per-dimension IG(nu0 / 2, psi_s / 2) (diag)."""
+        cfg, f = self.config, self.num_features
+        nu0 = f + cfg.niw_nu0_extra
+        if cfg.emission == "full":
+            return nu0, cfg.ar_noise_scale * (nu0 - f - 1.0 if nu0 - f - 1.0 > 0 else 1.0)
+        return nu0, cfg.ar_noise_scale * max(nu0 - 2.0, 1e-3)
+
+    def _ar_posterior(self, n: Array, srr: Array, syr: Array, syy: Array) -> tuple[Array, Array, Array]:
+        """MNIW posterior of every state's ``B = A - M_ref`` from its additive regression statistics.
+
+        Args:
+            n: (L,) frames; srr: (L, P, P) ``sum x x^T``; syr: (L, F, P) ``sum r x^T``; syy: (L, F, F)
+                ``sum r r^T``, with ``r = y - M_ref x``.
+
+        Returns:
+            ``(chol_k (L, P, P), m_n (L, F, P), psi_n (L, F, F))``: Cholesky factor of K_n, posterior
+            mean of B and scale of Sigma.
+        """
+        lam = self.config.ar_prior_precision
+        p, f, dt = self.num_regressors, self.num_features, self.dtype
+        k_n = lam * jnp.eye(p, dtype=dt)[None] + srr
+        chol_k = jnp.linalg.cholesky(0.5 * (k_n + jnp.swapaxes(k_n, 1, 2)))
+        rhs = lam * jnp.swapaxes(self.m0, 0, 1)[None] + jnp.swapaxes(syr, 1, 2)  # (L, P, F): K0 M0^T + sum x r^T
+        half = jax.scipy.linalg.solve_triangular(chol_k, rhs, lower=True)  # R^{-1} rhs, K_n = R R^T
+        m_n = jnp.swapaxes(jax.scipy.linalg.solve_triangular(chol_k, half, lower=True, trans=1), 1, 2)
+        _, psi_s = self._ar_noise_prior()
+        prior = psi_s * jnp.eye(f, dtype=dt) + lam * self.m0 @ self.m0.T
+        psi_n = prior[None] + syy - jnp.swapaxes(half, 1, 2) @ half  # M_n K_n M_n^T = half^T half
+        return chol_k, m_n, 0.5 * (psi_n + jnp.swapaxes(psi_n, 1, 2))
+
+    def _sample_ar(
+        self, key: Array, count: Array, sx: Array, sxx: Array, *ar_stats: Array
+    ) -> tuple[Array, Array, Array]:
+        """MNIW draws ``Sigma ~ IW(nu_n, Psi_n)``, ``A = M_ref + M_n + Sigma^{1/2} Z K_n^{-1/2}`` per state."""
+        cfg, f, p, dt = self.config, self.num_features, self.num_regressors, self.dtype
+        n = ar_stats[0]
+        num = n.shape[0]
+        chol_k, m_n, psi_n = self._ar_posterior(*ar_stats)
+        k_cov, k_a = jax.random.split(key)
+        nu0, _ = self._ar_noise_prior()
+        nu_n = nu0 + n
+        if cfg.emission == "full":
+            cov, xf = self._inverse_wishart(k_cov, psi_n, nu_n)
+        else:
+            b_n = 0.5 * jnp.diagonal(psi_n, axis1=1, axis2=2)
+            var = b_n / _gamma(k_cov, jnp.broadcast_to(0.5 * nu_n[:, None], b_n.shape))
+            cov = var[:, :, None] * jnp.eye(f, dtype=dt)[None]
+            xf = jnp.sqrt(var)[:, :, None] * jnp.eye(f, dtype=dt)[None]
+        # K_n = R R^T: Z R^{-1} has row covariance K_n^{-1}.
+        eye = jnp.broadcast_to(jnp.eye(p, dtype=dt), chol_k.shape)
+        r_inv = jax.scipy.linalg.solve_triangular(chol_k, eye, lower=True)
+        z = jax.random.normal(k_a, (num, f, p), dt)
+        ar = self.m_ref[None] + m_n + xf @ z @ r_inv
+        mean = sx / (cfg.niw_kappa0 + count)[:, None]
+        return mean, cov, ar
+
+    def _emission_stats(self, labels: Array) -> tuple[Array, ...]:
+        """Additive per-state statistics given (N, T) labels, each with a leading (L,) axis.
+
+        ``(count, sx, sxx)`` of all frames; AR emissions append ``(n, srr, syr, syy)`` of the
+        frames with a complete regressor (see :meth:`_ar_posterior`).
+        """
         num, f = self.config.max_states, self.num_features
-        w = jax.nn.one_hot(labels, num, dtype=self.dtype) * self.mask[..., None]  # (N, T, L)
+        onehot = jax.nn.one_hot(labels, num, dtype=self.dtype)
+        w = onehot * self.mask[..., None]  # (N, T, L)
         count = jnp.sum(w, axis=(0, 1))
         sx = jnp.einsum("ntl,ntf->lf", w, self.x)
         sxx = jnp.einsum("ntl,ntk->lk", w, self.xx).reshape(num, f, f)
-        return count, sx, sxx
+        if self.ar_order == 0:
+            return count, sx, sxx
+        p = self.num_regressors
+        wa = onehot * self.mask_ar[..., None]
+        srr = jnp.einsum("ntl,ntk->lk", wa, self.rr).reshape(num, p, p)
+        syr = jnp.einsum("ntl,ntk->lk", wa, self.yr).reshape(num, f, p)
+        syy = jnp.einsum("ntl,ntk->lk", wa, self.ryy).reshape(num, f, f)
+        return count, sx, sxx, jnp.sum(wa, axis=(0, 1)), srr, syr, syy
 
     def _update_params(
         self, key: Array, params: GibbsParams, labels: Array, segs: HSMMSample, stats: tuple | None = None
@@ -314,7 +511,7 @@ class HSMMGibbs(MCMCKernel):
         geometric = cfg.duration == "geometric"
         k_em, k_imp, k_dur, k_aux, k_crt, k_ovr, k_beta, k_rows, k_mh, k_init = jax.random.split(key, 10)
         stats = self._emission_stats(labels) if stats is None else stats
-        mean, cov = self._sample_emissions(k_em, *stats)
+        mean, cov, ar = self._sample_emissions(k_em, *stats)
 
         t_max = labels.shape[1]
         pos = jnp.arange(t_max)[None, :]
@@ -359,7 +556,7 @@ class HSMMGibbs(MCMCKernel):
         if geometric:
             log_rows, duration = self._geometric_mh(k_mh, params.log_rows, log_rows, segs, onehot, is_last)
         log_initial = _log_dirichlet(k_init, cfg.init_concentration / num + init_counts)
-        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov)
+        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar)
 
     def _geometric_mh(
         self, key: Array, old_rows: Array, new_rows: Array, segs: HSMMSample, onehot: Array, is_last: Array
@@ -453,7 +650,46 @@ class HSMMGibbs(MCMCKernel):
         accept = jnp.log(jax.random.uniform(k_mh, n_i.shape, dt)) < log_acc
         return jnp.stack([r, jnp.where(accept, prop_p, p)], axis=1)
 
-    def _collapsed_emission(self, count: Array, sx: Array, sxx: Array) -> Array:
+    def _collapsed_emission(self, count: Array, sx: Array, sxx: Array, *ar_stats: Array) -> Array:
+        """(L,) log marginal likelihood of each state's frames with its emission prior integrated out.
+
+        ``stats`` as returned by :meth:`_emission_stats` (additive: merged states sum them).
+        """
+        if self.ar_order > 0:
+            return self._collapsed_ar(*ar_stats)
+        return self._collapsed_niw(count, sx, sxx)
+
+    def _collapsed_ar(self, n: Array, srr: Array, syr: Array, syy: Array) -> Array:
+        """(L,) log marginal likelihood ``p(Y_k | X_k)`` of each state's AR frames under the MNIW prior.
+
+        ``-nF/2 log pi + F/2 (log|K0| - log|K_n|) + nu0/2 log|Psi0| - nu_n/2 log|Psi_n| +
+        log Gamma_F(nu_n/2) - log Gamma_F(nu0/2)`` (full); a product of NIG regressions (diag).
+        """
+        cfg, f, p, dt = self.config, self.num_features, self.num_regressors, self.dtype
+        chol_k, _, psi_n = self._ar_posterior(n, srr, syr, syy)
+        nu0, psi_s = self._ar_noise_prior()
+        nu_n = nu0 + n
+        logdet_k = 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol_k, axis1=1, axis2=2)), axis=1)
+        half_k = 0.5 * (p * math.log(cfg.ar_prior_precision) - logdet_k)
+        if cfg.emission == "full":
+            logdet_n = 2.0 * jnp.sum(jnp.log(jnp.diagonal(jnp.linalg.cholesky(psi_n), axis1=1, axis2=2)), axis=1)
+            i = jnp.arange(f, dtype=dt)
+            mvlgamma = lambda v: jnp.sum(gammaln(0.5 * (v[:, None] - i[None, :])), axis=1)  # noqa: E731
+            return (
+                -0.5 * n * f * math.log(math.pi)
+                + mvlgamma(nu_n)
+                - mvlgamma(jnp.full_like(nu_n, nu0))
+                + 0.5 * nu0 * f * math.log(psi_s)
+                - 0.5 * nu_n * logdet_n
+                + f * half_k
+            )
+        b0, a0 = 0.5 * psi_s, 0.5 * nu0
+        b_n = 0.5 * jnp.diagonal(psi_n, axis1=1, axis2=2)
+        a_n = a0 + 0.5 * n[:, None]
+        per_dim = half_k[:, None] + a0 * math.log(b0) - a_n * jnp.log(b_n) + gammaln(a_n) - gammaln(a0)
+        return -0.5 * n * f * math.log(2.0 * math.pi) + jnp.sum(per_dim, axis=1)
+
+    def _collapsed_niw(self, count: Array, sx: Array, sxx: Array) -> Array:
         """(L,) log marginal likelihood of each state's frames with its NIW (NIG) prior integrated out."""
         cfg, f, dt = self.config, self.num_features, self.dtype
         kappa_n = cfg.niw_kappa0 + count
@@ -514,7 +750,7 @@ class HSMMGibbs(MCMCKernel):
         params = state.params
         key, k_ffbs, k_upd = jax.random.split(state.rng_key, 3)
         geometric = cfg.duration == "geometric"
-        ll = emission_log_likelihoods(self.x, params.mean, params.cov)
+        ll = self.emission_log_likelihoods(params)
         log_tr = _hsmm_transition(params.log_rows, geometric)
         tables = duration_tables(self.family, params.duration, cfg.max_duration)
         smp, loglik = hsmm_sample(
@@ -541,6 +777,7 @@ class HSMMGibbs(MCMCKernel):
             loglik,
             log_joint,
             smp.num_segments,
+            params.ar,
         )
         new_params = self._update_params(k_upd, params, labels, smp, stats)
         if self.on_sweep is not None:

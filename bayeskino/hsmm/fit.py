@@ -18,6 +18,7 @@ import numpy as np
 from bayeskino.containers.demos import DemoSet
 from bayeskino.containers.hsmm import HSMMConfig, HSMMPosterior, Segment
 from bayeskino.errors import ConfigError, HSMMDurationWarning, InsufficientDataError, ValidationError
+from bayeskino.hsmm.moves import kmeans_labels
 from bayeskino.hsmm.relabel import reference_order, relabel_draws
 
 __all__ = ["demo_features", "fit", "fit_arrays", "fit_slices", "kmeans_labels"]
@@ -74,31 +75,19 @@ def _check_sequences(sequences: Sequence[np.ndarray], config: HSMMConfig) -> lis
     return out
 
 
-def kmeans_labels(x: np.ndarray, k: int, *, seed: int, iterations: int = 25) -> np.ndarray:
-    """k-means++ then Lloyd iterations: (M, F) points -> (M,) labels in 0..k-1 (numpy)."""
-    rng = np.random.default_rng(seed)
-    m = x.shape[0]
-    sub = x if m <= 4000 else x[rng.choice(m, 4000, replace=False)]
-    centres = sub[rng.integers(sub.shape[0])][None]
-    for _ in range(1, k):
-        d2 = ((sub[:, None, :] - centres[None]) ** 2).sum(-1).min(1)
-        p = d2 / d2.sum() if d2.sum() > 0 else None
-        centres = np.vstack([centres, sub[rng.choice(sub.shape[0], p=p)]])
-    for _ in range(iterations):
-        lab = ((x[:, None, :] - centres[None]) ** 2).sum(-1).argmin(1)
-        for j in range(k):
-            if np.any(lab == j):
-                centres[j] = x[lab == j].mean(0)
-    return ((x[:, None, :] - centres[None]) ** 2).sum(-1).argmin(1)
-
-
 def _init_clusters(config: HSMMConfig, num_frames: int) -> list[int]:
-    """k-means sizes per chain: ``init_clusters`` or spread over L/3 .. L/2 (>= 2, <= frames)."""
+    """k-means sizes per chain: ``init_clusters``, or spread over L/4 .. 3L/4 (>= 2, <= frames).
+
+    The spread gives over- and under-segmented starts; the warm-up split-merge moves and the
+    choice of the reference by ``log_joint`` then pick among them.
+    """
     if config.init_clusters > 0:
         ks = [config.init_clusters] * config.num_chains
     else:
-        lo, hi = max(2, config.max_states // 3), max(2, config.max_states // 2)
+        lo, hi = max(2, round(config.max_states / 4)), max(2, round(3 * config.max_states / 4))
         ks = [round(float(v)) for v in np.linspace(hi, lo, config.num_chains)]
+        if config.num_chains == 1:
+            ks = [max(2, config.max_states // 2)]
     return [min(k, num_frames) for k in ks]
 
 
@@ -151,31 +140,33 @@ def _segments(reference: list[np.ndarray]) -> tuple[Segment, ...]:
     return tuple(segs)
 
 
-def _state_to_numpy(state: object, num_chains: int) -> dict[str, np.ndarray]:
+def _state_to_numpy(state: object) -> dict[str, np.ndarray]:
+    """Flatten a chain-stacked :class:`GibbsState` (leading axis C) to numpy arrays."""
     flat: dict[str, np.ndarray] = {}
     for name, leaf in zip(type(state.params)._fields, state.params):
         flat[f"params.{name}"] = np.asarray(leaf)
     for name, leaf in zip(type(state.draw)._fields, state.draw):
         flat[f"draw.{name}"] = np.asarray(leaf)
     flat["rng_key"] = np.asarray(jax.random.key_data(state.rng_key))
-    if num_chains == 1:
-        flat = {k: v[None] for k, v in flat.items()}
     return flat
 
 
 def _state_from_numpy(flat: dict[str, np.ndarray], num_chains: int, dtype: jnp.dtype) -> object:
+    """Rebuild the chain-stacked :class:`GibbsState` saved by :func:`_state_to_numpy`."""
     from bayeskino.hsmm.gibbs import GibbsDraw, GibbsParams, GibbsState
 
     def arr(k: str) -> jax.Array:
         v = np.asarray(flat[k])
-        v = v[0] if num_chains == 1 else v
+        if v.shape[0] != num_chains:
+            raise ValidationError(
+                f"resume: the saved sampler state has {v.shape[0]} chains but config.num_chains={num_chains}; "
+                "resume with the config of the saved fit."
+            )
         return jnp.asarray(v, dtype if np.issubdtype(v.dtype, np.floating) else v.dtype)
 
     params = GibbsParams(*(arr(f"params.{n}") for n in GibbsParams._fields))
     draw = GibbsDraw(*(arr(f"draw.{n}") for n in GibbsDraw._fields))
-    key_data = np.asarray(flat["rng_key"])
-    key_data = key_data[0] if num_chains == 1 else key_data
-    return GibbsState(params, draw, jax.random.wrap_key_data(jnp.asarray(key_data, jnp.uint32)))
+    return GibbsState(params, draw, jax.random.wrap_key_data(jnp.asarray(arr("rng_key"), jnp.uint32)))
 
 
 def fit_arrays(
@@ -190,6 +181,7 @@ def fit_arrays(
     standardise: bool = True,
     progress_bar: bool = False,
     resume: HSMMPosterior | None = None,
+    split_merge: bool = True,
 ) -> HSMMPosterior:
     """Fit the sticky HDP-HSMM to feature sequences and relabel the draws to a reference.
 
@@ -206,6 +198,8 @@ def fit_arrays(
         progress_bar: show numpyro's progress bar.
         resume: a previous Gibbs posterior of the same data and config; its chains continue
             from their saved sampler state without warm-up.
+        split_merge: Gibbs only: apply the greedy split-merge moves of :mod:`.moves` between
+            blocks of the first ``_MOVE_FRACTION`` of the warm-up (never while collecting draws).
 
     Returns:
         :class:`HSMMPosterior` with draws in ``(chain, draw, ...)`` layout, relabelled to the
@@ -246,7 +240,9 @@ def fit_arrays(
                 xpad, lengths, config, key=jkey, num_samples=num_samples, progress_bar=progress_bar
             )
         else:
-            draws, last_state = _run_gibbs(xpad, lengths, config, jkey, num_samples, progress_bar, resume, dtype)
+            draws, last_state = _run_gibbs(
+                xpad, lengths, config, jkey, num_samples, progress_bar, resume, dtype, split_merge
+            )
     elapsed = time.perf_counter() - start
     return _build_posterior(draws, last_state, config, lengths, mu, sd, slice_name, dt, offsets, elapsed)
 
@@ -260,6 +256,7 @@ def _run_gibbs(
     progress_bar: bool,
     resume: HSMMPosterior | None,
     dtype: jnp.dtype,
+    split_merge: bool = True,
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     from bayeskino.hsmm.gibbs import HSMMGibbs
 
@@ -267,7 +264,7 @@ def _run_gibbs(
     total = c * ((0 if resume is not None else config.num_warmup) + num_samples * config.thinning)
     with _progress(progress_bar, total, "HSMM Gibbs") as tick:
         kernel = HSMMGibbs(jnp.asarray(xpad, dtype), jnp.asarray(lengths), config, on_sweep=tick)
-        return _run_mcmc(kernel, xpad, lengths, config, key, num_samples, resume, dtype)
+        return _run_mcmc(kernel, xpad, lengths, config, key, num_samples, resume, dtype, split_merge=split_merge)
 
 
 @contextlib.contextmanager
@@ -289,6 +286,22 @@ def _progress(enabled: bool, total: int, label: str) -> Iterator[object]:
         yield tick
 
 
+#: Sweeps per compiled block: the host sees the chains (split-merge moves, draws) between blocks.
+_BLOCK = 10
+#: Split-merge moves run after the blocks that end within this fraction of the warm-up.
+_MOVE_FRACTION = 0.7
+
+
+def _map_chains(config: HSMMConfig, fn: object) -> object:
+    """Map a one-chain function over the leading chain axis (``config.chain_method``)."""
+    c = config.num_chains
+    if config.chain_method == "vectorized":
+        return jax.vmap(fn)
+    if c == 1:
+        return lambda args: jax.lax.map(fn, args)
+    return chain_mapper(config.chain_method, c)(fn)
+
+
 def _run_mcmc(
     kernel: object,
     xpad: np.ndarray,
@@ -298,43 +311,106 @@ def _run_mcmc(
     num_samples: int,
     resume: HSMMPosterior | None,
     dtype: jnp.dtype,
+    *,
+    split_merge: bool = True,
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    from numpyro.infer import MCMC
+    """Run the chains in compiled blocks of ``_BLOCK`` sweeps; split-merge moves between warm-up blocks.
 
-    c = config.num_chains
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*There are not enough devices.*")
-        mcmc = MCMC(
-            kernel,
-            num_warmup=0 if resume is not None else config.num_warmup,
-            num_samples=num_samples,
-            num_chains=c,
-            thinning=config.thinning,
-            chain_method=chain_mapper(config.chain_method, c),
-            progress_bar=False,
-        )
-        if resume is not None:
-            if not resume.sampler_state:
-                raise ValidationError("resume: this posterior holds no sampler state (a NUTS fit?); fit it again.")
-            state = _state_from_numpy(dict(resume.sampler_state), c, dtype)
-            mcmc.post_warmup_state = state
-            mcmc.run(state.rng_key)
-        else:
-            n, t_max, _ = xpad.shape
-            flat = np.concatenate([xpad[i, : lengths[i]] for i in range(n)])
-            seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
-            labels = np.zeros((c, n, t_max), np.int32)
-            for ci, k in enumerate(_init_clusters(config, flat.shape[0])):
-                lab = kmeans_labels(flat, k, seed=seed + ci)
-                split = np.split(lab, np.cumsum(lengths)[:-1])
-                for i, s in enumerate(split):
-                    labels[ci, i, : s.size] = s
-            init = jnp.asarray(labels if c > 1 else labels[0])
-            mcmc.run(key, init_params=init)
-    samples = jax.block_until_ready(mcmc.get_samples(group_by_chain=True))
-    samples = jax.device_get(samples)
-    draws = {name: np.asarray(getattr(samples, name)) for name in type(samples)._fields}
-    return draws, _state_to_numpy(mcmc.last_state, c)
+    Chains start from k-means labellings of :func:`_init_clusters` sizes (or the saved state of
+    ``resume``, without warm-up). After each warm-up block ending within ``_MOVE_FRACTION`` of
+    the warm-up, every chain's current labelling is improved by the greedy moves of
+    :class:`~bayeskino.hsmm.moves.SplitMerge` and the parameters are redrawn from their Gibbs
+    conditional given the new labels. The moves are not reversible: they steer the warm-up
+    only; the rest of the warm-up and every collected sweep are the exact Gibbs sampler.
+
+    Returns:
+        ``(draws, sampler_state)``: draws by :class:`GibbsDraw` field, (C, num_samples, ...);
+        the final chain-stacked sampler state as numpy arrays (plus ``"moves"``: (C, 2)
+        accepted merges and splits, and ``"moves_s"``: seconds spent in the moves).
+    """
+    from bayeskino.hsmm.gibbs import GibbsState, _segments_from_states
+
+    c, thin = config.num_chains, config.thinning
+    k_init, k_moves, k_seed = jax.random.split(key, 3)
+    if resume is not None:
+        if not resume.sampler_state:
+            raise ValidationError("resume: this posterior holds no sampler state (a NUTS fit?); fit it again.")
+        saved = {k: v for k, v in dict(resume.sampler_state).items() if not k.startswith("moves")}
+        state = _state_from_numpy(saved, c, dtype)
+        num_warmup = 0
+    else:
+        n, t_max, _ = xpad.shape
+        flat = np.concatenate([xpad[i, : lengths[i]] for i in range(n)])
+        seed = int(jax.random.randint(k_seed, (), 0, 2**31 - 1))
+        labels = np.zeros((c, n, t_max), np.int32)
+        for ci, k in enumerate(_init_clusters(config, flat.shape[0])):
+            lab = kmeans_labels(flat, k, seed=seed + ci)
+            for i, s in enumerate(np.split(lab, np.cumsum(lengths)[:-1])):
+                labels[ci, i, : s.size] = s
+        keys = jax.random.split(k_init, c)
+        chains = [kernel.init(keys[ci], 0, jnp.asarray(labels[ci]), (), {}) for ci in range(c)]
+        state = jax.tree.map(lambda *a: jnp.stack(a), *chains)
+        num_warmup = config.num_warmup
+
+    def one_block(args: tuple) -> tuple:
+        st, count = args
+        buf = jax.tree.map(lambda a: jnp.zeros((_BLOCK, *a.shape), a.dtype), st.draw)
+
+        def body(i: jax.Array, carry: tuple) -> tuple:
+            s, b = carry
+            s = kernel._sweep_impl(s)
+            return s, jax.tree.map(lambda bb, d: bb.at[i].set(d), b, s.draw)
+
+        return jax.lax.fori_loop(0, count, body, (st, buf))
+
+    def one_update(args: tuple) -> object:
+        k, st, lab = args
+        segs = jax.vmap(_segments_from_states)(lab, kernel.lengths)
+        return GibbsState(kernel._update_params(k, st.params, lab, segs), st.draw, st.rng_key)
+
+    block = jax.jit(_map_chains(config, one_block))
+    update = jax.jit(_map_chains(config, one_update))
+    mover = None
+    moves = np.zeros((c, 2), np.int64)
+    rng = np.random.default_rng(int(jax.random.randint(k_moves, (), 0, 2**31 - 1)))
+    done, rounds, move_s = 0, 0, 0.0
+    while done < num_warmup:
+        count = min(_BLOCK, num_warmup - done)
+        state, _ = block((state, jnp.full((c,), count, jnp.int32)))
+        done += count
+        if split_merge and done <= _MOVE_FRACTION * num_warmup:
+            if mover is None:
+                from bayeskino.hsmm.moves import SplitMerge
+
+                mover = SplitMerge(kernel)
+            jax.block_until_ready(state)
+            t0 = time.perf_counter()
+            cur = np.maximum(np.asarray(state.draw.states), 0).astype(np.int32)
+            new = cur.copy()
+            for ci in range(c):
+                res = mover.improve(cur[ci], rng)
+                new[ci] = res.labels
+                moves[ci] += (res.merges, res.splits)
+            keys = jax.random.split(jax.random.fold_in(k_moves, rounds), c)
+            state = jax.block_until_ready(update((keys, state, jnp.asarray(new))))
+            move_s += time.perf_counter() - t0
+            rounds += 1
+    total = num_samples * thin
+    parts = []
+    done = 0
+    while done < total:
+        count = min(_BLOCK, total - done)
+        state, buf = block((state, jnp.full((c,), count, jnp.int32)))
+        parts.append(jax.tree.map(lambda a, k=count: np.asarray(a[:, :k]), jax.device_get(buf)))
+        done += count
+    draws = {}
+    for name in type(state.draw)._fields:
+        full = np.concatenate([getattr(p, name) for p in parts], axis=1)
+        draws[name] = full[:, thin - 1 :: thin]
+    last = _state_to_numpy(jax.block_until_ready(state))
+    last["moves"] = moves
+    last["moves_s"] = np.asarray(move_s)
+    return draws, last
 
 
 def _build_posterior(
@@ -351,6 +427,9 @@ def _build_posterior(
 ) -> HSMMPosterior:
     num = config.max_states
     n = lengths.size
+    last_state = dict(last_state)
+    moves = last_state.pop("moves", None)
+    moves_s = last_state.pop("moves_s", None)
     states = draws["states"].astype(np.int64)  # (C, D, N, T)
     c, d = states.shape[:2]
     per_seq = [states[:, :, i, : lengths[i]] for i in range(n)]
@@ -380,6 +459,10 @@ def _build_posterior(
         diag[f"rhat_{name}"] = rhat
         diag[f"ess_{name}"] = ess
     diag["log_joint_reference"] = float(log_joint[ci, di])
+    if moves is not None:
+        diag["split_merge_merges"] = float(moves[:, 0].sum())
+        diag["split_merge_splits"] = float(moves[:, 1].sum())
+        diag["split_merge_s"] = float(moves_s)
     diag["reference_chain"] = float(ci)
     post = HSMMPosterior(
         slice_name=slice_name,

@@ -1,0 +1,327 @@
+"""Greedy split-merge moves of an HSMM labelling, applied between Gibbs blocks in warm-up only.
+
+The blocked Gibbs sampler moves the segmentation one FFBS draw at a time given the parameters,
+so a chain rarely changes its number of states: two true states merged into one (or one split
+in two) by the k-means start stay that way for hundreds of sweeps. :class:`SplitMerge` scores
+labellings by an approximately collapsed joint density and greedily applies the best merge of
+two states or split of one state while the score rises:
+
+* emissions: the exact NIW (NIG) marginal ``HSMMGibbs._collapsed_emission`` of each state's
+  frames (statistics from ``HSMMGibbs._emission_stats``, so any emission model of the kernel
+  with additive statistics works);
+* durations: the conjugate marginal of the complete segments (Gamma-Poisson; Beta-NegBin
+  averaged over the ``r`` grid; Beta(1, 1)-geometric), the truncation at D_max and the
+  censored last segments ignored;
+* transitions and initial states: Dirichlet-multinomial marginals of the segment-to-segment
+  counts with the global weights ``beta`` plugged in at their smoothed entry frequencies, plus a
+  Dirichlet-multinomial of approximate table counts under ``Dir(gamma / L)`` (the price of a
+  state).
+
+Split proposals are 2-means of the state's frames (smoothed within each segment) and 2-means of
+its segments' mean features. The moves are greedy and not reversible, so they are a warm-up
+heuristic only: :func:`bayeskino.hsmm.fit.fit_arrays` applies them before the last part of the
+warm-up and never while draws are collected, so the collected chain is the exact Gibbs sampler.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.special import betaln, gammaln, logsumexp
+
+__all__ = ["MoveResult", "SplitMerge", "kmeans_labels"]
+
+
+def kmeans_labels(x: np.ndarray, k: int, *, seed: int, iterations: int = 25) -> np.ndarray:
+    """k-means++ then Lloyd iterations: (M, F) points -> (M,) labels in 0..k-1 (numpy)."""
+    rng = np.random.default_rng(seed)
+    m = x.shape[0]
+    sub = x if m <= 4000 else x[rng.choice(m, 4000, replace=False)]
+    centres = sub[rng.integers(sub.shape[0])][None]
+    for _ in range(1, k):
+        d2 = ((sub[:, None, :] - centres[None]) ** 2).sum(-1).min(1)
+        p = d2 / d2.sum() if d2.sum() > 0 else None
+        centres = np.vstack([centres, sub[rng.choice(sub.shape[0], p=p)]])
+    for _ in range(iterations):
+        lab = ((x[:, None, :] - centres[None]) ** 2).sum(-1).argmin(1)
+        for j in range(k):
+            if np.any(lab == j):
+                centres[j] = x[lab == j].mean(0)
+    return ((x[:, None, :] - centres[None]) ** 2).sum(-1).argmin(1)
+
+
+@dataclass(frozen=True)
+class MoveResult:
+    """Outcome of :meth:`SplitMerge.improve`.
+
+    Attributes:
+        labels: (N, T) int32 labels after the accepted moves (padding unchanged).
+        merges: accepted merges.
+        splits: accepted splits.
+        gain: total rise of the score, nats.
+    """
+
+    labels: np.ndarray
+    merges: int
+    splits: int
+    gain: float
+
+
+class SplitMerge:
+    """Scores labellings and applies greedy merge/split moves (see the module docstring).
+
+    Args:
+        kernel: the :class:`~bayeskino.hsmm.gibbs.HSMMGibbs` kernel of the fit (data, config,
+            emission statistics and their collapsed marginal).
+        min_frames: smallest state (frames) a split may create.
+    """
+
+    def __init__(self, kernel: object, *, min_frames: int = 10) -> None:
+        self.kernel = kernel
+        self.config = kernel.config
+        self.num = self.config.max_states
+        self.min_frames = int(min_frames)
+        self.lengths = np.asarray(kernel.lengths)
+        x = np.asarray(kernel.x, np.float64)
+        self._xflat = np.concatenate([x[i, : self.lengths[i]] for i in range(self.lengths.size)])
+        num = self.num
+        self._pairs = np.array([(i, j) for i in range(num) for j in range(i + 1, num)], np.int64).reshape(-1, 2)
+
+        # The kernel's collapsed marginal takes the statistics tuple (or, in older kernels, its parts).
+        sig = list(inspect.signature(kernel._collapsed_emission).parameters.values())
+        whole = len(sig) == 1 and sig[0].kind is inspect.Parameter.POSITIONAL_OR_KEYWORD
+
+        def collapsed(stats: tuple) -> jax.Array:
+            return kernel._collapsed_emission(stats) if whole else kernel._collapsed_emission(*stats)
+
+        def pair_fn(stats: tuple, i: jax.Array, j: jax.Array) -> jax.Array:
+            return collapsed(tuple(a[i] + a[j] for a in stats))
+
+        self._stats = jax.jit(kernel._emission_stats)
+        # Statistics in a plain tuple add over frames, so a merge's statistics are the sum of two
+        # rows; a structured result (e.g. posterior factors of an autoregressive emission) is
+        # recomputed from the merged labels instead.
+        probe = jax.eval_shape(self._stats, jnp.zeros(kernel.x.shape[:2], jnp.int32))
+        self.additive = type(probe) is tuple
+        self._score = jax.jit(collapsed)
+        self._pair = jax.jit(pair_fn)
+
+    # ------------------------------------------------------------------ scores
+    def emission_scores(self, labels: np.ndarray) -> tuple[tuple, np.ndarray]:
+        """Per-state statistics and (L,) collapsed emission log marginals of (N, T) labels."""
+        stats = self._stats(jnp.asarray(labels, jnp.int32))
+        return stats, np.asarray(self._score(stats), np.float64)
+
+    def segments(self, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Run-length encoding of (N, T) labels: (S,) sequence index, state and length of every segment."""
+        seq, state, length = [], [], []
+        for i, n in enumerate(self.lengths):
+            r = labels[i, :n]
+            starts = np.r_[0, np.flatnonzero(np.diff(r)) + 1]
+            seq.append(np.full(starts.size, i))
+            state.append(r[starts])
+            length.append(np.diff(np.r_[starts, n]))
+        return np.concatenate(seq), np.concatenate(state).astype(np.int64), np.concatenate(length)
+
+    def structure_score(self, labels: np.ndarray) -> float:
+        """Collapsed log density of the durations, transitions and initial states of (N, T) labels."""
+        return self.segment_score(*self.segments(labels))
+
+    def segment_score(self, seq: np.ndarray, state: np.ndarray, length: np.ndarray) -> float:
+        """:meth:`structure_score` of run-length encoded labels (see :meth:`segments`)."""
+        cfg, num = self.config, self.num
+        if length.max() > cfg.max_duration:  # a segment longer than D_max has probability zero
+            return -math.inf
+        first = np.r_[True, seq[1:] != seq[:-1]]
+        last = np.r_[first[1:], True]
+        trans = np.zeros((num, num))
+        np.add.at(trans, (state[:-1][~first[1:]], state[1:][~first[1:]]), 1.0)
+        init = np.bincount(state[first], minlength=num).astype(float)
+        ok = ~last if cfg.censored else np.ones_like(last)
+        lp = self._duration_marginal(state[ok], length[ok] - 1.0)
+        # Transitions: rows without the diagonal, Dir(alpha beta_j), j != i.
+        entries = np.bincount(state, minlength=num).astype(float)
+        beta = (entries + cfg.gamma / num) / (entries.sum() + cfg.gamma)
+        a = cfg.alpha * beta
+        n_row = trans.sum(1)
+        a_row = cfg.alpha * (1.0 - beta)
+        lp += float(np.sum((gammaln(a_row) - gammaln(a_row + n_row))[n_row > 0]))
+        lp += float(np.sum(np.where(trans > 0, gammaln(a[None] + trans) - gammaln(a[None]), 0.0)))
+        # Approximate table counts (distinct predecessors, or an initial visit) under Dir(gamma / L).
+        m = (trans > 0).sum(0) + (init > 0)
+        g = cfg.gamma / num
+        lp += float(gammaln(cfg.gamma) - gammaln(cfg.gamma + m.sum()) + np.sum(gammaln(g + m) - gammaln(g)))
+        c0 = cfg.init_concentration / num
+        lp += float(
+            gammaln(cfg.init_concentration)
+            - gammaln(cfg.init_concentration + init.sum())
+            + np.sum(gammaln(c0 + init) - gammaln(c0))
+        )
+        return lp
+
+    @staticmethod
+    def merged_segments(
+        seq: np.ndarray, state: np.ndarray, length: np.ndarray, keep: int, gone: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Run-length encoding after relabelling state ``gone`` as ``keep`` (adjacent runs join)."""
+        st = np.where(state == gone, keep, state)
+        start = np.flatnonzero(np.r_[True, (seq[1:] != seq[:-1]) | (st[1:] != st[:-1])])
+        return seq[start], st[start], np.add.reduceat(length, start)
+
+    def _duration_marginal(self, s: np.ndarray, k: np.ndarray) -> float:
+        cfg, num = self.config, self.num
+        n_i = np.bincount(s, minlength=num).astype(float)
+        s_i = np.bincount(s, weights=k, minlength=num)
+        used = n_i > 0
+        if cfg.duration == "poisson":
+            a, b = cfg.duration_shape, cfg.duration_rate
+            lk = np.bincount(s, weights=gammaln(k + 1.0), minlength=num)
+            per = a * math.log(b) - gammaln(a) + gammaln(a + s_i) - (a + s_i) * np.log(b + n_i) - lk
+        elif cfg.duration == "negbin":
+            r = np.arange(1, cfg.nb_r_max + 1, dtype=float)
+            lg = gammaln(k[:, None] + r[None]) - gammaln(r)[None] - gammaln(k + 1.0)[:, None]  # (S, R)
+            sum_lg = np.stack([np.bincount(s, weights=lg[:, j], minlength=num) for j in range(r.size)], axis=1)
+            a, b = cfg.nb_prob_a, cfg.nb_prob_b
+            per_r = sum_lg + betaln(a + s_i[:, None], b + n_i[:, None] * r[None]) - betaln(a, b)
+            per = logsumexp(per_r, axis=1) - math.log(r.size)
+        else:
+            per = betaln(1.0 + s_i, 1.0 + n_i)
+        return float(np.sum(per[used]))
+
+    def score(self, labels: np.ndarray) -> float:
+        """Approximately collapsed log joint density of (N, T) labels (nats)."""
+        _, em = self.emission_scores(labels)
+        return float(em.sum()) + self.structure_score(labels)
+
+    # ------------------------------------------------------------------ proposals
+    def _flat(self, labels: np.ndarray) -> np.ndarray:
+        return np.concatenate([labels[i, :n] for i, n in enumerate(self.lengths)])
+
+    def _unflat(self, flat: np.ndarray, like: np.ndarray) -> np.ndarray:
+        out = like.copy()
+        offs = np.r_[0, np.cumsum(self.lengths)]
+        for i, n in enumerate(self.lengths):
+            out[i, :n] = flat[offs[i] : offs[i + 1]]
+        return out
+
+    def _split_proposals(self, flat: np.ndarray, state: int, rng: np.random.Generator) -> list[np.ndarray]:
+        """Boolean masks (over the frames of ``state``) of the part to move to a new state."""
+        x = self._xflat
+        idx = np.flatnonzero(flat == state)
+        if idx.size < 2 * self.min_frames:
+            return []
+        out = []
+        lab = kmeans_labels(x[idx], 2, seed=int(rng.integers(2**31 - 1)), iterations=10).astype(float)
+        # Smooth within each run of the state so the split does not shatter segments.
+        run = np.r_[0, np.cumsum(np.diff(idx) != 1)]
+        sm = np.empty_like(lab)
+        for r in np.unique(run):
+            sel = run == r
+            v = lab[sel]
+            w = min(7, v.size)
+            sm[sel] = np.convolve(v, np.ones(w) / w, mode="same") > 0.5 if v.size > 2 else v > 0.5
+        out.append(sm.astype(bool))
+        if run[-1] >= 1:
+            means = np.stack([x[idx[run == r]].mean(0) for r in range(run[-1] + 1)])
+            seg = kmeans_labels(means, 2, seed=int(rng.integers(2**31 - 1)), iterations=10).astype(bool)
+            out.append(seg[run])
+        return [m for m in out if self.min_frames <= m.sum() <= idx.size - self.min_frames]
+
+    def improve(self, labels: np.ndarray, rng: np.random.Generator, *, max_moves: int = 3) -> MoveResult:
+        """Greedily apply the best-scoring merge or split while it raises :meth:`score`.
+
+        Args:
+            labels: (N, T) int labels (padding beyond each length is ignored and kept).
+            rng: numpy generator (the k-means seeds of the split proposals).
+            max_moves: most moves accepted in this call.
+
+        Returns:
+            :class:`MoveResult` with the new labels.
+        """
+        labels = np.asarray(labels, np.int32).copy()
+        merges = splits = 0
+        gain = 0.0
+        for _ in range(max_moves):
+            stats, em = self.emission_scores(labels)
+            segs = self.segments(labels)
+            struct = self.segment_score(*segs)
+            base = float(em.sum()) + struct
+            flat = self._flat(labels)
+            used = np.flatnonzero(np.bincount(flat, minlength=self.num) > 0)
+            best, best_labels, kind = 0.0, None, ""
+            # Merges: emission term from summed statistics, structure term from the joined runs.
+            if used.size > 1:
+                pairs = self._pairs[np.isin(self._pairs, used).all(1)]
+                if self.additive:
+                    first, second = jnp.asarray(self._pairs[:, 0]), jnp.asarray(self._pairs[:, 1])
+                    merged = np.asarray(self._pair(stats, first, second), np.float64)
+                    index = {(int(i), int(j)): p for p, (i, j) in enumerate(self._pairs)}
+                for i, j in pairs:
+                    d = self.segment_score(*self.merged_segments(*segs, int(i), int(j))) - struct
+                    if self.additive:
+                        d += float(merged[index[int(i), int(j)]]) - em[i] - em[j]
+                    else:
+                        d = self.score(np.where(labels == j, i, labels).astype(np.int32)) - base
+                    if d > best:
+                        best, kind, best_labels = d, "merge", np.where(labels == j, i, labels).astype(np.int32)
+            free = np.setdiff1d(np.arange(self.num), used)
+            if free.size:
+                u = int(free[0])
+                for cand, d in self._split_candidates(labels, flat, used, u, stats, em, base, rng):
+                    if d > best:
+                        best, kind, best_labels = d, "split", cand
+            if best_labels is None:
+                break
+            labels = best_labels
+            gain += best
+            merges += kind == "merge"
+            splits += kind == "split"
+        return MoveResult(labels, merges, splits, gain)
+
+    def _split_candidates(
+        self,
+        labels: np.ndarray,
+        flat: np.ndarray,
+        used: np.ndarray,
+        u: int,
+        stats: tuple,
+        em: np.ndarray,
+        base: float,
+        rng: np.random.Generator,
+    ) -> list[tuple[np.ndarray, float]]:
+        """(labels, score gain) of every split proposal of every used state, the new state ``u``."""
+        props: dict[int, list[np.ndarray]] = {}
+        for s in used:
+            sel = np.flatnonzero(flat == s)
+            props[int(s)] = [sel[m] for m in self._split_proposals(flat, int(s), rng)]
+        out = []
+        for kind in range(2):
+            todo = {s: p[kind] for s, p in props.items() if len(p) > kind}
+            if not todo:
+                continue
+            if self.additive:
+                # All states' moved parts in one labelling (states' frames are disjoint); the rest to u.
+                part = np.full(flat.size, u, np.int32)
+                for s, idx in todo.items():
+                    part[idx] = s
+                part_stats = self._stats(jnp.asarray(self._unflat(part, labels), jnp.int32))
+                rest_stats = tuple(a - b for a, b in zip(stats, part_stats, strict=True))
+                em_part = np.asarray(self._score(part_stats), np.float64)
+                with np.errstate(invalid="ignore"):
+                    em_rest = np.asarray(self._score(rest_stats), np.float64)
+            for s, idx in todo.items():
+                cf = flat.copy()
+                cf[idx] = u
+                cand = self._unflat(cf, labels)
+                if self.additive:
+                    d = em_part[s] + em_rest[s] - em[s] + self.structure_score(cand) - (base - em.sum())
+                else:
+                    d = self.score(cand) - base
+                if np.isfinite(d):
+                    out.append((cand, float(d)))
+        return out

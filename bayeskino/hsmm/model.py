@@ -7,7 +7,11 @@ observations (``numpyro.infer.Predictive`` gives prior predictive draws).
 
 Sites: ``beta (L,)``, ``rows (L, L)`` (full rows; the HSMM removes the diagonal), ``initial (L,)``,
 ``rate (L,)`` (Poisson) -- geometric durations use the rows' diagonal --, ``mean (L, F)`` and
-``cov (L, F, F)`` (full) or ``var (L, F)`` (diag).
+``cov (L, F, F)`` (full) or ``var (L, F)`` (diag). With ``config.ar_order = p > 0`` (autoregressive
+emissions, see :mod:`.gibbs`) ``mean`` is replaced by ``ar_z (L, F, P)``, standard normal, and the
+deterministic ``ar = M0 + Sigma^{1/2} ar_z / sqrt(lambda)`` (``A | Sigma ~ MN(M0, Sigma, I / lambda)``);
+``cov`` / ``var`` are then the innovation covariances. Simulated AR sequences start from p frames
+drawn from N(0, I) (standardised units; the fitted model conditions on them).
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from jax import lax
 from bayeskino.containers.hsmm import HSMMConfig
 from bayeskino.errors import ConfigError
 from bayeskino.hsmm.durations import duration_family, duration_tables
-from bayeskino.hsmm.gibbs import emission_log_likelihoods
+from bayeskino.hsmm.gibbs import ar_emission_log_likelihoods, ar_prior_mean, emission_log_likelihoods, lagged_regressors
 from bayeskino.hsmm.messages import hsmm_log_likelihood, hsmm_sample
 
 __all__ = ["hsmm_model", "model_parameters", "run_nuts"]
@@ -37,7 +41,8 @@ def model_parameters(config: HSMMConfig, num_features: int) -> dict[str, Array]:
 
     Returns:
         dict with ``log_initial (L,)``, ``log_transition (L, L)`` (zero diagonal), ``duration (L, P)``,
-        ``mean (L, F)``, ``cov (L, F, F)``, ``beta (L,)``.
+        ``mean (L, F)``, ``cov (L, F, F)``, ``beta (L,)``; AR emissions add ``ar (L, F, pF + 1)``
+        (``mean`` is then zero and unused).
     """
     num, f = config.max_states, num_features
     if config.duration == "negbin":
@@ -52,7 +57,10 @@ def model_parameters(config: HSMMConfig, num_features: int) -> dict[str, Array]:
     else:
         duration = jnp.clip(jnp.diagonal(rows), 1e-12, 1.0 - 1e-7)[:, None]
     nu0 = f + config.niw_nu0_extra
-    if config.emission == "full":
+    if config.ar_order > 0:
+        ar, cov = _ar_parameters(config, num, f, nu0)
+        mean = jnp.zeros((num, f))
+    elif config.emission == "full":
         psi = config.niw_scale * max(nu0 - f - 1.0, 1.0) * jnp.eye(f)
         cov = numpyro.sample("cov", dist.InverseWishart(nu0, psi).expand([num]).to_event(1))
         chol = jnp.linalg.cholesky(cov)
@@ -67,7 +75,7 @@ def model_parameters(config: HSMMConfig, num_features: int) -> dict[str, Array]:
     eye = jnp.eye(num, dtype=bool)
     off = jnp.where(eye, -jnp.inf, jnp.log(rows))
     log_tr = off - jax.nn.logsumexp(off, axis=1, keepdims=True)
-    return {
+    out = {
         "log_initial": jnp.log(initial),
         "log_transition": log_tr,
         "duration": duration,
@@ -75,6 +83,34 @@ def model_parameters(config: HSMMConfig, num_features: int) -> dict[str, Array]:
         "cov": cov,
         "beta": beta,
     }
+    if config.ar_order > 0:
+        out["ar"] = ar
+    return out
+
+
+def _ar_parameters(config: HSMMConfig, num: int, f: int, nu0: float) -> tuple[Array, Array]:
+    """MNIW prior of the AR emissions (sites ``cov``/``var`` and ``ar_z``): ``(ar (L, F, P), cov (L, F, F))``."""
+    p = config.ar_order * f + 1
+    if config.emission == "full":
+        psi = config.ar_noise_scale * max(nu0 - f - 1.0, 1.0) * jnp.eye(f)
+        cov = numpyro.sample("cov", dist.InverseWishart(nu0, psi).expand([num]).to_event(1))
+        root = jnp.linalg.cholesky(cov)
+    else:
+        psi = config.ar_noise_scale * max(nu0 - 2.0, 1e-3)
+        var = numpyro.sample("var", dist.InverseGamma(0.5 * nu0, 0.5 * psi).expand([num, f]).to_event(2))
+        cov = var[:, :, None] * jnp.eye(f)[None]
+        root = jnp.sqrt(var)[:, :, None] * jnp.eye(f)[None]
+    z = numpyro.sample("ar_z", dist.Normal(0.0, 1.0).expand([num, f, p]).to_event(3))
+    ar = ar_prior_mean(f, config.ar_order, z.dtype)[None] + root @ z / math.sqrt(config.ar_prior_precision)
+    return numpyro.deterministic("ar", ar), cov
+
+
+def _emission_ll(x: Array, p: dict[str, Array], config: HSMMConfig) -> Array:
+    """(N, T, L) emission log densities under sampled parameters (Gaussian or AR)."""
+    if config.ar_order > 0:
+        reg = lagged_regressors(x, config.ar_order)
+        return ar_emission_log_likelihoods(x, reg, p["ar"], p["cov"], config.ar_order)
+    return emission_log_likelihoods(x, p["mean"], p["cov"])
 
 
 def hsmm_model(
@@ -94,7 +130,7 @@ def hsmm_model(
     p = model_parameters(config, num_features)
     tables = duration_tables(duration_family(config.duration), p["duration"], config.max_duration)
     if x is not None:
-        ll = emission_log_likelihoods(x, p["mean"], p["cov"])
+        ll = _emission_ll(x, p, config)
         total = hsmm_log_likelihood(
             p["log_initial"], p["log_transition"], tables[0], tables[1], ll, length=lengths, censored=config.censored
         )
@@ -102,14 +138,19 @@ def hsmm_model(
         return
     t_max = int(np.max(np.asarray(lengths)))
     key = numpyro.prng_key()
-    states, obs = _simulate(key, p, tables[0], len(np.asarray(lengths)), t_max)
+    states, obs = _simulate(key, p, tables[0], len(np.asarray(lengths)), t_max, config.ar_order)
     mask = jnp.arange(t_max)[None, :] < jnp.asarray(lengths)[:, None]
     numpyro.deterministic("states", jnp.where(mask, states, -1))
     numpyro.deterministic("x", jnp.where(mask[..., None], obs, 0.0))
 
 
-def _simulate(key: Array, p: dict[str, Array], log_pmf: Array, n: int, t_max: int) -> tuple[Array, Array]:
-    """Simulate (N, T) states and (N, T, F) observations step by step (remaining-duration counter)."""
+def _simulate(
+    key: Array, p: dict[str, Array], log_pmf: Array, n: int, t_max: int, order: int = 0
+) -> tuple[Array, Array]:
+    """Simulate (N, T) states and (N, T, F) observations step by step (remaining-duration counter).
+
+    ``order > 0``: AR observations, the first ``order`` frames from N(0, I).
+    """
     f = p["mean"].shape[1]
     chol = jnp.linalg.cholesky(p["cov"])
 
@@ -134,8 +175,19 @@ def _simulate(key: Array, p: dict[str, Array], log_pmf: Array, n: int, t_max: in
     keys = jax.random.split(key, n + 1)
     states, _ = jax.vmap(one)(keys[:n])
     z = jax.random.normal(keys[n], (n, t_max, f))
-    obs = p["mean"][states] + jnp.einsum("ntfg,ntg->ntf", chol[states], z)
-    return states, obs
+    noise = jnp.einsum("ntfg,ntg->ntf", chol[states], z)
+    if order == 0:
+        return states, p["mean"][states] + noise
+
+    def ar_step(hist: Array, inp: tuple) -> tuple:  # hist (N, order, F), newest first
+        s, e, zt, t = inp
+        xr = jnp.concatenate([hist.reshape(n, -1), jnp.ones((n, 1))], axis=1)
+        y = jnp.where(t < order, zt, jnp.einsum("nfp,np->nf", p["ar"][s], xr) + e)
+        return jnp.concatenate([y[:, None], hist[:, :-1]], axis=1), y
+
+    inputs = (states.T, jnp.swapaxes(noise, 0, 1), jnp.swapaxes(z, 0, 1), jnp.arange(t_max))
+    _, obs = lax.scan(ar_step, jnp.zeros((n, order, f)), inputs)
+    return states, jnp.swapaxes(obs, 0, 1)
 
 
 def run_nuts(
@@ -165,8 +217,16 @@ def run_nuts(
     init = {
         "beta": np.clip(gdraws["beta"][0, -1], 1e-6, None),
         "initial": np.clip(gdraws["initial"][0, -1], 1e-6, None),
-        "mean": gdraws["mean"][0, -1],
     }
+    if config.ar_order > 0:
+        # ar_z = Sigma^{-1/2} (A - M0) sqrt(lambda) with the Cholesky root used by the model.
+        root = np.linalg.cholesky(gdraws["cov"][0, -1])
+        if config.emission == "diag":
+            root = np.sqrt(np.diagonal(gdraws["cov"][0, -1], axis1=1, axis2=2))[:, :, None] * np.eye(f)
+        m0 = np.eye(f, config.ar_order * f + 1)
+        init["ar_z"] = np.linalg.solve(root, gdraws["ar"][0, -1] - m0) * math.sqrt(config.ar_prior_precision)
+    else:
+        init["mean"] = gdraws["mean"][0, -1]
     init = {k: v / v.sum() if k in ("beta", "initial") else v for k, v in init.items()}
     rows = np.clip(gdraws["transition"][0, -1], 1e-6, None)
     np.fill_diagonal(rows, 1e-3 if config.duration != "geometric" else 0.9)
@@ -198,7 +258,7 @@ def run_nuts(
         with numpyro.handlers.seed(rng_seed=0):
             par = p(config, f)
         tables = duration_tables(duration_family(config.duration), par["duration"], config.max_duration)
-        ll = emission_log_likelihoods(x, par["mean"], par["cov"])
+        ll = _emission_ll(x, par, config)
         smp, loglik = hsmm_sample(
             k,
             par["log_initial"],
@@ -230,6 +290,8 @@ def run_nuts(
         "log_joint": -pe,
         "num_segments": shaped(smp.num_segments),
     }
+    if config.ar_order > 0:
+        draws["ar"] = shaped(par["ar"])
     return draws, {}
 
 

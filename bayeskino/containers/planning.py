@@ -150,6 +150,25 @@ class PlannerConfig:
             ``SampleSpace.visited_states`` (the states all demonstrations of the slice went
             through): the HSMM's transition posterior keeps prior mass on edges that bypass
             the shake, and this keeps the demonstrated task structure.
+        repair: collision repair (beyond the paper): when every candidate of a drawn column
+            collides, the one with a valid end and the fewest colliding waypoints is bent
+            around the obstacle by a smooth bump Σ_i b_i(s) c_i that vanishes with zero
+            velocity and acceleration at both ends (start, end and learnt residual — the
+            shake — kept), c from a few Gauss–Newton steps on the obstacle clearance
+            (:func:`bayeskino.planning.deform.repair`; needs a clearance callable), then
+            re-checked densely.
+        repair_bumps: number of bumps b_i (Bernstein polynomials peaking between s = 0.3 and
+            0.7; 1 = the single window 64 s³(1 − s)³).
+        repair_steps: most Gauss–Newton steps per repair.
+        repair_max_offset: bound on a bump's peak joint displacement, rad: how far a repaired
+            primitive may leave the learnt one.
+        repair_clearance: clearance beyond the margin the repair aims for at every phase
+            point, m.
+        repair_per_extension: most columns repaired per extension.
+        repair_endpoint: the repair may also move the primitive's endpoint (the endpoint
+            deformation dq + m(s)·δ, within ``max_mahalanobis`` of the type's endpoint
+            Gaussian, weighted by its covariance), so an obstacle at the end of a primitive
+            can be avoided too; off: only the interior bends.
     """
 
     max_children: int = 10
@@ -168,9 +187,25 @@ class PlannerConfig:
     perturbation_scale: float = 1.0
     max_mahalanobis: float = 3.0
     require_visits: bool = False
+    repair: bool = False
+    repair_bumps: int = 3
+    repair_steps: int = 4
+    repair_max_offset: float = 0.3
+    repair_clearance: float = 0.01
+    repair_per_extension: int = 1
+    repair_endpoint: bool = True
 
     def __post_init__(self) -> None:
-        for n in ("max_children", "max_depth", "max_iterations", "batch_children", "shortcut_rounds"):
+        for n in (
+            "max_children",
+            "max_depth",
+            "max_iterations",
+            "batch_children",
+            "shortcut_rounds",
+            "repair_bumps",
+            "repair_steps",
+            "repair_per_extension",
+        ):
             if getattr(self, n) < 1:
                 raise ConfigError(f"PlannerConfig.{n} must be >= 1, got {getattr(self, n)}.")
         if not self.waypoint_step > 0:
@@ -187,6 +222,8 @@ class PlannerConfig:
             raise ConfigError(f"PlannerConfig.perturbations must be >= 0, got {self.perturbations}.")
         if not (self.perturbation_scale > 0 and self.max_mahalanobis > 0):
             raise ConfigError("PlannerConfig.perturbation_scale and max_mahalanobis must be > 0.")
+        if not (self.repair_max_offset > 0 and self.repair_clearance >= 0):
+            raise ConfigError("PlannerConfig.repair_max_offset must be > 0 rad and repair_clearance >= 0 m.")
 
 
 class PlanStatus(enum.Enum):

@@ -27,11 +27,22 @@ robot) and a small damping λ (damped least squares).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
-from bayeskino.interfaces import EndEffectorFn
+from bayeskino.interfaces import ClearanceFn, EndEffectorFn
 
-__all__ = ["complete_to_goal", "deform", "mahalanobis", "min_jerk_blend", "sample_offsets"]
+__all__ = [
+    "bump_basis",
+    "bump_peak",
+    "complete_to_goal",
+    "deform",
+    "mahalanobis",
+    "min_jerk_blend",
+    "repair",
+    "sample_offsets",
+]
 
 
 def min_jerk_blend(phase: np.ndarray) -> np.ndarray:
@@ -173,3 +184,155 @@ def complete_to_goal(
         step = np.einsum("bji,bj->bi", js, np.linalg.solve(a, r[..., None])[..., 0])  # Σ Jᵀ a⁻¹ r
         delta[idx] = best[idx] + step
     return best, best_res
+
+
+# --- interior deformation: collision repair (beyond the paper) -----------------------------
+
+
+def bump_basis(phase: np.ndarray, num: int) -> np.ndarray:
+    """Smooth bumps that vanish with zero velocity and acceleration at both ends of a primitive.
+
+    The Bernstein polynomials b_{i,n}(s) = C(n, i) sᶦ (1 − s)ⁿ⁻ᶦ of degree n = num + 5 for
+    i = 3 … num + 2, each scaled to a peak of 1: every one has a triple root at s = 0 and at
+    s = 1, so a bump Σ_i b_i(s) c_i leaves a primitive's start, end, end velocities and end
+    accelerations unchanged. ``num = 1`` is the single window 64 s³(1 − s)³; more bumps peak
+    at i / n, spread over the middle of the phase (0.3 … 0.7 for 5).
+
+    Args:
+        phase: (P,) normalised phase in [0, 1].
+        num: number of bumps (>= 1).
+
+    Returns:
+        (num, P) the bumps on the phase grid.
+    """
+    s = np.clip(np.asarray(phase, float), 0.0, 1.0)
+    n = num + 5
+    out = []
+    for i in range(3, num + 3):
+        b = s**i * (1.0 - s) ** (n - i)
+        peak = (i / n) ** i * (1.0 - i / n) ** (n - i)  # the maximum of sⁱ(1 − s)ⁿ⁻ⁱ, at s = i / n
+        out.append(b / peak)
+    return np.stack(out)
+
+
+def bump_peak(basis: np.ndarray, coef: np.ndarray) -> float:
+    """Largest joint displacement max_{s, j} |Σ_i b_i(s) c_ij| of a bump on the phase grid, rad."""
+    return float(np.abs(basis.T @ coef).max()) if coef.size else 0.0
+
+
+def repair(
+    path: np.ndarray,
+    basis: np.ndarray,
+    clearance: ClearanceFn,
+    *,
+    target: float,
+    max_offset: float,
+    steps: int = 4,
+    blend: np.ndarray | None = None,
+    cov: np.ndarray | None = None,
+    bound_end: Callable[[np.ndarray], np.ndarray] | None = None,
+    ee_position: EndEffectorFn | None = None,
+    ee_hold: np.ndarray | None = None,
+    points: int | None = 50,
+    h: float = 1e-4,
+    damping: float = 1e-3,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Bend a colliding primitive out of collision: a smooth interior bump, and the endpoint if it must move.
+
+    The repaired path is ``path + basisᵀ c + m(s) δ``. The bump basisᵀ c (:func:`bump_basis`)
+    leaves the start, the end and the end velocities and accelerations unchanged; the
+    endpoint offset δ (only with ``blend`` and ``cov``) is the endpoint deformation of
+    :func:`deform`. Neither touches what they do not span — the learnt residual, the shake
+    included, rides on top. (c, δ) solves min ‖c‖²/σ_b² + ‖δ‖²_{Σ⁻¹} s.t. clearance(q_t) ≥
+    ``target`` at every phase point (σ_b = ``max_offset`` / 2, Σ = ``cov``: the endpoint only
+    moves where the bump cannot help, near the end, and along the directions the type's
+    endpoints vary in), by Gauss–Newton on the active points (clearance below ``target``): the
+    linearised constraints G Δx = target − clearance with forward finite-difference gradients
+    of ``clearance`` (one batched call of A·(J + 1) rows per step) and the weighted damped
+    least-norm step Δx = W Gᵀ (G W Gᵀ + λ I)⁻¹ r, λ = ``damping`` · tr(G W Gᵀ) / A. With
+    ``ee_hold`` the end effector of the end configuration is held there (three more rows,
+    finite-difference Jacobian of ``ee_position``). After each step the bump is scaled down to
+    its bound ``max_offset`` (peak joint displacement, rad) and δ is passed through
+    ``bound_end`` (e.g. the Mahalanobis bound of the endpoint).
+
+    Args:
+        path: (P, J) the colliding primitive in absolute joint angles (parent + dq), rad.
+        basis: (nb, P) bumps on the primitive's phase grid.
+        clearance: ``(B, J) -> (B,)`` signed clearance beyond the safety margin, m.
+        target: clearance to reach at every phase point, m (a small buffer above 0, so the
+            linearly interpolated waypoints between phase points stay free too).
+        max_offset: bound on the bump's peak joint displacement, rad.
+        steps: most Gauss–Newton steps.
+        blend: (P,) the endpoint blend m(s) (:func:`min_jerk_blend`); None keeps the endpoint.
+        cov: (J, J) endpoint covariance Σ_k of the primitive's type, rad² (the endpoint metric).
+        bound_end: δ (J,) -> δ projected into the allowed endpoint offsets.
+        ee_position: ``(B, J) -> (B, 3)``, for ``ee_hold``.
+        ee_hold: (3,) end-effector position the end configuration must keep, m, or None.
+        points: phase points the clearance is evaluated at (evenly spread, both ends
+            included; None: all P). The bump is smooth, so a coarse set suffices to find it,
+            and the caller's dense re-check decides.
+        h: finite-difference step, rad.
+        damping: relative damping of the least-norm step.
+
+    Returns:
+        ``(c (nb, J) rad, δ (J,) rad)``, or None when no step was possible (no active point
+        with a usable gradient). The caller re-checks the repaired path with the validity
+        checker; this routine only proposes it.
+    """
+    full_path = np.asarray(path, float)
+    sel = np.arange(full_path.shape[0])
+    if points is not None and points < sel.size:
+        sel = np.unique(np.linspace(0, sel.size - 1, max(points, 2)).round().astype(np.int64))
+    full_basis = np.asarray(basis, float)
+    path, basis = full_path[sel], full_basis[:, sel]
+    blend = None if blend is None else np.asarray(blend, float)[sel]
+    nb, j = basis.shape[0], path.shape[1]
+    move_end = blend is not None and cov is not None
+    hold = move_end and ee_hold is not None and ee_position is not None
+    coef, delta = np.zeros((nb, j)), np.zeros(j)
+    w = np.full(nb * j, (0.5 * max_offset) ** 2)
+    wmat = np.diag(w)
+    if move_end:
+        wmat = np.zeros((nb * j + j, nb * j + j))
+        wmat[: nb * j, : nb * j] = np.diag(w)
+        wmat[nb * j :, nb * j :] = 0.5 * (cov + cov.T)
+    eye = np.eye(j)
+    moved = False
+    for _ in range(steps):
+        q = path + basis.T @ coef
+        if move_end:
+            q = q + blend[:, None] * delta
+        c = np.asarray(clearance(q), float)
+        act = np.flatnonzero(c < target)
+        if act.size == 0:
+            break
+        rows = np.concatenate([q[act, None, :], q[act, None, :] + h * eye], axis=1).reshape(-1, j)
+        cf = np.asarray(clearance(rows), float).reshape(act.size, j + 1)
+        grad = (cf[:, 1:] - cf[:, :1]) / h  # (A, J)
+        g = (basis[:, act].T[:, :, None] * grad[:, None, :]).reshape(act.size, nb * j)  # (A, nb·J)
+        r = target - c[act]
+        if move_end:
+            g = np.concatenate([g, blend[act, None] * grad], axis=1)
+            if hold:
+                ee_rows = np.concatenate([q[-1:], q[-1:] + h * eye])
+                ee = np.asarray(ee_position(ee_rows), float)
+                jac = ((ee[1:] - ee[:1]) / h).T  # (3, J)
+                g = np.concatenate([g, np.concatenate([np.zeros((3, nb * j)), jac], axis=1)])
+                r = np.concatenate([r, ee_hold - ee[0]])
+        gw = g @ wmat
+        gg = gw @ g.T
+        tr = float(np.trace(gg))
+        if not np.isfinite(tr) or tr <= 1e-18:
+            break
+        lam = damping * tr / gg.shape[0]
+        step = gw.T @ np.linalg.solve(gg + lam * np.eye(gg.shape[0]), r)
+        coef = coef + step[: nb * j].reshape(nb, j)
+        peak = bump_peak(full_basis, coef)  # the bound holds on the whole phase grid
+        if peak > max_offset:
+            coef *= max_offset / peak
+        if move_end:
+            delta = delta + step[nb * j :]
+            if bound_end is not None:
+                delta = bound_end(delta)
+        moved = True
+    return (coef, delta) if moved else None

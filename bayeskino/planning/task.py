@@ -22,7 +22,7 @@ import numpy as np
 
 from bayeskino.containers import SLICE_NAMES, PlannerConfig, PlanningProblem, PrimitiveLibrary, SampleSpace, TaskPlan
 from bayeskino.errors import PlanningError
-from bayeskino.interfaces import EndEffectorFn, MotionValidator, StateValidityChecker
+from bayeskino.interfaces import ClearanceFn, EndEffectorFn, MotionValidator, StateValidityChecker
 from bayeskino.planning.termination import Termination
 from bayeskino.planning.tree import plan
 
@@ -47,6 +47,7 @@ def plan_task(
     q_max: np.ndarray | None = None,
     reach: float | None = None,
     attempts: int = 1,
+    clearance: ClearanceFn | None = None,
 ) -> TaskPlan:
     """Plan the slices in order, each from where the previous one ended.
 
@@ -65,6 +66,7 @@ def plan_task(
         q_min, q_max: (J,) joint limits for the start checks, rad, or None.
         reach: workspace radius for the goal checks, m, or None.
         attempts: tries per slice with fresh seeds before the task fails (1 = the paper).
+        clearance: obstacle clearance for ``config.repair`` (default ``is_valid.clearance``).
 
     Returns:
         :class:`TaskPlan` with one plan per slice planned (the last one failed if the task did).
@@ -93,7 +95,7 @@ def plan_task(
             result = plan(
                 problem, spaces[s], libraries[s],
                 is_valid=is_valid, check_motion=check_motion, ee_position=ee_position,
-                config=config, seed=int(child.generate_state(1)[0]), termination=termination,
+                config=config, seed=int(child.generate_state(1)[0]), termination=termination, clearance=clearance,
             )  # fmt: skip
             if result.success:
                 break

@@ -48,6 +48,7 @@ Same seed, same plan: all randomness comes from ``numpy.random.default_rng(seed)
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -61,9 +62,17 @@ from bayeskino.containers import (
     SampleSpace,
     SearchTree,
 )
-from bayeskino.errors import GoalUnreachableError, InvalidStartError, SampleSpaceError, ValidationError
-from bayeskino.interfaces import EndEffectorFn, MotionValidator, StateValidityChecker
-from bayeskino.planning.deform import complete_to_goal, deform, mahalanobis, min_jerk_blend, sample_offsets
+from bayeskino.errors import ConfigError, GoalUnreachableError, InvalidStartError, SampleSpaceError, ValidationError
+from bayeskino.interfaces import ClearanceFn, EndEffectorFn, MotionValidator, StateValidityChecker
+from bayeskino.planning.deform import (
+    bump_basis,
+    complete_to_goal,
+    deform,
+    mahalanobis,
+    min_jerk_blend,
+    repair,
+    sample_offsets,
+)
 from bayeskino.planning.sample_space import path_log_prob
 from bayeskino.planning.termination import Progress, Termination, from_config
 
@@ -275,6 +284,7 @@ def plan(
     config: PlannerConfig,
     seed: int,
     termination: Termination | None = None,
+    clearance: ClearanceFn | None = None,
 ) -> Plan:
     """Plan one task slice with Algorithm 1 (see the module docstring for every choice).
 
@@ -289,6 +299,9 @@ def plan(
         config: K, D, N_max, time limit, waypoint step and the options.
         seed: seed of every random choice (same seed, same plan).
         termination: stop rule; default ``max_iterations(N_max) | time_limit``.
+        clearance: ``(B, J) -> (B,)`` signed obstacle clearance beyond the margin, m, for
+            ``config.repair``; default ``is_valid.clearance`` when ``is_valid`` has one
+            (:func:`bayeskino.robot.make_validity` attaches it).
 
     Returns:
         A :class:`Plan`: status, path of (type, variant), stitched joint path q (T, J), the tree,
@@ -298,8 +311,17 @@ def plan(
         InvalidStartError: start in collision or outside the joint limits.
         GoalUnreachableError: goal outside the workspace ball.
         SampleSpaceError: space and library disagree, or an unknown start state.
+        ConfigError: ``config.repair`` without a clearance callable.
     """
     t_start = time.perf_counter()
+    if config.repair:
+        clearance = clearance if clearance is not None else getattr(is_valid, "clearance", None)
+        if clearance is None:
+            raise ConfigError(
+                "PlannerConfig.repair needs a clearance callable: pass clearance=... to plan(), or build the "
+                "callables with bayeskino.robot.make_validity (it attaches is_valid.clearance)."
+            )
+        bumps = bump_basis(library.phase, config.repair_bumps)
     dq = variant_table(space, library)  # (V, P, J)
     ee_goal0 = _check_problem(problem, library, is_valid, ee_position)
     stop = from_config(config) if termination is None else termination
@@ -328,7 +350,7 @@ def plan(
     start_pmf = p_start[space.variant_state] * col_score
 
     deforming = config.goal_completion or config.perturbations > 0
-    if deforming:
+    if deforming or config.repair:
         blend = min_jerk_blend(library.phase)
         cov = np.asarray(library.endpoint_cov, float)
         mu = np.asarray(library.endpoint_mean, float)
@@ -424,12 +446,26 @@ def plan(
         paths = [densify(q_par + t, config.waypoint_step) for t in trajs]
         n_motion_checks += len(paths)
         n_state_checks += sum(p.shape[0] for p in paths)
-        if len(paths) == 1:
+        repaired = [False] * len(paths)
+        if len(paths) == 1 and not config.repair:
             ok = [bool(check_motion(paths[0]))]
         else:
             flags = np.asarray(is_valid(np.concatenate(paths, axis=0)), bool)
             splits = np.cumsum([p.shape[0] for p in paths])[:-1]
-            ok = [bool(f.all()) for f in np.split(flags, splits)]
+            seg_flags = np.split(flags, splits)
+            ok = [bool(f.all()) for f in seg_flags]
+            if config.repair and tree.children[node] < max_k and not all(ok):
+                ends = _EndpointMetric(space, mu, prec, cov, blend, config.max_mahalanobis, config.repair_endpoint)
+                done = _repair_candidates(
+                    q_par, cand_cols, cand_offs, trajs, seg_flags, ok, bumps, clearance, is_valid, ee_position,
+                    goal, tol, ends, config,
+                )  # fmt: skip
+                for i, t_new, off_new, n_checked in done:
+                    n_motion_checks += 1
+                    n_state_checks += n_checked
+                    if t_new is not None:
+                        trajs[i], ok[i], repaired[i] = t_new, True, True
+                        cand_offs[i] = off_new
         good = [i for i, o in enumerate(ok) if o]
         if good:
             q_new = np.stack([q_par + trajs[i][-1] for i in good])
@@ -440,7 +476,7 @@ def plan(
             for i, qn, dn in zip(good, q_new, dist, strict=True):
                 c = cand_cols[i]
                 ck = int(space.variant_state[c])
-                traj = trajs[i] if deforming else None
+                traj = trajs[i] if deforming or repaired[i] else None
                 child = tree.add(qn, node, int(c), ck, tree.depth[node] + 1, float(dn), traj, cand_offs[i])
                 tree.children[node] += 1
                 if dn <= tol and finishing[ck] and tree.visits[child] & required == required:
@@ -475,6 +511,117 @@ def plan(
         )
         n_motion_checks += extra
     return _make_plan(tree, nodes, dq, space, draw, status, n_state_checks, n_motion_checks, n_iter, t_start, problem)
+
+
+@dataclass(frozen=True)
+class _EndpointMetric:
+    """The endpoint metric of every type and the Mahalanobis bound, for the collision repair."""
+
+    space: SampleSpace
+    mu: np.ndarray  # (K, J)
+    prec: np.ndarray  # (K, J, J)
+    cov: np.ndarray  # (K, J, J)
+    blend: np.ndarray  # (P,)
+    radius: float
+    enabled: bool
+
+    def bound(self, k: int, e0: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        """δ -> t δ with the largest t in [0, 1] that keeps e0 + t δ within the bound of type k."""
+        d0, p = e0 - self.mu[k], self.prec[k]
+        c0 = float(d0 @ p @ d0) - self.radius**2
+
+        def project(delta: np.ndarray) -> np.ndarray:
+            a, b = float(delta @ p @ delta), float(d0 @ p @ delta)
+            if a <= 0 or a + 2 * b + c0 <= 0:
+                return delta
+            if c0 >= 0:  # the undeformed end is already at (or beyond) the bound: it may not move
+                return np.zeros_like(delta)
+            t = (-b + np.sqrt(max(b * b - a * c0, 0.0))) / a
+            return float(np.clip(t, 0.0, 1.0)) * delta
+
+        return project
+
+
+def _repair_candidates(
+    q_par: np.ndarray,
+    cand_cols: list[int],
+    cand_offs: list[np.ndarray | None],
+    trajs: list[np.ndarray],
+    seg_flags: list[np.ndarray],
+    ok: list[bool],
+    bumps: np.ndarray,
+    clearance: ClearanceFn,
+    is_valid: StateValidityChecker,
+    ee_position: EndEffectorFn,
+    goal: np.ndarray,
+    tol: float,
+    ends: _EndpointMetric,
+    config: PlannerConfig,
+) -> list[tuple[int, np.ndarray | None, np.ndarray | None, int]]:
+    """Collision repair of the drawn columns none of whose candidates was valid.
+
+    Per such column (at most ``config.repair_per_extension`` of them, in drawing order) the
+    candidate with the fewest colliding waypoints is bent by
+    :func:`~bayeskino.planning.deform.repair` — an interior bump, and with
+    ``config.repair_endpoint`` an endpoint offset within the type's Mahalanobis bound (the
+    end effector held where it was when that end already reached the goal) — and re-checked
+    densely with ``is_valid``. Without ``repair_endpoint`` only candidates whose end is valid
+    are tried (a bump cannot move the end).
+
+    Returns:
+        ``(candidate index, repaired trajectory or None when the re-check failed, its
+        endpoint offset, waypoints checked)`` per repair tried.
+    """
+    out: list[tuple[int, np.ndarray | None, np.ndarray | None, int]] = []
+    seen: set[int] = set()
+    for c in cand_cols:
+        if c in seen:
+            continue
+        seen.add(c)
+        idx = [i for i, cc in enumerate(cand_cols) if cc == c]
+        if any(ok[i] for i in idx):
+            continue
+        viable = [i for i in idx if ends.enabled or seg_flags[i][-1]]
+        if not viable:
+            continue
+        i = min(viable, key=lambda v: (int(np.count_nonzero(~seg_flags[v])), v))
+        k = int(ends.space.variant_state[c])
+        off0 = np.zeros(q_par.size) if cand_offs[i] is None else np.asarray(cand_offs[i], float)
+        e0 = trajs[i][-1]
+        hold = None
+        if ends.enabled:
+            ee_end = np.asarray(ee_position((q_par + e0)[None]), float)[0]
+            hold = ee_end if float(np.linalg.norm(ee_end - goal)) <= tol else None
+        res = repair(
+            q_par + trajs[i],
+            bumps,
+            clearance,
+            target=config.repair_clearance,
+            max_offset=config.repair_max_offset,
+            steps=config.repair_steps,
+            blend=ends.blend if ends.enabled else None,
+            cov=ends.cov[k] if ends.enabled else None,
+            bound_end=ends.bound(k, e0) if ends.enabled else None,
+            ee_position=ee_position,
+            ee_hold=hold,
+        )
+        if res is None:
+            continue
+        coef, delta = res
+        t_new = trajs[i] + bumps.T @ coef + ends.blend[:, None] * delta
+        if hold is not None and float(np.linalg.norm(ee_position((q_par + t_new[-1])[None])[0] - goal)) > tol:
+            t_new = None  # the repair lost the goal
+        valid = False
+        n_checked = 0
+        if t_new is not None:
+            dense = densify(q_par + t_new, config.waypoint_step)
+            n_checked = int(dense.shape[0])
+            valid = bool(np.all(np.asarray(is_valid(dense), bool)))
+        new_off = off0 + delta if np.any(delta) or cand_offs[i] is not None else None
+        out.append((i, t_new if valid else None, new_off, n_checked))
+        if len(out) >= config.repair_per_extension:
+            break
+    return out
 
 
 def _traj(tree: _Tree, node: int, dq: np.ndarray) -> np.ndarray:

@@ -7,10 +7,11 @@ import numpy as np
 from bayeskino import chain as npchain
 from bayeskino.containers.robot import Scene
 from bayeskino.errors import ValidationError
-from bayeskino.interfaces import EndEffectorFn, MotionValidator, StateValidityChecker
-from bayeskino.robot.collision import CollisionChecker, resolve_spec
+from bayeskino.interfaces import ClearanceFn, EndEffectorFn, MotionValidator, StateValidityChecker
+from bayeskino.robot.collision import CollisionChecker, capsule_points, resolve_spec
+from bayeskino.robot.geometry import point_segment_distance2_cf, segment_box_sdf
 
-__all__ = ["densify", "make_validity"]
+__all__ = ["densify", "make_clearance", "make_validity"]
 
 
 def densify(q: np.ndarray, step: float) -> np.ndarray:
@@ -49,6 +50,10 @@ def make_validity(
       ``step`` rad per joint between points, is valid at every point (one batched check).
     - ``ee_position(q (B, J)) -> (B, 3)``: the end-effector (``spec.ee_link``, the Gen3's
       ``tool_frame``) position in the base frame, m.
+
+    ``is_valid`` also carries ``is_valid.checker`` (the :class:`CollisionChecker`) and
+    ``is_valid.clearance`` (:func:`make_clearance` with the same margin), which the planner's
+    collision repair uses when no clearance is passed to it explicitly.
 
     Args:
         robot_or_spec: a :class:`~bayeskino.containers.RobotSpec` or a :class:`~bayeskino.robot.Robot`.
@@ -93,4 +98,80 @@ def make_validity(
         return npchain.fk(spec, _batch(q, "ee_position"))[:, spec.ee_index, :3, 3]
 
     is_valid.checker = checker  # type: ignore[attr-defined]
+    is_valid.clearance = make_clearance(spec, scene, margin=margin)  # type: ignore[attr-defined]
     return is_valid, check_motion, ee_position
+
+
+def make_clearance(robot_or_spec: object, scene: Scene, *, margin: float = 0.0, cap: float = 0.05) -> ClearanceFn:
+    """Build ``clearance(q (B, J)) -> (B,)``: signed distance of the arm to the nearest obstacle, minus ``margin``, m.
+
+    Spheres and boxes (the table included, not against the base capsules, as in
+    :class:`CollisionChecker`) are exact while a pair is within ``cap`` of touching; a
+    capsule-box pair separated by more than ``cap`` along a box axis reports ``cap`` (a lower
+    bound), which keeps the exact segment-box kernel off the far pairs. Self-collision and
+    joint limits are not part of it (the planner re-checks repairs with ``is_valid``); a scene
+    with mesh obstacles falls back to :meth:`CollisionChecker.clearance` (exact, slower).
+
+    Args:
+        robot_or_spec: a :class:`~bayeskino.containers.RobotSpec` or a :class:`~bayeskino.robot.Robot`.
+        scene: obstacles and table.
+        margin: safety margin subtracted from the distances, m.
+        cap: distance beyond which box pairs report only a lower bound, m (> 0).
+
+    Returns:
+        The clearance callable of :mod:`bayeskino.interfaces` (``ClearanceFn``).
+    """
+    spec = resolve_spec(robot_or_spec)
+    if not (np.isfinite(cap) and cap > 0):
+        raise ValidationError(f"cap must be a positive distance in m, got {cap}.")
+    nj = spec.num_joints
+    if any(o.kind == "mesh" for o in scene.obstacles):
+        exact = CollisionChecker(spec, scene, margin=margin, self_collision=False)
+
+        def clearance_mesh(q: np.ndarray, /) -> np.ndarray:
+            """(B, J) rad -> (B,) m exact clearance beyond the margin (meshes through FCL)."""
+            return exact.clearance(np.asarray(q, float)) - margin
+
+        return clearance_mesh
+    radius = np.asarray(spec.capsule_radius, float)
+    spheres = [o for o in scene.obstacles if o.kind == "sphere"]
+    sph_c = np.array([o.position for o in spheres], float).reshape(-1, 3)
+    sph_r = np.array([o.size[0] for o in spheres], float)
+    boxes = [(o, False) for o in scene.obstacles if o.kind == "box"]
+    if scene.table is not None:
+        boxes.append((scene.table, True))
+    base = np.asarray(spec.capsule_link) == 0
+    box_items = []
+    for o, is_table in boxes:
+        caps = np.flatnonzero(~base) if is_table else np.arange(radius.size)
+        box_items.append((o.pose[:3, :3], o.pose[:3, 3], 0.5 * np.asarray(o.size, float), caps))
+
+    def clearance(q: np.ndarray, /) -> np.ndarray:
+        """(B, J) rad -> (B,) m signed clearance to the obstacles beyond the margin."""
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 2 or q.shape[1] != nj:
+            raise ValidationError(f"clearance: q must have shape (N, {nj}), got {q.shape}.")
+        out = np.full(q.shape[0], np.inf)
+        if q.shape[0] == 0:
+            return out
+        a, b = capsule_points(spec, q, component_first=True)  # (3, C, B)
+        if sph_r.size:
+            d2 = point_segment_distance2_cf(sph_c.T[:, None, :, None], a[:, :, None], b[:, :, None])  # (C, S, B)
+            d = np.sqrt(d2) - radius[:, None, None] - sph_r[None, :, None]
+            out = np.minimum(out, d.min(axis=(0, 1)))
+        for rot, centre, half, caps in box_items:
+            # box frame: p_box = Rᵀ (p − c), rows (3, C', B)
+            pa = np.einsum("ji,jcb->icb", rot, a[:, caps] - centre[:, None, None])
+            pb = np.einsum("ji,jcb->icb", rot, b[:, caps] - centre[:, None, None])
+            lim = half[:, None, None] + radius[caps][None, :, None] + cap
+            far = np.any(((pa > lim) & (pb > lim)) | ((pa < -lim) & (pb < -lim)), axis=0)  # (C', B)
+            d = np.full(far.shape, cap)
+            near = ~far
+            if np.any(near):
+                ci, bi = np.nonzero(near)
+                exact_d = segment_box_sdf(pa[:, ci, bi].T, pb[:, ci, bi].T, half) - radius[caps][ci]
+                d[ci, bi] = np.minimum(exact_d, cap)
+            out = np.minimum(out, d.min(axis=0))
+        return np.minimum(out, 1e3) - margin
+
+    return clearance

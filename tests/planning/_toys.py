@@ -61,6 +61,19 @@ class CircleWorld:
     def check_motion(self, q: np.ndarray) -> bool:
         return bool(np.all(self.is_valid(q)))
 
+    def clearance(self, q: np.ndarray) -> np.ndarray:
+        """(B,) signed distance of the link capsules to the nearest circle, m (inf without circles)."""
+        q = np.atleast_2d(q)
+        if self.circles.size == 0:
+            return np.full(q.shape[0], np.inf)
+        pts = fk_points(q)
+        a, b = pts[:, :-1, None, :], pts[:, 1:, None, :]
+        c = self.circles[None, None, :, :2]
+        ab = b - a
+        t = np.clip(np.sum((c - a) * ab, -1) / np.sum(ab * ab, -1), 0, 1)
+        d = np.linalg.norm(a + t[..., None] * ab - c, axis=-1) - self.circles[None, None, :, 2] - LINK_RADIUS
+        return d.min(axis=(1, 2))
+
 
 def fcl_contact(q_dense: np.ndarray, circles: np.ndarray) -> bool:
     """Independent re-check with python-fcl: links as capsules, circles as tall cylinders."""

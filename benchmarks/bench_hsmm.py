@@ -1,11 +1,14 @@
 """HSMM Gibbs benchmark on the anchor data (5 x 1500 x 14, L=20, D_max=250; see shared/data/hsmm_anchor).
 
 Prints, per seed: compile time and median seconds per sweep of one chain (jitted sweep, blocking),
-the wall time of a full fit (4 chains x 200 sweeps through numpyro's MCMC), bulk ESS per second of
-the summed log-likelihood, and the frame accuracy of the reference segmentation after optimal
-matching. The classical implementation (pyhsmm) took 1.81-2.71 s per iteration on this machine.
+the wall time of a full fit (4 chains x 200 sweeps: 100 warm-up with split-merge moves in its first
+70 %, then 100 collected draws), the seconds per chain-sweep of that fit (compile and moves
+included), the seconds spent in the split-merge moves and how many merges / splits they accepted,
+bulk ESS per second of the summed log-likelihood, and the frame accuracy (after optimal one-to-one
+matching) of the reference segmentation and of each chain's last draw. The classical implementation
+(pyhsmm) took 1.81-2.71 s per iteration on this machine.
 
-Usage: ``python benchmarks/bench_hsmm.py [--seeds 0 1 2] [--sweeps 200] [--chains 4]``.
+Usage: ``python benchmarks/bench_hsmm.py [--seeds 0 1 2] [--sweeps 200] [--chains 4] [--no-split-merge]``.
 """
 
 from __future__ import annotations
@@ -61,6 +64,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--sweeps", type=int, default=200)
     ap.add_argument("--chains", type=int, default=4)
+    ap.add_argument("--no-split-merge", action="store_true", help="fit without the warm-up split-merge moves")
     a = ap.parse_args()
     console = Console()
     cfg = HSMMConfig(
@@ -70,17 +74,21 @@ def main() -> None:
         title=f"HSMM Gibbs on the anchor data (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
     )
     for col in (
-        "seed", "compile s", "s / sweep (1 chain)", "speed-up vs pyhsmm", "fit wall s", "ESS/s loglik",
-        "R-hat loglik", "accuracy", "pyhsmm accuracy", "states used",
+        "seed", "compile s", "s / sweep (1 chain)", "speed-up vs pyhsmm", "fit wall s", "fit s / chain-sweep",
+        "moves s", "merges / splits", "ESS/s loglik", "R-hat loglik", "accuracy", "per-chain accuracy",
+        "pyhsmm accuracy", "states used",
     ):  # fmt: skip
         table.add_column(col, justify="right")
     for seed in a.seeds:
         data = np.load(ANCHOR / f"anchor_seed{seed}.npz")
         compile_s, per_sweep = sweep_timing(data["X"], cfg)
         t0 = time.perf_counter()
-        post = hsmm.fit_arrays(list(data["X"]), cfg, key=seed)
+        post = hsmm.fit_arrays(list(data["X"]), cfg, key=seed, split_merge=not a.no_split_merge)
         wall = time.perf_counter() - t0
         acc = hsmm.frame_accuracy(list(post.reference_states), list(data["z"]))
+        chain_acc = [
+            hsmm.frame_accuracy([s[ci, -1] for s in post.state_draws], list(data["z"])) for ci in range(a.chains)
+        ]
         d = post.diagnostics
         table.add_row(
             str(seed),
@@ -88,13 +96,23 @@ def main() -> None:
             f"{per_sweep:.3f}",
             f"{CLASSICAL_S_PER_ITER[seed] / per_sweep:.0f}x",
             f"{wall:.0f}",
+            f"{wall / (a.chains * a.sweeps):.3f}",
+            f"{d.get('split_merge_s', 0.0):.1f}",
+            f"{d.get('split_merge_merges', 0):.0f} / {d.get('split_merge_splits', 0):.0f}",
             f"{d['ess_log_likelihood'] / wall:.2f}",
             f"{d['rhat_log_likelihood']:.2f}",
             f"{acc:.4f}",
+            " ".join(f"{v:.3f}" for v in chain_acc),
             f"{CLASSICAL_ACC[seed]:.4f}",
             str(post.used_states.size),
         )
-        console.print(table)
+        console.print(
+            f"seed {seed}: accuracy {acc:.4f} (chains {' '.join(f'{v:.4f}' for v in chain_acc)}), "
+            f"{per_sweep:.3f} s/sweep (1 chain), compile {compile_s:.1f} s, fit {wall:.0f} s, "
+            f"moves {d.get('split_merge_s', 0.0):.1f} s, ESS/s {d['ess_log_likelihood'] / wall:.2f}, "
+            f"load {os.getloadavg()[0]:.1f}"
+        )
+    console.print(table)
 
 
 if __name__ == "__main__":

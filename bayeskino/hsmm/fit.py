@@ -331,7 +331,9 @@ def _run_mcmc(
     from bayeskino.hsmm.gibbs import GibbsState, _segments_from_states
 
     c, thin = config.num_chains, config.thinning
-    k_init, k_moves, k_seed = jax.random.split(key, 3)
+    # The chains' keys and the k-means seed are derived as numpyro's MCMC derived them, so a fit
+    # without accepted moves reproduces the streams of earlier versions for the same key.
+    k_moves = jax.random.fold_in(key, 0x5EED)
     if resume is not None:
         if not resume.sampler_state:
             raise ValidationError("resume: this posterior holds no sampler state (a NUTS fit?); fit it again.")
@@ -341,13 +343,13 @@ def _run_mcmc(
     else:
         n, t_max, _ = xpad.shape
         flat = np.concatenate([xpad[i, : lengths[i]] for i in range(n)])
-        seed = int(jax.random.randint(k_seed, (), 0, 2**31 - 1))
+        seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
         labels = np.zeros((c, n, t_max), np.int32)
         for ci, k in enumerate(_init_clusters(config, flat.shape[0])):
             lab = kmeans_labels(flat, k, seed=seed + ci)
             for i, s in enumerate(np.split(lab, np.cumsum(lengths)[:-1])):
                 labels[ci, i, : s.size] = s
-        keys = jax.random.split(k_init, c)
+        keys = jax.random.split(key, c) if c > 1 else key[None]
         chains = [kernel.init(keys[ci], 0, jnp.asarray(labels[ci]), (), {}) for ci in range(c)]
         state = jax.tree.map(lambda *a: jnp.stack(a), *chains)
         num_warmup = config.num_warmup

@@ -10,8 +10,8 @@ two states or split of one state while the score rises:
   frames (statistics from ``HSMMGibbs._emission_stats``, so any emission model of the kernel
   with additive statistics works);
 * durations: the conjugate marginal of the complete segments (Gamma-Poisson; Beta-NegBin
-  averaged over the ``r`` grid; Beta(1, 1)-geometric), the truncation at D_max and the
-  censored last segments ignored;
+  averaged over the ``r`` grid; Beta(1, 1)-geometric); a segment longer than D_max makes the
+  labelling impossible, otherwise the truncation and the censored last segments are ignored;
 * transitions and initial states: Dirichlet-multinomial marginals of the segment-to-segment
   counts with the global weights ``beta`` plugged in at their smoothed entry frequencies, plus a
   Dirichlet-multinomial of approximate table counts under ``Dir(gamma / L)`` (the price of a

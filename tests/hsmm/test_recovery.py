@@ -13,21 +13,42 @@ from bayeskino.containers.hsmm import HSMMConfig
 ANCHOR = Path(__file__).resolve().parents[3] / "shared" / "data" / "hsmm_anchor"
 
 
+def _anchor_fit(seed: int):
+    from bayeskino import hsmm
+
+    path = ANCHOR / f"anchor_seed{seed}.npz"
+    if not path.is_file():
+        pytest.skip(f"anchor data not found at {path}")
+    data = np.load(path)
+    cfg = HSMMConfig(max_states=20, max_duration=250, num_chains=4, num_warmup=60, num_samples=40)
+    post = hsmm.fit_arrays(list(data["X"]), cfg, key=seed)
+    return data, post
+
+
 @pytest.mark.slow
 def test_anchor_seed1_recovered():
     """L=20, D_max=250, 4 chains x 100 sweeps (the benchmark runs 200 sweeps on all seeds)."""
     from bayeskino import hsmm
 
-    path = ANCHOR / "anchor_seed1.npz"
-    if not path.is_file():
-        pytest.skip(f"anchor data not found at {path}")
-    data = np.load(path)
-    cfg = HSMMConfig(max_states=20, max_duration=250, num_chains=4, num_warmup=60, num_samples=40)
-    post = hsmm.fit_arrays(list(data["X"]), cfg, key=1)
+    data, post = _anchor_fit(1)
     acc = hsmm.frame_accuracy(list(post.reference_states), list(data["z"]))
     assert acc >= 0.99, acc
     assert post.used_states.size >= 8  # 8 true states; at 100 sweeps the reference may keep 1-2 tiny extras
     np.testing.assert_allclose(post.transition.sum(-1), 1.0, atol=1e-6)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 2])
+def test_anchor_seeds_0_2_recovered(seed):
+    """Seed 0 kept 7 or 9 states from its k-means starts without the warm-up split-merge moves
+    (accuracy 0.968); with them every chain should find the 8 true states."""
+    from bayeskino import hsmm
+
+    data, post = _anchor_fit(seed)
+    acc = hsmm.frame_accuracy(list(post.reference_states), list(data["z"]))
+    assert acc >= 0.99, acc
+    assert 8 <= post.used_states.size <= 9, post.used_states.size
+    assert post.diagnostics["split_merge_merges"] + post.diagnostics["split_merge_splits"] > 0
 
 
 @pytest.fixture(scope="module")

@@ -127,7 +127,9 @@ class PlannerConfig:
         time_limit_s: wall-clock limit, s (None: unlimited).
         waypoint_step: densification step of motion checks, rad (max-norm).
         node_selection: ``"uniform"`` (Algorithm 1) or ``"informed"`` (bias to goal progress).
-        informed_bias: weight of goal progress in informed node selection.
+        informed_bias: weight of goal progress in informed SELECT_CHILD (the tilt of the PMF).
+        node_bias: weight of goal progress in informed node selection (node weights
+            ``exp(-node_bias (d / d_root + h / h_max))``; 1 = the original weighting).
         draws: how posterior draws of T are used: ``"per_tree"`` (one draw per plan) or
             ``"per_extension"`` (a fresh draw at every extension).
         postprocess: ``"none"`` or ``"shortcut"`` (drop detours while keeping primitives).
@@ -178,6 +180,7 @@ class PlannerConfig:
     waypoint_step: float = 0.02
     node_selection: str = "uniform"
     informed_bias: float = 4.0
+    node_bias: float = 1.0
     draws: str = "per_tree"
     postprocess: str = "none"
     batch_children: int = 1
@@ -220,6 +223,8 @@ class PlannerConfig:
             raise ConfigError("PlannerConfig.postprocess must be 'none' or 'shortcut'.")
         if self.perturbations < 0:
             raise ConfigError(f"PlannerConfig.perturbations must be >= 0, got {self.perturbations}.")
+        if not self.node_bias >= 0:
+            raise ConfigError(f"PlannerConfig.node_bias must be >= 0, got {self.node_bias}.")
         if not (self.perturbation_scale > 0 and self.max_mahalanobis > 0):
             raise ConfigError("PlannerConfig.perturbation_scale and max_mahalanobis must be > 0.")
         if not (self.repair_max_offset > 0 and self.repair_clearance >= 0):

@@ -22,6 +22,13 @@ from bayeskino.evaluation.trial import EvalContext, MethodSpec, run_trial
 __all__ = ["EvaluationConfig", "default_methods", "find_shake_state", "make_context", "run_trials"]
 
 
+#: Attempts per slice of the ``bayeskino`` method, N_max / _RESTARTS iterations each: the same
+#: iteration budget per slice as Algorithm 1, spent in short restarts (the iterations a tree
+#: needs are heavy-tailed: in the workcell without obstacles a median of about 150, but one
+#: tree in five needs more than 1,000).
+_RESTARTS = 8
+
+
 def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
     """The comparison table: bayeskino's planner, Algorithm 1 (faithful and as published), baselines.
 
@@ -29,8 +36,11 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
       choice, goal-directed completion of the last primitive and local endpoint perturbations
       (each primitive deformed as dq + m(s)·δ, its learnt residual kept, δ bounded by 6 in the
       type's endpoint Mahalanobis metric), placing plans must pass through the shaking state
-      (the task's dynamic feature), shortcut post-processing, 2 attempts of N_max/2 iterations
-      per slice;
+      (the task's dynamic feature), shortcut post-processing, 8 restarts of N_max/8
+      iterations per slice (the same budget as Algorithm 1), every second one with collision
+      repair (a colliding primitive bent around the obstacle by a smooth interior bump of at
+      most 0.3 rad and, where the end collides, an endpoint offset within the Mahalanobis
+      bound; :func:`bayeskino.planning.deform.repair`);
     - ``algorithm1``: Algorithm 1 as the text describes it (every waypoint checked), 1 attempt;
     - ``algorithm1_published``: the pseudo-code, which checks only each primitive's endpoint
       (its plans are re-checked densely like all the others);
@@ -50,13 +60,14 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
         perturbations=4,
         max_mahalanobis=6.0,
         require_visits=True,
-        max_iterations=max(1, planner.max_iterations // 2),
+        max_iterations=max(1, planner.max_iterations // _RESTARTS),
         time_limit_s=None,
     )
+    repairing = replace(improved, repair=True)
     # trials stop on iteration counts, never on wall time, so outcomes do not depend on the machine
     faithful = replace(planner, time_limit_s=None)
     return (
-        MethodSpec("bayeskino", planner=improved, attempts=2),
+        MethodSpec("bayeskino", planner=improved, attempts=_RESTARTS, alternate=repairing),
         MethodSpec("algorithm1", planner=faithful),
         MethodSpec("algorithm1_published", planner=faithful, endpoint_only=True),
         MethodSpec("replay", kind="replay"),

@@ -34,6 +34,8 @@ class MethodSpec:
             pseudo-code of Algorithm 1 does (the result is still re-checked densely).
         attempts: planning attempts per slice (fresh seeds) before the task fails.
         time_limit_s: time per slice for ``"rrtconnect"``, s.
+        alternate: planner settings of every second attempt (``plan_task``'s ``alternate``),
+            or None.
     """
 
     name: str
@@ -42,6 +44,7 @@ class MethodSpec:
     endpoint_only: bool = False
     attempts: int = 1
     time_limit_s: float = 5.0
+    alternate: PlannerConfig | None = None
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -168,6 +171,7 @@ def _run_tree(ctx: EvalContext, method: MethodSpec, scene: Scene, seed: int) -> 
         q_min=ctx.spec.q_min,
         q_max=ctx.spec.q_max,
         attempts=method.attempts,
+        alternate=method.alternate,
     )
     elapsed = time.perf_counter() - t0
     out: dict = {

@@ -48,6 +48,7 @@ def plan_task(
     reach: float | None = None,
     attempts: int = 1,
     clearance: ClearanceFn | None = None,
+    alternate: PlannerConfig | None = None,
 ) -> TaskPlan:
     """Plan the slices in order, each from where the previous one ended.
 
@@ -67,6 +68,9 @@ def plan_task(
         reach: workspace radius for the goal checks, m, or None.
         attempts: tries per slice with fresh seeds before the task fails (1 = the paper).
         clearance: obstacle clearance for ``config.repair`` (default ``is_valid.clearance``).
+        alternate: a second planner setting; attempts then alternate between ``config``
+            (attempts 1, 3, …) and ``alternate`` (2, 4, …) — e.g. restarts without and with
+            collision repair, so each gets its share of a slice's attempts.
 
     Returns:
         :class:`TaskPlan` with one plan per slice planned (the last one failed if the task did).
@@ -91,11 +95,12 @@ def plan_task(
             q_min=q_min, q_max=q_max, reach=reach,
         )  # fmt: skip
         result = None
-        for child in ss.spawn(attempts):
+        for a, child in enumerate(ss.spawn(attempts)):
             result = plan(
                 problem, spaces[s], libraries[s],
                 is_valid=is_valid, check_motion=check_motion, ee_position=ee_position,
-                config=config, seed=int(child.generate_state(1)[0]), termination=termination, clearance=clearance,
+                config=config if alternate is None or a % 2 == 0 else alternate,
+                seed=int(child.generate_state(1)[0]), termination=termination, clearance=clearance,
             )  # fmt: skip
             if result.success:
                 break

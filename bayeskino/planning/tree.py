@@ -33,7 +33,7 @@
   :mod:`bayeskino.planning.sample_space`).
 
 Beyond the paper (both off by default): ``config.node_selection = "informed"`` weights pool
-nodes by ``exp(-(d_goal / d_goal(root) + h / h_max))``, with h the fewest HSMM transitions from
+nodes by ``exp(-node_bias (d_goal / d_goal(root) + h / h_max))``, with h the fewest HSMM transitions from
 the node's state to a finishing state, and tilts SELECT_CHILD's PMF by
 ``exp(-bias (d_child / d_goal(root) + h_child / h_max))`` (d_child: end-effector distance of the
 candidate's endpoint; one batched ``ee_position`` call per extension). The support — which
@@ -141,12 +141,17 @@ def _column_scores(space: SampleSpace) -> np.ndarray:
 
 def _hops_to_finish(space: SampleSpace, table: np.ndarray) -> np.ndarray:
     """(K,) fewest transitions from each state to a finishing state (K+1 if none), from (K, V)."""
+    return _hops_to(space, table, np.isin(space.states, space.finishing_states))
+
+
+def _hops_to(space: SampleSpace, table: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """(K,) fewest transitions from each state to a state of the (K,) mask ``targets`` (K+1 if none)."""
     k = space.states.size
     adj = np.zeros((k, k), bool)
     for i in range(k):
         adj[i, np.unique(space.variant_state[table[i] > 0])] = True
     hops = np.full(k, k + 1)
-    frontier = np.flatnonzero(np.isin(space.states, space.finishing_states))
+    frontier = np.flatnonzero(targets)
     hops[frontier] = 0
     h = 0
     while frontier.size:
@@ -381,17 +386,33 @@ def plan(
 
     informed = config.node_selection == "informed"
     if informed:
-        hops = _hops_to_finish(space, space.p_next[draw] if per_tree else mean_table).astype(float)
+        table_h = space.p_next[draw] if per_tree else mean_table
+        hops = _hops_to_finish(space, table_h).astype(float)
+        # with require_visits, a node that has not visited a required state yet is as far as
+        # the way to that state and on from it to a finishing state
+        req = [int(r) for r in range(n_states) if required >> r & 1]
+        via = {r: _hops_to(space, table_h, np.arange(n_states) == r).astype(float) + hops[r] for r in req}
         root_hops = float(hops[p_start > 0].min() + 1)
-        h_max = max(1.0, float(hops[hops <= n_states].max(initial=0.0)) + 1)
+        if req:
+            root_hops = max(root_hops, max(float(via[r][p_start > 0].min() + 1) for r in req))
+        finite = np.concatenate([hops[hops <= n_states], *[v[v <= 2 * n_states] for v in via.values()]])
+        h_max = max(1.0, float(finite.max(initial=0.0)) + 1)
         d0 = max(float(np.linalg.norm(ee_goal0 - goal)), 1e-9)
 
-        def weight(node_dist: float, kidx: int) -> float:
-            h = root_hops if kidx < 0 else hops[kidx]
-            return float(np.exp(-(node_dist / d0 + min(h, h_max) / h_max)))
+        def hops_of(ks: np.ndarray, visits: int) -> np.ndarray:
+            """(n,) the heuristic h of children of states ``ks`` under a parent with ``visits``."""
+            h = hops[ks]
+            for r in req:
+                if not visits >> r & 1:
+                    h = np.maximum(h, np.where(ks == r, hops[ks], via[r][ks]))
+            return h
+
+        def weight(node_dist: float, kidx: int, visits: int = 0) -> float:
+            h = root_hops if kidx < 0 else float(hops_of(np.array([kidx]), visits)[0])
+            return float(np.exp(-config.node_bias * (node_dist / d0 + min(h, h_max) / h_max)))
     else:
 
-        def weight(node_dist: float, kidx: int) -> float:
+        def weight(node_dist: float, kidx: int, visits: int = 0) -> float:
             return 1.0
 
     tree = _Tree()
@@ -404,6 +425,7 @@ def plan(
     found = -1
     status = PlanStatus.TIMEOUT
     max_k, max_d = config.max_children, config.max_depth
+    ee_cache: dict[int, np.ndarray] = {}  # informed selection: node -> (V,) candidate end distances to the goal
 
     while True:
         progress.iterations, progress.tree_size = n_iter, len(tree.q)
@@ -429,8 +451,16 @@ def plan(
             # informed SELECT_CHILD: same support (the state machine), weights tilted toward
             # candidates whose endpoint is near the goal and whose state is near a finishing one
             cand = np.flatnonzero(w > 0)
-            d_c = np.linalg.norm(np.asarray(ee_position(tree.q[node] + dq[cand, -1]), float) - goal, axis=1)
-            h_c = np.minimum(hops[space.variant_state[cand]], h_max) / h_max
+            d_all = ee_cache.get(node)
+            if d_all is None:  # a node's candidate endpoints never change: one ee call per node
+                support = np.flatnonzero(pmf > 0) if per_tree or kidx < 0 else np.arange(n_cols)
+                d_all = np.full(n_cols, np.inf)
+                d_all[support] = np.linalg.norm(
+                    np.asarray(ee_position(tree.q[node] + dq[support, -1]), float) - goal, axis=1
+                )
+                ee_cache[node] = d_all
+            d_c = d_all[cand]
+            h_c = np.minimum(hops_of(space.variant_state[cand], tree.visits[node]), h_max) / h_max
             w = w.copy()
             w[cand] *= np.exp(-config.informed_bias * (d_c / d0 + h_c))
         total = w.sum()
@@ -483,7 +513,7 @@ def plan(
                     found = child
                     break
                 if tree.depth[child] < max_d and not space.dead_end[ck]:
-                    pool.add(child, weight(float(dn), ck))
+                    pool.add(child, weight(float(dn), ck, tree.visits[child]))
         if found >= 0:
             status = PlanStatus.EXACT
             break

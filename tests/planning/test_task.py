@@ -107,3 +107,22 @@ def test_missing_slice_input_is_an_error(task):
 def test_task_seed_reproducible(task):
     a, b = _run(task, 5), _run(task, 5)
     np.testing.assert_array_equal(a.q, b.q)
+
+
+def test_attempts_alternate_between_the_two_settings(task):
+    import dataclasses
+
+    one = dataclasses.replace(CFG, max_iterations=1)  # one iteration cannot reach the goal
+    _post, libs, spaces, goals = task
+    w = CircleWorld(OBST)
+
+    def run(config, attempts, alternate):
+        return plan_task(Q0, goals, spaces, libs, is_valid=w.is_valid, check_motion=w.check_motion,
+                         ee_position=ee_position, config=config, seed=3, tolerance=0.08, slices=("pick",),
+                         attempts=attempts, alternate=alternate)  # fmt: skip
+
+    assert run(one, 1, CFG).plans[0].num_iterations == 1  # attempt 1: config
+    two = run(one, 2, CFG)
+    assert two.plans[0].num_iterations > 1  # attempt 2: alternate
+    three = run(one, 3, dataclasses.replace(CFG, max_iterations=2))
+    assert three.plans[0].num_iterations == 1 and not three.success  # attempt 3: config again

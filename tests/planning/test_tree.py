@@ -208,3 +208,20 @@ def test_require_visits_keeps_the_demonstrated_states(setup):
     assert any(p.success and 5 not in p.states for p in plain)  # without the option the bypass is taken
     assert sum(p.success for p in kept) >= 20
     assert all({2, 5, 7} <= set(p.states.tolist()) for p in kept if p.success)
+
+
+def test_hops_through_a_required_state():
+    from _toys import PLACE_REF, PLACE_T, PLACE_TYPES
+
+    from bayeskino.planning.tree import _hops_to, _hops_to_finish
+
+    post = make_posterior("place", PLACE_T, PLACE_REF, seed=1, noise=0.0)
+    lib = make_library("place", PLACE_TYPES, seed=2)
+    sp = build_sample_space(post, lib, seed=0)
+    table = sp.p_next.mean(0)
+    idx = {int(s): i for i, s in enumerate(sp.states)}  # labels 1, 3, 4, 6, 8
+    to_shake = _hops_to(sp, table, sp.states == 4)
+    # 1 -> 3 -> 4 -> 6 -> 8; from 6 and 8 (the 6 <-> 8 loop) the shake is out of reach (K + 1)
+    assert [int(to_shake[idx[s]]) for s in (1, 3, 4, 6, 8)] == [2, 1, 0, 6, 6]
+    fin = _hops_to_finish(sp, table)
+    assert int(fin[idx[1]]) == 4 and int(fin[idx[8]]) == 0

@@ -8,6 +8,12 @@ bulk ESS per second of the summed log-likelihood, and the frame accuracy (after 
 matching) of the reference segmentation and of each chain's last draw. The classical implementation
 (pyhsmm) took 1.81-2.71 s per iteration on this machine.
 
+Last measured (2026-12-13, 4 chains x 200 sweeps, L=20, D_max=250, load average 3-5 on the 2 cores,
+so the times are inflated): reference accuracy 0.9997 / 0.9999 / 0.9996 on seeds 0 / 1 / 2, every
+chain's last draw 0.999-0.9997 with 8 states (without the moves seed 0 reached 0.968: its chains
+kept 6-10 states); fit wall 141 / 189 / 162 s. The jitted sweep itself was not re-timed under
+that load (0.070 s quiet, 0.12 s loaded before the moves; the moves do not change the sweep).
+
 Usage: ``python benchmarks/bench_hsmm.py [--seeds 0 1 2] [--sweeps 200] [--chains 4] [--no-split-merge]``.
 """
 

@@ -75,19 +75,24 @@ def _check_sequences(sequences: Sequence[np.ndarray], config: HSMMConfig) -> lis
     return out
 
 
-def _init_clusters(config: HSMMConfig, num_frames: int) -> list[int]:
-    """k-means sizes per chain: ``init_clusters``, or spread over L/4 .. 3L/4 (>= 2, <= frames).
+def _init_clusters(config: HSMMConfig, num_frames: int, *, wide: bool = False) -> list[int]:
+    """k-means sizes per chain: ``init_clusters``, or spread over L/3 .. L/2 (``wide``: L/4 .. 3L/4).
 
-    The spread gives over- and under-segmented starts; the warm-up split-merge moves and the
-    choice of the reference by ``log_joint`` then pick among them.
+    Without split-merge moves a chain keeps about the state count of its start, so the starts
+    stay near L/3 .. L/2; with the moves (``wide``) over- and under-segmented starts are spread
+    wider and the moves and the choice of the reference by ``log_joint`` pick among them.
+    Sizes are >= 2 and <= ``num_frames``.
     """
     if config.init_clusters > 0:
         ks = [config.init_clusters] * config.num_chains
     else:
-        lo, hi = max(2, round(config.max_states / 4)), max(2, round(3 * config.max_states / 4))
+        lo, hi = (
+            (config.max_states / 4, 3 * config.max_states / 4)
+            if wide
+            else (config.max_states // 3, config.max_states // 2)
+        )
+        lo, hi = max(2, round(lo)), max(2, round(hi))
         ks = [round(float(v)) for v in np.linspace(hi, lo, config.num_chains)]
-        if config.num_chains == 1:
-            ks = [max(2, config.max_states // 2)]
     return [min(k, num_frames) for k in ks]
 
 
@@ -199,7 +204,8 @@ def fit_arrays(
         resume: a previous Gibbs posterior of the same data and config; its chains continue
             from their saved sampler state without warm-up.
         split_merge: Gibbs only: apply the greedy split-merge moves of :mod:`.moves` between
-            blocks of the first ``_MOVE_FRACTION`` of the warm-up (never while collecting draws).
+            blocks of the first ``_MOVE_FRACTION`` of the warm-up (never while collecting draws),
+            and spread the chains' k-means starts over L/4 .. 3L/4 instead of L/3 .. L/2.
 
     Returns:
         :class:`HSMMPosterior` with draws in ``(chain, draw, ...)`` layout, relabelled to the
@@ -345,7 +351,7 @@ def _run_mcmc(
         flat = np.concatenate([xpad[i, : lengths[i]] for i in range(n)])
         seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
         labels = np.zeros((c, n, t_max), np.int32)
-        for ci, k in enumerate(_init_clusters(config, flat.shape[0])):
+        for ci, k in enumerate(_init_clusters(config, flat.shape[0], wide=split_merge)):
             lab = kmeans_labels(flat, k, seed=seed + ci)
             for i, s in enumerate(np.split(lab, np.cumsum(lengths)[:-1])):
                 labels[ci, i, : s.size] = s
@@ -534,7 +540,13 @@ def demo_features(demos: DemoSet, config: HSMMConfig, slice_name: str) -> tuple[
 
 
 def fit(
-    demos: DemoSet, config: HSMMConfig, *, key: object, slice_name: str, progress_bar: bool = False
+    demos: DemoSet,
+    config: HSMMConfig,
+    *,
+    key: object,
+    slice_name: str,
+    progress_bar: bool = False,
+    split_merge: bool = False,
 ) -> HSMMPosterior:
     """Fit one HSMM to one task slice of the demonstrations.
 
@@ -548,6 +560,10 @@ def fit(
         key: int seed or JAX PRNG key (keyword-only, no default).
         slice_name: ``"pick"``, ``"place"``, ``"reset"`` (any slice of ``demos``).
         progress_bar: show the sampler's progress bar.
+        split_merge: warm-up split-merge moves (see :func:`fit_arrays`). Off by default here: on
+            the bartender slices they reach a higher joint density with more states (place: 17
+            instead of 13, one state's mean duration near D_max), which would change the
+            pipeline's segmentations; switch on deliberately.
 
     Returns:
         :class:`HSMMPosterior` of that slice (segment indices relative to the slice; add
@@ -573,6 +589,7 @@ def fit(
         offsets=offsets,
         standardise=False,
         progress_bar=progress_bar,
+        split_merge=split_merge,
     )
     w = np.ones_like(sd)
     if config.features == "q+qd":

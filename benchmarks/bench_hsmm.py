@@ -11,8 +11,9 @@ matching) of the reference segmentation and of each chain's last draw. The class
 Last measured (2026-12-13, 4 chains x 200 sweeps, L=20, D_max=250, load average 3-5 on the 2 cores,
 so the times are inflated): reference accuracy 0.9997 / 0.9999 / 0.9996 on seeds 0 / 1 / 2, every
 chain's last draw 0.999-0.9997 with 8 states (without the moves seed 0 reached 0.968: its chains
-kept 6-10 states); fit wall 141 / 189 / 162 s. The jitted sweep itself was not re-timed under
-that load (0.070 s quiet, 0.12 s loaded before the moves; the moves do not change the sweep).
+kept 6-10 states); fit wall 141 / 189 / 162 s. The bench on seed 0 at load 3.2: accuracy 0.9996,
+0.120 s per sweep (1 chain; 0.070 s was measured quiet before), compile 14.2 s, fit 109 s of which
+15.3 s in the split-merge moves (28 chain-rounds), ESS/s 3.62.
 
 Usage: ``python benchmarks/bench_hsmm.py [--seeds 0 1 2] [--sweeps 200] [--chains 4] [--no-split-merge]``.
 """
@@ -72,7 +73,7 @@ def main() -> None:
     ap.add_argument("--chains", type=int, default=4)
     ap.add_argument("--no-split-merge", action="store_true", help="fit without the warm-up split-merge moves")
     a = ap.parse_args()
-    console = Console()
+    console = Console(width=240)
     cfg = HSMMConfig(
         max_states=20, max_duration=250, num_chains=a.chains, num_warmup=a.sweeps // 2, num_samples=a.sweeps // 2
     )

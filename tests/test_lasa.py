@@ -131,8 +131,10 @@ def test_chained_sequences_have_known_boundaries() -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 0.45 matched accuracy (goal 0.9): the Gibbs sampler keeps the k-means state count "
-    "and one Gaussian per state cannot hold a whole drawn stroke; see issue 8's note",
+    reason="goal 0.9 not met. Autoregressive emissions (ar_order=1, this test) hold a whole stroke in one "
+    "state but the chains are erratic: matched accuracy 0.53 (key 0) and 0.87 (key 1) at the default "
+    "ar_prior_precision=0.01, 0.81 (key 0) at 1.0: one state often spans two shapes (e.g. Angle "
+    "and CShape), whose strokes a single linear dynamical regime fits. Gaussian emissions: 0.45. Issue 8",
 )
 def test_hsmm_segments_chained_shapes() -> None:
     hsmm = pytest.importorskip("bayeskino.hsmm")
@@ -141,7 +143,7 @@ def test_hsmm_segments_chained_shapes() -> None:
     from bayeskino.containers import HSMMConfig
 
     feats, labels = chained_sequences(SHAPES[:3])
-    config = HSMMConfig(max_states=8, max_duration=120, num_chains=1, num_warmup=60, num_samples=30)
+    config = HSMMConfig(max_states=8, max_duration=120, num_chains=1, num_warmup=60, num_samples=30, ar_order=1)
     posterior = hsmm.fit_arrays(feats, config, key=0)
     pred = np.concatenate([np.asarray(s) for s in posterior.reference_states])
     acc = matched_accuracy(np.concatenate(labels), pred)

@@ -54,7 +54,11 @@ class HSMMConfig:
             sequence are conditioned on (they carry no emission term). ``emission`` then sets a
             full or diagonal ``Sigma_k``.
         ar_prior_precision: lambda of the coefficient prior ``A_k | Sigma_k ~ MN(M0, Sigma_k,
-            (lambda I)^{-1})``, M0 = identity on the first lag (a random walk), zero elsewhere.
+            (lambda I)^{-1})``, M0 = identity on the first lag (a random walk), zero elsewhere. The
+            prior sd of a coefficient is ``sqrt(Sigma / lambda)``: the default lambda =
+            ``ar_noise_scale`` gives about one standardised unit at the prior noise level (a
+            lambda of 1 with innovations of ~1e-3 would pin A to the random walk, so that states
+            differ by their noise only and one state gets reused for unrelated movements).
         ar_noise_scale: prior mean of the innovation covariance ``Sigma_k`` is ``ar_noise_scale * I``
             (standardised units squared; nu0 = F + niw_nu0_extra as for the Gaussian emissions).
     """
@@ -88,7 +92,7 @@ class HSMMConfig:
     init_clusters: int = 0
     chain_method: Literal["sequential", "parallel", "vectorized"] = "sequential"
     ar_order: int = 0
-    ar_prior_precision: float = 1.0
+    ar_prior_precision: float = 0.01
     ar_noise_scale: float = 0.01
 
     def __post_init__(self) -> None:

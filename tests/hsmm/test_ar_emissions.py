@@ -172,7 +172,7 @@ def simulate_ar_hsmm(seed: int, num_seq: int = 4) -> tuple[list[np.ndarray], lis
 
 @pytest.mark.slow
 def test_ar_hsmm_recovers_simulated_states():
-    """Measured 0.95 (5 used states) at 40 + 20 sweeps; the Gaussian emission gets 0.41 on it."""
+    """Measured 0.97 (4 used states) at 40 + 20 sweeps; the Gaussian emission gets 0.39 (8 states) on it."""
     from bayeskino import hsmm
 
     seqs, labs = simulate_ar_hsmm(0)
@@ -193,7 +193,11 @@ def test_prior_predictive_ar_hsmm_follows_its_own_dynamics(emission):
     from bayeskino.hsmm.gibbs import lagged_regressors
     from bayeskino.hsmm.model import hsmm_model
 
-    cfg = HSMMConfig(max_states=4, max_duration=30, ar_order=2, emission=emission, ar_noise_scale=0.01)
+    # lambda = 1 keeps prior draws of A near the random walk (coefficient sd ~0.1): with the default
+    # lambda (sd ~1) most draws are explosive and 60 float32 frames overflow.
+    cfg = HSMMConfig(
+        max_states=4, max_duration=30, ar_order=2, emission=emission, ar_noise_scale=0.01, ar_prior_precision=1.0
+    )
     lengths = np.array([60, 45])
     out = Predictive(hsmm_model, num_samples=3)(jax.random.key(1), None, lengths, cfg, 2)
     x, states, ar = (np.asarray(out[k], np.float64) for k in ("x", "states", "ar"))

@@ -132,8 +132,8 @@ def test_chained_sequences_have_known_boundaries() -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="goal 0.9 not met. Autoregressive emissions (ar_order=1, this test) hold a whole stroke in one "
-    "state but the chains are erratic: matched accuracy 0.53 (key 0) and 0.87 (key 1) at the default "
-    "ar_prior_precision=0.01, 0.81 (key 0) at 1.0: one state often spans two shapes (e.g. Angle "
+    "state but the chains are erratic: matched accuracy 0.78 (key 0, this test), 0.53-0.87 (keys 0-1) with "
+    "earlier k-means starts, 0.81 at ar_prior_precision=1.0: one state often spans two shapes (e.g. Angle "
     "and CShape), whose strokes a single linear dynamical regime fits. Gaussian emissions: 0.45. Issue 8",
 )
 def test_hsmm_segments_chained_shapes() -> None:

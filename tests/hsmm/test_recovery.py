@@ -88,9 +88,10 @@ def test_bartender_states_and_shake(bartender_fits):
     strict=True,
     reason="goal 0.95 not met. Gaussian emissions (this fixture) split each 2-3 s joint-space motion into "
     "several states: accuracy 0.37-0.59 over seeds 0-2 and all slices, 8-17 states. Autoregressive emissions "
-    "(ar_order=1) make a movement one state: pick 0.97/0.97/0.71, place 0.87/0.76/0.68, reset 0.72/0.56/0.76 "
-    "(seeds 0/1/2), 2-4 states, the shake its own state; they under-segment instead (a linear attractor "
-    "state holds the rest at its goal; lift and to_shake share one). Issue 3",
+    "(ar_order=1) make a movement one state: with the split-merge warm-up pick 0.97/0.97/0.71, place "
+    "0.87/0.76/0.68, reset 0.72/0.56/0.76 (seeds 0/1/2), 2-4 states, the shake its own state, but they "
+    "under-segment (a linear attractor state holds the rest at its goal; lift and to_shake share one); "
+    "without it (fit's default) seed 0 gives 0.76/0.80/0.57 with 6 states each. Issue 3",
 )
 def test_bartender_phase_accuracy(bartender_fits):
     from bayeskino import hsmm

@@ -263,7 +263,7 @@ def run(
     if evaluate:
         from bayeskino.containers.robot import Scene
         from bayeskino.demos.task import bartender_task, mean_start_posture
-        from bayeskino.evaluation.run import make_context, run_trials
+        from bayeskino.evaluation.run import default_methods, make_context, run_trials
         from bayeskino.scenes import bartender_table
 
         geometry = bartender_task(spec)
@@ -276,7 +276,8 @@ def run(
         )  # fmt: skip
         key = _key("trials", demos_hash, [content_hash(x) for x in (*posteriors.values(), *libraries.values())],
                    config.planner, dataclasses.replace(config.evaluation, executor="any"), int(seeds[5]),
-                   config.p_min, config.num_draws)  # fmt: skip
+                   config.p_min, config.num_draws, default_methods(config.planner))  # fmt: skip
+        # The method table is part of the key: a changed planner option recomputes the trials.
         with _progress(progress) as bar:
             task = bar.add_task(f"{config.evaluation.num_trials} trials", total=config.evaluation.num_trials)
             trials = stages.get(

@@ -16,6 +16,7 @@ nav:
   - Conventions: conventions.md
   - Evaluation protocol: evaluation.md
   - The paper's equations: equations.md
+  - Performance: performance.md
   - Extending: extending.md
   - Tutorials:
       - Demonstrations: tutorials/01_demonstrations.ipynb

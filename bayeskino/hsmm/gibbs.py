@@ -248,6 +248,50 @@ def _crt(key: Array, n: Array, c: Array) -> Array:
     return exact + jnp.where(big, tail, 0.0)
 
 
+def _iw_evidence(count: Array, nu0: float, psi_s: float, psi_n: Array) -> Array:
+    """Inverse-Wishart part of a collapsed Gaussian marginal, shared by the NIW and MNIW priors.
+
+    ``-nF/2 log pi + log Gamma_F(nu_n/2) - log Gamma_F(nu0/2) + nu0/2 log|psi_s I| - nu_n/2 log|Psi_n|``
+    with ``nu_n = nu0 + n``; the prior-precision (kappa or K) term is the caller's.
+
+    Args:
+        count: (L,) frames per state.
+        nu0: prior degrees of freedom.
+        psi_s: prior scale, Psi0 = psi_s I.
+        psi_n: (L, F, F) posterior scale matrices.
+
+    Returns:
+        (L,) log evidence terms.
+    """
+    f = psi_n.shape[-1]
+    nu_n = nu0 + count
+    logdet_n = 2.0 * jnp.sum(jnp.log(jnp.diagonal(jnp.linalg.cholesky(psi_n), axis1=1, axis2=2)), axis=1)
+    i = jnp.arange(f, dtype=psi_n.dtype)
+    mvlgamma = lambda v: jnp.sum(gammaln(0.5 * (v[:, None] - i[None, :])), axis=1)  # noqa: E731
+    return (
+        -0.5 * count * f * math.log(math.pi)
+        + mvlgamma(nu_n)
+        - mvlgamma(jnp.full_like(nu_n, nu0))
+        + 0.5 * nu0 * f * math.log(psi_s)
+        - 0.5 * nu_n * logdet_n
+    )
+
+
+def _ig_evidence(count: Array, a0: float, b0: float, b_n: Array) -> Array:
+    """Inverse-gamma part of a collapsed marginal per dimension (NIG / diagonal MNIW priors).
+
+    Args:
+        count: (L,) frames per state.
+        a0, b0: prior shape and rate.
+        b_n: (L, F) posterior rates.
+
+    Returns:
+        (L, F) ``a0 log b0 - a_n log b_n + log Gamma(a_n) - log Gamma(a0)``, ``a_n = a0 + n/2``.
+    """
+    a_n = a0 + 0.5 * count[:, None]
+    return a0 * math.log(b0) - a_n * jnp.log(b_n) + gammaln(a_n) - gammaln(a0)
+
+
 class HSMMGibbs(MCMCKernel):
     """Blocked Gibbs sampler of the weak-limit sticky HDP-HSMM for ``numpyro.infer.MCMC``.
 
@@ -665,28 +709,15 @@ class HSMMGibbs(MCMCKernel):
         ``-nF/2 log pi + F/2 (log|K0| - log|K_n|) + nu0/2 log|Psi0| - nu_n/2 log|Psi_n| +
         log Gamma_F(nu_n/2) - log Gamma_F(nu0/2)`` (full); a product of NIG regressions (diag).
         """
-        cfg, f, p, dt = self.config, self.num_features, self.num_regressors, self.dtype
+        cfg, f, p = self.config, self.num_features, self.num_regressors
         chol_k, _, psi_n = self._ar_posterior(n, srr, syr, syy)
         nu0, psi_s = self._ar_noise_prior()
-        nu_n = nu0 + n
         logdet_k = 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol_k, axis1=1, axis2=2)), axis=1)
         half_k = 0.5 * (p * math.log(cfg.ar_prior_precision) - logdet_k)
         if cfg.emission == "full":
-            logdet_n = 2.0 * jnp.sum(jnp.log(jnp.diagonal(jnp.linalg.cholesky(psi_n), axis1=1, axis2=2)), axis=1)
-            i = jnp.arange(f, dtype=dt)
-            mvlgamma = lambda v: jnp.sum(gammaln(0.5 * (v[:, None] - i[None, :])), axis=1)  # noqa: E731
-            return (
-                -0.5 * n * f * math.log(math.pi)
-                + mvlgamma(nu_n)
-                - mvlgamma(jnp.full_like(nu_n, nu0))
-                + 0.5 * nu0 * f * math.log(psi_s)
-                - 0.5 * nu_n * logdet_n
-                + f * half_k
-            )
-        b0, a0 = 0.5 * psi_s, 0.5 * nu0
+            return _iw_evidence(n, nu0, psi_s, psi_n) + f * half_k
         b_n = 0.5 * jnp.diagonal(psi_n, axis1=1, axis2=2)
-        a_n = a0 + 0.5 * n[:, None]
-        per_dim = half_k[:, None] + a0 * math.log(b0) - a_n * jnp.log(b_n) + gammaln(a_n) - gammaln(a0)
+        per_dim = half_k[:, None] + _ig_evidence(n, 0.5 * nu0, 0.5 * psi_s, b_n)
         return -0.5 * n * f * math.log(2.0 * math.pi) + jnp.sum(per_dim, axis=1)
 
     def _collapsed_niw(self, count: Array, sx: Array, sxx: Array) -> Array:
@@ -694,7 +725,6 @@ class HSMMGibbs(MCMCKernel):
         cfg, f, dt = self.config, self.num_features, self.dtype
         kappa_n = cfg.niw_kappa0 + count
         nu0 = f + cfg.niw_nu0_extra
-        nu_n = nu0 + count
         m_n = sx / kappa_n[:, None]
         half_log_kappa = 0.5 * f * (jnp.log(cfg.niw_kappa0) - jnp.log(kappa_n))
         if cfg.emission == "full":
@@ -702,23 +732,11 @@ class HSMMGibbs(MCMCKernel):
             psi0 = psi_s * jnp.eye(f, dtype=dt)
             psi_n = psi0[None] + sxx - kappa_n[:, None, None] * m_n[:, :, None] * m_n[:, None, :]
             psi_n = 0.5 * (psi_n + jnp.swapaxes(psi_n, 1, 2))
-            logdet_n = 2.0 * jnp.sum(jnp.log(jnp.diagonal(jnp.linalg.cholesky(psi_n), axis1=1, axis2=2)), axis=1)
-            i = jnp.arange(f, dtype=dt)
-            mvlgamma = lambda v: jnp.sum(gammaln(0.5 * (v[:, None] - i[None, :])), axis=1)  # noqa: E731
-            return (
-                -0.5 * count * f * math.log(math.pi)
-                + mvlgamma(nu_n)
-                - mvlgamma(jnp.full_like(nu_n, nu0))
-                + 0.5 * nu0 * f * math.log(psi_s)
-                - 0.5 * nu_n * logdet_n
-                + half_log_kappa
-            )
+            return _iw_evidence(count, nu0, psi_s, psi_n) + half_log_kappa
         psi0 = cfg.niw_scale * max(nu0 - 2.0, 1e-3)
         sxx_d = jnp.diagonal(sxx, axis1=1, axis2=2)
-        b0, a0 = 0.5 * psi0, 0.5 * nu0
         b_n = 0.5 * (psi0 + sxx_d - kappa_n[:, None] * m_n**2)
-        a_n = a0 + 0.5 * count[:, None]
-        per_dim = a0 * jnp.log(b0) - a_n * jnp.log(b_n) + gammaln(a_n) - gammaln(a0)
+        per_dim = _ig_evidence(count, 0.5 * nu0, 0.5 * psi0, b_n)
         return -0.5 * count * f * math.log(2.0 * math.pi) + half_log_kappa + jnp.sum(per_dim, axis=1)
 
     def _log_joint(self, params: GibbsParams, log_tr: Array, tables: tuple, stats: tuple, smp: HSMMSample) -> Array:

@@ -209,13 +209,17 @@ class CollisionChecker:
 
     # ----------------------------------------------------------------------------------------
 
-    def _capsules(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _checked(self, q: np.ndarray) -> np.ndarray:
+        """``q`` as a finite (B, J) float array, or a ValidationError."""
         q = np.asarray(q, dtype=float)
         if q.ndim != 2 or q.shape[1] != self.spec.num_joints:
             raise ValidationError(f"q must have shape (B, {self.spec.num_joints}), got {q.shape}.")
         if not np.all(np.isfinite(q)):
             raise ValidationError("q contains NaN or inf.")
-        return capsule_points(self.spec, q)
+        return q
+
+    def _capsules(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return capsule_points(self.spec, self._checked(q))
 
     def _box_frame(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Capsule end points in every box frame: (B, C, K, 3) each."""
@@ -285,11 +289,7 @@ class CollisionChecker:
         Returns:
             (B,) bool.
         """
-        q = np.asarray(q, dtype=float)
-        if q.ndim != 2 or q.shape[1] != self.spec.num_joints:
-            raise ValidationError(f"q must have shape (B, {self.spec.num_joints}), got {q.shape}.")
-        if not np.all(np.isfinite(q)):
-            raise ValidationError("q contains NaN or inf.")
+        q = self._checked(q)
         # Blocks of a few thousand configurations keep the temporaries in cache.
         hit = (
             np.concatenate([self._in_collision_block(q[i : i + _BLOCK]) for i in range(0, len(q), _BLOCK)])

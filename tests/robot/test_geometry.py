@@ -14,12 +14,18 @@ from bayeskino.robot.geometry import (
 )
 
 
-def test_segment_box_sdf_matches_dense_sampling(rng):
-    n = 1500
+def _random_segments(rng, n: int, n_parallel: int, n_point: int):
+    """n random segments in [-1, 1]^3 and box half sizes; the first n_parallel run along x, the
+    next n_point are points."""
     p0, p1 = rng.uniform(-1, 1, (n, 3)), rng.uniform(-1, 1, (n, 3))
     half = rng.uniform(0.05, 0.6, (n, 3))
-    p1[:200, 1:] = p0[:200, 1:]  # parallel to an axis
-    p1[200:250] = p0[200:250]  # degenerate (a point)
+    p1[:n_parallel, 1:] = p0[:n_parallel, 1:]  # parallel to an axis
+    p1[n_parallel : n_parallel + n_point] = p0[n_parallel : n_parallel + n_point]  # degenerate (a point)
+    return p0, p1, half
+
+
+def test_segment_box_sdf_matches_dense_sampling(rng):
+    p0, p1, half = _random_segments(rng, 1500, 200, 50)
     exact = segment_box_sdf(p0, p1, half)
     t = np.linspace(0, 1, 4001)
     brute = box_sdf(p0[:, None] + t[None, :, None] * (p1 - p0)[:, None], half[:, None]).min(axis=1)
@@ -30,11 +36,7 @@ def test_segment_box_sdf_matches_dense_sampling(rng):
 
 
 def test_segment_hits_box_equals_sign_of_exact_sdf(rng):
-    n = 3000
-    p0, p1 = rng.uniform(-1, 1, (n, 3)), rng.uniform(-1, 1, (n, 3))
-    half = rng.uniform(0.05, 0.6, (n, 3))
-    p1[:300, 1:] = p0[:300, 1:]  # parallel to an axis
-    p1[300:350] = p0[300:350]  # degenerate (a point)
+    p0, p1, half = _random_segments(rng, 3000, 300, 50)
     sdf = segment_box_sdf(p0, p1, half)
     hits = segment_hits_box(p0, p1, half)
     away = np.abs(sdf) > 1e-9

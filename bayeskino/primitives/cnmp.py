@@ -151,27 +151,90 @@ class CNMP(nn.Module):
         self.encoder = _mlp(num_models, [d_x + num_joints, *encoder_widths, latent_size], generator)
         self.decoder = _mlp(num_models, [latent_size + d_x, *decoder_widths, 2 * num_joints], generator)
 
-    def forward(self, obs: torch.Tensor, mask: torch.Tensor, query: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def encode(self, obs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """The representation r: the masked mean of the encoded observations.
+
+        Args:
+            obs: (M, B, N, 1 + J) observations (phase, scaled Δθ).
+            mask: (M, B, N) 1 for a used observation slot, 0 for padding.
+
+        Returns:
+            (M, B, latent) r.
+        """
+        x = phase_encoding(obs[..., 0], self.phase_features)
+        h = self.encoder(torch.cat([x, obs[..., 1:]], dim=-1))
+        m = mask.unsqueeze(-1)
+        return (h * m).sum(-2) / m.sum(-2).clamp_min(1.0)
+
+    def query_features(self, phase: torch.Tensor) -> torch.Tensor:
+        """The phase part of the decoder's first layer, W_q·φ(t), without its bias.
+
+        The first layer acts on [r, φ(t)], so it splits into W_r·r (once per conditioning
+        set) plus W_q·φ(t) (once per phase): on a fixed grid the second term is computed for
+        the P grid points, not for every one of the B·Q targets.
+
+        Args:
+            phase: (M, ..., ) phases (a leading model axis; e.g. (M, P) for a grid).
+
+        Returns:
+            (M, ..., H) with H the first decoder width.
+        """
+        first = self.decoder[0]
+        w_q = first.weight[:, -(1 + 2 * self.phase_features) :]
+        q = phase_encoding(phase, self.phase_features)
+        shape = q.shape
+        out = torch.bmm(q.reshape(shape[0], -1, shape[-1]), w_q)
+        return out.reshape(*shape[:-1], out.shape[-1])
+
+    def decode(self, r: torch.Tensor, query_h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The query network g from r and the phase part of its first layer.
+
+        Args:
+            r: (M, B, latent) representations.
+            query_h: (M, B, Q, H) :meth:`query_features` of the query phases.
+
+        Returns:
+            mu_net and sigma_net = softplus(raw), each (M, B, Q, J).
+        """
+        first = self.decoder[0]
+        w_r = first.weight[:, : r.shape[-1]]
+        h_r = torch.baddbmm(first.bias, r, w_r)  # (M, B, H)
+        h = query_h + h_r.unsqueeze(-2)
+        for layer in list(self.decoder)[1:]:
+            h = layer(h)
+        mu, raw = h.split(self.num_joints, dim=-1)
+        return mu, F.softplus(raw)
+
+    def forward(
+        self, obs: torch.Tensor, mask: torch.Tensor, query: torch.Tensor, *, grid: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Predict the raw residual distribution at the query phases.
 
         Args:
             obs: (M, B, N, 1 + J) observations (phase, scaled Δθ).
             mask: (M, B, N) 1 for a used observation slot, 0 for padding.
-            query: (M, B, Q) query phases.
+            query: (M, B, Q) query phases; or, with ``grid``, (M, B, Q) integer indices into it.
+            grid: optional (P,) phase grid the query indexes (training queries lie on it);
+                then the first decoder layer is split (:meth:`query_features`, :meth:`decode`),
+                the same function up to float rounding.
 
         Returns:
             mu_net (M, B, Q, J) and sigma_net = softplus(raw) (M, B, Q, J), in scaled units,
             before the window and the floor are applied.
         """
-        x = phase_encoding(obs[..., 0], self.phase_features)
-        h = self.encoder(torch.cat([x, obs[..., 1:]], dim=-1))
-        m = mask.unsqueeze(-1)
-        r = (h * m).sum(-2) / m.sum(-2).clamp_min(1.0)  # (M, B, latent)
-        q = phase_encoding(query, self.phase_features)
-        r = r.unsqueeze(-2).expand(*q.shape[:-1], r.shape[-1])
-        out = self.decoder(torch.cat([r, q], dim=-1))
-        mu, raw = out.split(self.num_joints, dim=-1)
-        return mu, F.softplus(raw)
+        r = self.encode(obs, mask)
+        if grid is None:
+            # One affine map of [r, φ(t)], as the weights are stored: predictions of a
+            # conditioning set do not depend on what else is in the batch (bit for bit).
+            q = phase_encoding(query, self.phase_features)
+            r = r.unsqueeze(-2).expand(*q.shape[:-1], r.shape[-1])
+            out = self.decoder(torch.cat([r, q], dim=-1))
+            mu, raw = out.split(self.num_joints, dim=-1)
+            return mu, F.softplus(raw)
+        m = query.shape[0]
+        g = self.query_features(grid.expand(m, grid.shape[-1]))  # (M, P, H)
+        flat = torch.gather(g, 1, query.reshape(m, -1, 1).expand(-1, -1, g.shape[-1]))
+        return self.decode(r, flat.reshape(*query.shape, g.shape[-1]))
 
 
 def predictive(
@@ -182,20 +245,21 @@ def predictive(
     *,
     sigma_floor: float,
     window_power: float,
+    grid: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Windowed residual mean and σ in scaled units (see the module docstring).
 
     Args:
         net: the CNMP.
-        obs, mask, query: as :meth:`CNMP.forward`.
+        obs, mask, query, grid: as :meth:`CNMP.forward`.
         sigma_floor: σ floor in scaled units.
         window_power: p of :func:`residual_window`.
 
     Returns:
         mean (M, B, Q, J) = w·μ_net and std (M, B, Q, J) = w·σ_net + floor, scaled units.
     """
-    mu, sig = net(obs, mask, query)
-    w = residual_window(query, window_power).unsqueeze(-1)
+    mu, sig = net(obs, mask, query, grid=grid)
+    w = residual_window(query if grid is None else grid[query], window_power).unsqueeze(-1)
     return w * mu, w * sig + sigma_floor
 
 
@@ -209,12 +273,13 @@ def model(
     sigma_floor: float,
     window_power: float,
     name: str = "cnmp",
+    grid: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Pyro model: the scaled residual targets are Normal around the windowed CNMP prediction.
 
     Args:
         net: the CNMP (registered with ``pyro.module("cnmp", net)``).
-        obs, mask, query: as :meth:`CNMP.forward`.
+        obs, mask, query, grid: as :meth:`CNMP.forward`.
         target: (M, B, Q, J) observed scaled residuals, or None to sample.
         sigma_floor: σ floor in scaled units.
         window_power: p of :func:`residual_window`.
@@ -224,7 +289,7 @@ def model(
         The (observed or sampled) targets, (M, B, Q, J).
     """
     pyro.module(name, net)
-    mean, std = predictive(net, obs, mask, query, sigma_floor=sigma_floor, window_power=window_power)
+    mean, std = predictive(net, obs, mask, query, sigma_floor=sigma_floor, window_power=window_power, grid=grid)
     m, b, q, _ = mean.shape
     with pyro.plate("models", m, dim=-3), pyro.plate("batch", b, dim=-2), pyro.plate("targets", q, dim=-1):
         return pyro.sample("y", dist.Normal(mean, std).to_event(1), obs=target)
@@ -240,6 +305,7 @@ def guide(
     sigma_floor: float,
     window_power: float,
     name: str = "cnmp",
+    grid: torch.Tensor | None = None,
 ) -> None:
     """Empty guide: with no latent sites, SVI on :func:`model` is maximum likelihood."""
-    del net, obs, mask, query, target, sigma_floor, window_power, name
+    del net, obs, mask, query, target, sigma_floor, window_power, name, grid

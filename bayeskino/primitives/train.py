@@ -25,14 +25,15 @@ from __future__ import annotations
 import itertools
 import math
 import sys
-from collections.abc import Callable, Hashable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from functools import partial
 
 import numpy as np
 import pyro
 import torch
-from pyro.infer import SVI, Trace_ELBO
+from pyro.infer import Trace_ELBO
 from scipy.stats import norm
 
 from bayeskino.containers.primitives import CNMPConfig, PrimitiveInstance
@@ -245,6 +246,24 @@ def _conditioning(endpoints: np.ndarray, obs_scale: np.ndarray) -> tuple[np.ndar
     return obs, np.ones((*shape, 2))
 
 
+@contextmanager
+def _torch_threads(n: int) -> Iterator[None]:
+    """Run torch ops with ``n`` intra-op threads, restoring the previous count afterwards.
+
+    The networks are tiny: with torch's default of one thread per core, the OpenMP threads of
+    every small op wait on each other, and on a shared, loaded machine a step took several
+    times longer than on one thread.
+    """
+    old = torch.get_num_threads()
+    if old != n:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        if old != n:
+            torch.set_num_threads(old)
+
+
 def _progress(enabled: bool | None) -> bool:
     return bool(sys.stderr.isatty()) if enabled is None else bool(enabled)
 
@@ -327,12 +346,12 @@ def train(
 
     kw = {"sigma_floor": config.sigma_floor, "window_power": config.window_power}
     name = f"cnmp{next(_COUNTER)}"
-    svi = SVI(
-        partial(model, **kw, name=name),
-        partial(guide, **kw, name=name),
-        pyro.optim.Adam({"lr": config.lr, "weight_decay": config.weight_decay}),
-        Trace_ELBO(),
-    )
+    # The loss is Pyro's ELBO of the model (an empty guide: maximum likelihood); one torch Adam
+    # over all stacked weights replaces SVI's one optimiser per parameter (same update).
+    elbo = Trace_ELBO()
+    model_kw = partial(model, **kw, name=name, grid=phase_t)
+    guide_kw = partial(guide, **kw, name=name, grid=phase_t)
+    optim = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
     b, q, c = config.batch_size, config.num_targets, 2 + config.num_extra_context
     ar_m = torch.arange(m_count)[:, None, None]
     best = {n: t.detach().clone() for n, t in net.named_parameters()}
@@ -340,7 +359,7 @@ def train(
     history = np.zeros(config.steps)
 
     def val_nll() -> np.ndarray:
-        with torch.no_grad():
+        with torch.inference_mode():
             mean, std = predictive(net, v_obs_t, v_mask_t, v_query, **kw)
             nll = torch.distributions.Normal(mean, std).log_prob(v_target).neg().sum(-1)  # (M, V, P)
             nll = (nll * interior).sum(-1) * v_valid
@@ -358,21 +377,31 @@ def train(
     from rich.progress import Progress
 
     try:
-        with Progress(disable=not _progress(progress), transient=True) as bar:
+        with (
+            _torch_threads(1),
+            pyro.validation_enabled(False),
+            Progress(disable=not _progress(progress), transient=True) as bar,
+        ):
             task = bar.add_task(f"training {m_count} CNMP(s)", total=config.steps)
+            mask = torch.ones(m_count, b, c)
+            extra_slots = torch.arange(c - 2)
             for step in range(config.steps):
                 inst = (torch.rand(m_count, b, generator=gen) * counts_t[:, None]).long()
                 ctx = torch.randint(1, p - 1, (m_count, b, c), generator=gen)
                 ctx[..., 0], ctx[..., 1] = 0, p - 1
                 n_extra = torch.randint(0, config.num_extra_context + 1, (m_count, b, 1), generator=gen)
-                mask = torch.ones(m_count, b, c)
-                mask[..., 2:] = (torch.arange(c - 2) < n_extra).float()
+                mask[..., 2:] = (extra_slots < n_extra).float()
                 obs_y = y_obs[ar_m, inst[..., None], ctx]
                 if config.context_noise > 0:
                     obs_y = obs_y + config.context_noise * torch.randn(obs_y.shape, generator=gen)
                 obs = torch.cat([phase_t[ctx].unsqueeze(-1), obs_y], -1)
                 tgt = torch.randint(0, p, (m_count, b, q), generator=gen)
-                history[step] = svi.step(net, obs, mask, phase_t[tgt], y_res[ar_m, inst[..., None], tgt])
+                target = y_res[ar_m, inst[..., None], tgt]
+                loss = elbo.differentiable_loss(model_kw, guide_kw, net, obs, mask, tgt, target)
+                optim.zero_grad(set_to_none=True)
+                loss.backward()
+                optim.step()
+                history[step] = float(loss.detach())
                 if (step + 1) % config.eval_every == 0 or step == config.steps - 1:
                     keep_best(step)
                 bar.advance(task)
@@ -466,7 +495,7 @@ def predict_arrays(
         mask[m, slots[i], : len(c)] = 1.0
     mask[mask.sum(-1) == 0, 0] = 1.0  # unused slots: avoid an empty mean (their output is discarded)
     qt = to_torch(np.broadcast_to(query, (m_count, b_max, query.size)).copy())
-    with torch.no_grad():
+    with _torch_threads(1), torch.inference_mode():
         mu, sd = predictive(
             trained.net,
             to_torch(obs),

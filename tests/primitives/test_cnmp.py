@@ -38,6 +38,21 @@ def test_shapes_and_positive_sigma():
     torch.testing.assert_close(w, torch.tensor([0.0, 1.0, 0.0]))
 
 
+def test_grid_indexed_queries_match_phase_queries():
+    """Training's split first layer on a grid gives the plain forward pass (float32 rounding)."""
+    net = CNMP(3, 4, (16,), (16, 16), 8, phase_features=5, generator=torch.Generator().manual_seed(1))
+    grid = torch.linspace(0, 1, 50)
+    idx = torch.randint(0, 50, (3, 6, 9), generator=torch.Generator().manual_seed(2))
+    obs, mask = torch.randn(3, 6, 4, 5), torch.ones(3, 6, 4)
+    mu_a, sd_a = net(obs, mask, grid[idx])
+    mu_b, sd_b = net(obs, mask, idx, grid=grid)
+    torch.testing.assert_close(mu_b, mu_a, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(sd_b, sd_a, rtol=1e-5, atol=1e-6)
+    # gradients flow to the same weights
+    (mu_b.sum() + sd_b.sum()).backward()
+    assert all(p.grad is not None and torch.any(p.grad != 0) for p in net.parameters())
+
+
 def test_pyro_model_registers_module_and_observes():
     net = CNMP(2, 3, (8,), (8,), 8, generator=torch.Generator().manual_seed(0))
     args = (net, torch.zeros(2, 4, 2, 4), torch.ones(2, 4, 2), torch.rand(2, 4, 6), torch.zeros(2, 4, 6, 3))
@@ -93,6 +108,21 @@ def test_same_seed_same_weights():
     assert all(np.array_equal(wa[k], wb[k]) for k in wa)
     assert not all(np.array_equal(wa[k], wc[k]) for k in wa)
     assert len(pyro.get_param_store().keys()) == 0  # training leaves Pyro's global store clean
+
+
+def test_training_runs_on_one_thread_and_restores_the_count():
+    inst = toy_instances(3, seed=2, joints=2)
+    old = torch.get_num_threads()
+    seen = []
+    hook = torch.nn.modules.module.register_module_forward_hook(lambda *_: seen.append(torch.get_num_threads()))
+    try:
+        torch.set_num_threads(2)
+        train({0: inst}, replace(FAST, steps=3), seed=0)
+        assert torch.get_num_threads() == 2
+    finally:
+        hook.remove()
+        torch.set_num_threads(old)
+    assert seen and set(seen) == {1}
 
 
 def test_train_rejects_bad_input():

@@ -141,17 +141,22 @@ def build_library_from_instances(
     trained = train(y, config, seed=int(rng.integers(0, 2**31)), verification=v, progress=progress)
     trained = calibrate(trained, v)
 
-    endpoint_mean, endpoint_cov, variants, report = [], [], [], dict(trained.report)
-    for m, s in enumerate(states):
+    endpoint_mean, endpoint_cov, sampled, report = [], [], [], dict(trained.report)
+    for s in states:
         ends = np.stack([i.dq[-1] for i in groups[s]])
         mu, cov, lam = endpoint_distribution(ends)
         endpoint_mean.append(mu)
         endpoint_cov.append(cov)
         report[f"{s}/shrinkage"] = lam
         report[f"{s}/n_train"] = float(len(y[s]))
-        e = sample_endpoints(mu, endpoint_spread**2 * cov, num_variants, seed=rng)
-        mean, std = predict_arrays(trained, [m] * num_variants, [np.array([[1.0, *ei]]) for ei in e])
-        variants.extend(make_variants(s, mean, std, e, rule))
+        sampled.append(sample_endpoints(mu, endpoint_spread**2 * cov, num_variants, seed=rng))
+    # all types' variants in one batched prediction (the networks evaluate every model at once)
+    index = np.repeat(np.arange(len(states)), num_variants)
+    mean, std = predict_arrays(trained, index, [np.array([[1.0, *ei]]) for e in sampled for ei in e])
+    variants = []
+    for m, s in enumerate(states):
+        rows = slice(m * num_variants, (m + 1) * num_variants)
+        variants.extend(make_variants(s, mean[rows], std[rows], sampled[m], rule))
     weights = {f"{s}/{n}": w for s in states for n, w in trained.weights(s).items()}
     durations = [np.array([i.duration for i in groups[s]]) for s in states]
     return PrimitiveLibrary(

@@ -171,6 +171,15 @@ class PlannerConfig:
             deformation dq + m(s)·δ, within ``max_mahalanobis`` of the type's endpoint
             Gaussian, weighted by its covariance), so an obstacle at the end of a primitive
             can be avoided too; off: only the interior bends.
+        repair_nullspace: when the repair above fails, bend the primitive in the null space
+            of an end-effector task instead (:func:`bayeskino.planning.deform.nullspace_repair`):
+            ``"off"``; ``"pose"`` keeps the tool's whole pose along the path (the arm's
+            self-motion: the elbow moves; the task is ``ee_position.task_points``, which
+            :func:`bayeskino.robot.make_validity` attaches, else the position); ``"position"``
+            keeps the tool point's path and lets the tool tilt (four free directions on the
+            7-joint arm: the wrist can swing around the tool point). Either way the tool's path
+            and its dynamics, the shake included, are kept, the end point included.
+        nullspace_max_offset: bound on the null-space repair's peak joint displacement, rad.
     """
 
     max_children: int = 10
@@ -197,6 +206,8 @@ class PlannerConfig:
     repair_clearance: float = 0.01
     repair_per_extension: int = 1
     repair_endpoint: bool = True
+    repair_nullspace: str = "off"
+    nullspace_max_offset: float = 0.8
 
     def __post_init__(self) -> None:
         for n in (
@@ -227,6 +238,12 @@ class PlannerConfig:
             raise ConfigError(f"PlannerConfig.node_bias must be >= 0, got {self.node_bias}.")
         if not (self.perturbation_scale > 0 and self.max_mahalanobis > 0):
             raise ConfigError("PlannerConfig.perturbation_scale and max_mahalanobis must be > 0.")
+        if self.repair_nullspace not in ("off", "pose", "position"):
+            raise ConfigError(
+                f"PlannerConfig.repair_nullspace must be 'off', 'pose' or 'position', got {self.repair_nullspace!r}."
+            )
+        if not (self.nullspace_max_offset > 0):
+            raise ConfigError(f"PlannerConfig.nullspace_max_offset must be > 0 rad, got {self.nullspace_max_offset}.")
         if not (self.repair_max_offset > 0 and self.repair_clearance >= 0):
             raise ConfigError("PlannerConfig.repair_max_offset must be > 0 rad and repair_clearance >= 0 m.")
 

@@ -40,6 +40,8 @@ __all__ = [
     "deform",
     "mahalanobis",
     "min_jerk_blend",
+    "nullspace_projectors",
+    "nullspace_repair",
     "repair",
     "sample_offsets",
 ]
@@ -336,3 +338,155 @@ def repair(
                 delta = bound_end(delta)
         moved = True
     return (coef, delta) if moved else None
+
+
+# --- null-space repair: move the arm, keep the end effector (beyond the paper) -------------
+
+
+def nullspace_projectors(
+    task_points: EndEffectorFn, q: np.ndarray, *, h: float = 1e-6, rtol: float = 1e-4
+) -> tuple[np.ndarray, np.ndarray]:
+    """Task values and projectors onto the null space of the task Jacobian, per configuration.
+
+    The task is any map ``task_points(q (B, J)) -> (B, M)`` of the end effector (its position,
+    M = 3, or three points of the tool frame, M = 9, which fix the whole pose); its Jacobian J_t
+    (forward finite differences, one batched call of B·(J + 1) rows) has rank r ≤ min(M, J), and
+    N_t = V₀ V₀ᵀ projects onto the J − r joint directions that leave the task unchanged to first
+    order (V₀: right singular vectors of singular value below ``rtol`` times the largest). For
+    the 7-joint Gen3 with the pose task this is the one-dimensional elbow self-motion.
+
+    Args:
+        task_points: the task map (:data:`EndEffectorFn`-like, any output width M).
+        q: (B, J) configurations, rad.
+        h: finite-difference step, rad.
+        rtol: relative singular-value threshold of the null space.
+
+    Returns:
+        ``(x (B, M), N (B, J, J))``: the task values and the symmetric projectors.
+    """
+    q = np.atleast_2d(np.asarray(q, float))
+    b, j = q.shape
+    rows = np.concatenate([q[:, None, :], q[:, None, :] + h * np.eye(j)], axis=1).reshape(-1, j)
+    x = np.asarray(task_points(rows), float).reshape(b, j + 1, -1)
+    jac = ((x[:, 1:] - x[:, :1]) / h).transpose(0, 2, 1)  # (B, M, J)
+    _, s, vt = np.linalg.svd(jac)  # vt: (B, J, J)
+    sv = np.zeros((b, j))
+    sv[:, : s.shape[1]] = s
+    null = (sv < rtol * np.maximum(sv[:, :1], 1e-300)).astype(float)  # (B, J)
+    proj = np.einsum("bki,bk,bkj->bij", vt, null, vt)
+    return x[:, 0], proj
+
+
+def _task_correct(
+    task_points: EndEffectorFn, q: np.ndarray, x_ref: np.ndarray, *, steps: int = 2, h: float = 1e-6
+) -> np.ndarray:
+    """Newton steps q ← q + J⁺ (x_ref − x(q)) per configuration: pull the task back onto its reference.
+
+    Args:
+        task_points: the task map.
+        q: (B, J) configurations, rad.
+        x_ref: (B, M) task values to restore.
+        steps: Newton steps.
+        h: finite-difference step, rad.
+
+    Returns:
+        (B, J) corrected configurations, rad.
+    """
+    q = np.array(q, float)
+    b, j = q.shape
+    for _ in range(steps):
+        rows = np.concatenate([q[:, None, :], q[:, None, :] + h * np.eye(j)], axis=1).reshape(-1, j)
+        x = np.asarray(task_points(rows), float).reshape(b, j + 1, -1)
+        jac = ((x[:, 1:] - x[:, :1]) / h).transpose(0, 2, 1)  # (B, M, J)
+        q = q + np.einsum("bjm,bm->bj", np.linalg.pinv(jac, rcond=1e-4), x_ref - x[:, 0])
+    return q
+
+
+def nullspace_repair(
+    path: np.ndarray,
+    basis: np.ndarray,
+    blend: np.ndarray,
+    clearance: ClearanceFn,
+    task_points: EndEffectorFn,
+    *,
+    target: float,
+    max_offset: float,
+    steps: int = 12,
+    trust: float = 0.3,
+    points: int | None = 50,
+    h: float = 1e-4,
+    damping: float = 1e-3,
+) -> np.ndarray | None:
+    """Bend a colliding primitive in the null space of its end-effector task: the arm moves, the tool does not.
+
+    A 7-joint arm reaches every tool pose along a one-parameter family of arm postures (the
+    elbow self-motion), and every tool position along a four-parameter one. When an obstacle
+    touches the arm but not the tool, the repair moves the primitive along that family. Each
+    step displaces the path by N(s) D(s), D(s) = basis(s)ᵀ c + m(s) δ (interior bumps as in
+    :func:`repair` and an endpoint offset with the minimum-jerk blend m), N(s) the null-space
+    projector of the task Jacobian at the path's current configuration at phase s, so the
+    tool's path — where it goes and how it moves there, the shake included — is kept to first
+    order; a Newton step then pulls every point back onto its original task value. The start
+    stays fixed (D(0) = 0); the end moves only in the null space, so the tool still ends where
+    the primitive ended. (c, δ) is the damped least-norm solution of the linearised constraints
+    clearance ≥ ``target`` on the active phase points (gradients projected by N), its peak
+    joint displacement limited to ``trust`` per step (the clearance is far from linear over
+    the large self-motions needed) and the whole displacement to ``max_offset``.
+
+    Args:
+        path: (P, J) the colliding primitive in absolute joint angles, rad.
+        basis: (nb, P) bumps on the phase grid (:func:`bump_basis`).
+        blend: (P,) the endpoint blend m(s) (:func:`min_jerk_blend`).
+        clearance: ``(B, J) -> (B,)`` signed clearance beyond the safety margin, m.
+        task_points: ``(B, J) -> (B, M)`` the task to keep (tool position, or tool-frame points
+            for the whole pose).
+        target: clearance to reach at every phase point, m.
+        max_offset: bound on the peak joint displacement from ``path``, rad.
+        steps: most Gauss–Newton steps.
+        trust: most peak joint displacement per step, rad.
+        points: phase points the clearance is evaluated at (both ends included; None: all).
+        h: finite-difference step of the clearance gradient, rad.
+        damping: relative damping of the least-norm step.
+
+    Returns:
+        (P, J) the repaired path in absolute joint angles, rad, or None when half the
+        clearance target was not reached on the phase points within the bounds, or the task
+        has no null space. The caller re-checks it with the validity checker.
+    """
+    full_path = np.asarray(path, float)
+    n_pts, j = full_path.shape
+    sel = np.arange(n_pts)
+    if points is not None and points < n_pts:
+        sel = np.unique(np.linspace(0, n_pts - 1, max(points, 2)).round().astype(np.int64))
+    shape = np.concatenate([np.asarray(basis, float), np.asarray(blend, float)[None]])  # (nb + 1, P)
+    sub = shape[:, sel]
+    x_ref = np.asarray(task_points(full_path), float)
+    eye = np.eye(j)
+    q = full_path.copy()
+    for _ in range(steps):
+        c = np.asarray(clearance(q[sel]), float)
+        if bool(np.all(c >= 0.5 * target)):  # Gauss–Newton approaches the target from below
+            return q
+        act = np.flatnonzero(c < target)
+        _, proj = nullspace_projectors(task_points, q)
+        if not np.any(np.trace(proj, axis1=1, axis2=2) > 0.5):
+            return None
+        rows = np.concatenate([q[sel][act, None, :], q[sel][act, None, :] + h * eye], axis=1).reshape(-1, j)
+        cf = np.asarray(clearance(rows), float).reshape(act.size, j + 1)
+        grad = np.einsum("aij,aj->ai", proj[sel][act], (cf[:, 1:] - cf[:, :1]) / h)  # N ∇clearance
+        g = (sub[:, act].T[:, :, None] * grad[:, None, :]).reshape(act.size, -1)
+        gg = g @ g.T
+        tr = float(np.trace(gg))
+        if not np.isfinite(tr) or tr <= 1e-18:
+            return None
+        step = g.T @ np.linalg.solve(gg + damping * tr / gg.shape[0] * np.eye(gg.shape[0]), target - c[act])
+        disp = np.einsum("pij,pj->pi", proj, shape.T @ step.reshape(shape.shape[0], j))
+        peak = float(np.abs(disp).max())
+        if peak > trust:
+            disp *= trust / peak
+        q = q + disp
+        q[1:] = _task_correct(task_points, q[1:], x_ref[1:], steps=1)
+        q[0] = full_path[0]
+        if float(np.abs(q - full_path).max()) > max_offset:
+            return None
+    return q if bool(np.all(np.asarray(clearance(q[sel]), float) >= 0.5 * target)) else None

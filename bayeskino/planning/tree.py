@@ -18,7 +18,9 @@
 * **Extension** (lines 10–13): Δq = E(k, j) moves the node to q + E(k, j); the *whole*
   primitive q + dq(phase), densified so that consecutive waypoints differ by at most
   ``config.waypoint_step`` rad in every joint, must pass ``check_motion`` (collision-free and
-  within joint limits) — the text's rule, not only the pseudo-code's endpoint test.
+  within joint limits) — the text's rule, not only the pseudo-code's endpoint test. Grid
+  points of the primitive closer together than that resolution are not all checked
+  (:func:`checkpoints`).
 * **Goal** (line 6): success when a new node's end effector (``ee_position`` of its end
   configuration) is within δ of the goal *and* its state is a valid finishing state of the
   slice (with ``config.require_visits``, also: its path visits every state that all
@@ -70,13 +72,14 @@ from bayeskino.planning.deform import (
     deform,
     mahalanobis,
     min_jerk_blend,
+    nullspace_repair,
     repair,
     sample_offsets,
 )
 from bayeskino.planning.sample_space import path_log_prob
 from bayeskino.planning.termination import Progress, Termination, from_config
 
-__all__ = ["densify", "path_length", "plan", "variant_table"]
+__all__ = ["checkpoints", "densify", "path_length", "plan", "variant_table"]
 
 
 def densify(path: np.ndarray, step: float) -> np.ndarray:
@@ -98,6 +101,36 @@ def densify(path: np.ndarray, step: float) -> np.ndarray:
     frac = (np.arange(seg.size) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
     out = path[seg] + frac[:, None] * (path[seg + 1] - path[seg])
     return np.concatenate([out, path[-1:]], axis=0)
+
+
+def checkpoints(path: np.ndarray, step: float) -> np.ndarray:
+    """The configurations a motion check of ``path`` tests, at resolution ``step``.
+
+    A primitive's phase grid is usually much finer than the check resolution (200 points for a
+    motion of a few tenths of a radian), so checking every grid point repeats work. Grid points
+    are kept where the path's cumulative max-norm length crosses a multiple of ``step`` / 4
+    (the first and last always), then :func:`densify` fills any gap wider than ``step`` / 2:
+    every dropped grid point lies within ``step`` / 4 (max-norm, rad) of a kept one and
+    consecutive checked configurations differ by at most ``step`` / 2 — twice as fine as
+    :func:`densify` of the grid guarantees, because the grid's extra points used to make the
+    checks finer than ``step`` in practice and a safety margin sized for that should still hold.
+
+    Args:
+        path: (P, J) joint waypoints, rad.
+        step: check resolution, rad (> 0).
+
+    Returns:
+        (T, J) the configurations to check, first and last row of ``path`` included.
+    """
+    path = np.asarray(path, float)
+    if path.shape[0] < 3:
+        return densify(path, 0.5 * step)
+    c = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(path, axis=0)).max(axis=1))])
+    b = np.floor(c / (0.25 * step))
+    keep = np.empty(c.size, bool)
+    keep[0] = keep[-1] = True
+    keep[1:-1] = b[1:-1] != b[:-2]
+    return densify(path[keep], 0.5 * step)
 
 
 def path_length(q: np.ndarray) -> float:
@@ -473,7 +506,7 @@ def plan(
         q_par = tree.q[node]
         cand_cols, cand_offs = candidates(cols, q_par)
         trajs = [dq[c] if o is None else deform(dq[c], o, blend) for c, o in zip(cand_cols, cand_offs, strict=True)]
-        paths = [densify(q_par + t, config.waypoint_step) for t in trajs]
+        paths = [checkpoints(q_par + t, config.waypoint_step) for t in trajs]
         n_motion_checks += len(paths)
         n_state_checks += sum(p.shape[0] for p in paths)
         repaired = [False] * len(paths)
@@ -635,19 +668,39 @@ def _repair_candidates(
             ee_position=ee_position,
             ee_hold=hold,
         )
-        if res is None:
-            continue
-        coef, delta = res
-        t_new = trajs[i] + bumps.T @ coef + ends.blend[:, None] * delta
-        if hold is not None and float(np.linalg.norm(ee_position((q_par + t_new[-1])[None])[0] - goal)) > tol:
-            t_new = None  # the repair lost the goal
         valid = False
         n_checked = 0
-        if t_new is not None:
-            dense = densify(q_par + t_new, config.waypoint_step)
-            n_checked = int(dense.shape[0])
-            valid = bool(np.all(np.asarray(is_valid(dense), bool)))
-        new_off = off0 + delta if np.any(delta) or cand_offs[i] is not None else None
+        t_new: np.ndarray | None = None
+        new_off = cand_offs[i]
+        if res is not None:
+            coef, delta = res
+            t_new = trajs[i] + bumps.T @ coef + ends.blend[:, None] * delta
+            if hold is not None and float(np.linalg.norm(ee_position((q_par + t_new[-1])[None])[0] - goal)) > tol:
+                t_new = None  # the repair lost the goal
+            if t_new is not None:
+                dense = checkpoints(q_par + t_new, config.waypoint_step)
+                n_checked += int(dense.shape[0])
+                valid = bool(np.all(np.asarray(is_valid(dense), bool)))
+            new_off = off0 + delta if np.any(delta) or cand_offs[i] is not None else None
+        if not valid and config.repair_nullspace != "off":
+            # the tool's path is fine, the arm is in the way: move the elbow, keep the tool
+            q_ns = nullspace_repair(
+                q_par + trajs[i],
+                bumps,
+                ends.blend,
+                clearance,
+                getattr(ee_position, "task_points", ee_position) if config.repair_nullspace == "pose" else ee_position,
+                target=config.repair_clearance,
+                max_offset=config.nullspace_max_offset,
+            )
+            if q_ns is not None:
+                dense = checkpoints(q_ns, config.waypoint_step)
+                n_checked += int(dense.shape[0])
+                if bool(np.all(np.asarray(is_valid(dense), bool))):
+                    valid, t_new = True, q_ns - q_par
+                    new_off = off0 + (t_new[-1] - trajs[i][-1])
+        if res is None and not valid and config.repair_nullspace == "off":
+            continue
         out.append((i, t_new if valid else None, new_off, n_checked))
         if len(out) >= config.repair_per_extension:
             break
@@ -779,7 +832,7 @@ def _shortcut(
                 ok, qs = True, []
                 for t in trajs[b:]:
                     checks += 1
-                    if not bool(check_motion(densify(q + t, config.waypoint_step))):
+                    if not bool(check_motion(checkpoints(q + t, config.waypoint_step))):
                         ok = False
                         break
                     q = q + t[-1]

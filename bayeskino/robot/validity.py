@@ -51,9 +51,11 @@ def make_validity(
     - ``ee_position(q (B, J)) -> (B, 3)``: the end-effector (``spec.ee_link``, the Gen3's
       ``tool_frame``) position in the base frame, m.
 
-    ``is_valid`` also carries ``is_valid.checker`` (the :class:`CollisionChecker`) and
-    ``is_valid.clearance`` (:func:`make_clearance` with the same margin), which the planner's
-    collision repair uses when no clearance is passed to it explicitly.
+    ``ee_position`` carries ``ee_position.task_points`` (the tool pose as three points, (B, 9) m)
+    for the planner's null-space repair. ``is_valid`` also carries ``is_valid.checker`` (the
+    :class:`CollisionChecker`) and ``is_valid.clearance`` (:func:`make_clearance` with the same
+    margin), which the planner's collision repair uses when no clearance is passed to it
+    explicitly.
 
     Args:
         robot_or_spec: a :class:`~bayeskino.containers.RobotSpec` or a :class:`~bayeskino.robot.Robot`.
@@ -95,8 +97,17 @@ def make_validity(
 
     def ee_position(q: np.ndarray, /) -> np.ndarray:
         """(B, J) rad -> (B, 3) m end-effector positions."""
-        return npchain.fk(spec, _batch(q, "ee_position"))[:, spec.ee_index, :3, 3]
+        return npchain.fk_columns(spec, _batch(q, "ee_position"), component_first=True)[spec.ee_index][1].T
 
+    def task_points(q: np.ndarray, /) -> np.ndarray:
+        """(B, J) rad -> (B, 9) m: the tool point and the points 0.1 m along the tool's x and z axes.
+
+        Three points fix the tool pose; the planner's null-space repair keeps them.
+        """
+        cols, pos = npchain.fk_columns(spec, _batch(q, "task_points"), component_first=True)[spec.ee_index]
+        return np.concatenate([pos, pos + 0.1 * cols[0], pos + 0.1 * cols[2]]).T
+
+    ee_position.task_points = task_points  # type: ignore[attr-defined]
     is_valid.checker = checker  # type: ignore[attr-defined]
     is_valid.clearance = make_clearance(spec, scene, margin=margin)  # type: ignore[attr-defined]
     return is_valid, check_motion, ee_position

@@ -93,6 +93,9 @@ class CNMPConfig:
             (0: the scalar phase, as in the original CNMP).
         window_power: p of the residual window w(t) = 1 − |1 − 2t|^p that pins the mean to
             0 at t = 0 and to the endpoint at t = 1.
+        patience: stop training once no network with verification data has improved its
+            verification NLL for this many evaluations (0: always run all ``steps``); the
+            kept weights are the best ones either way, so ``steps`` is an upper bound.
     """
 
     encoder_widths: tuple[int, ...] = (64, 64)
@@ -115,6 +118,7 @@ class CNMPConfig:
     calibration: Literal["pooled", "per_type", "none"] = "pooled"
     window_power: float = 4.0
     phase_features: int = 16
+    patience: int = 2
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "encoder_widths", tuple(int(w) for w in self.encoder_widths))
@@ -138,6 +142,8 @@ class CNMPConfig:
             raise ConfigError("CNMPConfig.num_extra_context, context_noise and weight_decay must be >= 0.")
         if self.eval_every < 1:
             raise ConfigError(f"CNMPConfig.eval_every must be >= 1, got {self.eval_every}.")
+        if self.patience < 0:
+            raise ConfigError(f"CNMPConfig.patience must be >= 0 (0 turns early stopping off), got {self.patience}.")
         if not 0 < self.dtw_window <= 1:
             raise ConfigError(f"CNMPConfig.dtw_window must be in (0, 1], got {self.dtw_window}.")
         if self.calibration not in ("pooled", "per_type", "none"):

@@ -97,7 +97,7 @@ class TrainedCNMP:
         obs_scale: (M, J) per-joint scale of the encoder's observed Δθ, rad.
         target_scale: (M, J) per-joint scale of the residual targets, rad.
         variance_scale: (M,) calibration factor c on σ² (1 before calibration).
-        history: (steps,) training loss (negative ELBO) per step.
+        history: (steps run,) training loss (negative ELBO) per step.
         report: calibration report, ``"<key>/raw_cov90"`` ... -> value.
     """
 
@@ -356,7 +356,9 @@ def train(
     ar_m = torch.arange(m_count)[:, None, None]
     best = {n: t.detach().clone() for n, t in net.named_parameters()}
     best_val = np.full(m_count, np.inf)
+    best_step = np.zeros(m_count, np.int64)
     history = np.zeros(config.steps)
+    steps_run, stale = config.steps, 0  # stale: evaluations since a network last improved
 
     def val_nll() -> np.ndarray:
         with torch.inference_mode():
@@ -365,14 +367,16 @@ def train(
             nll = (nll * interior).sum(-1) * v_valid
             return to_numpy(nll.sum(-1) / v_valid.sum(-1).clamp_min(1.0))
 
-    def keep_best(step: int) -> None:
+    def keep_best(step: int) -> bool:
         v = val_nll()
         better = has_v & (v < best_val)
         take = torch.as_tensor(better | ~has_v)
         best_val[better] = v[better]
+        best_step[better | ~has_v] = step + 1
         with torch.no_grad():
             for n, t in net.named_parameters():
                 best[n][take] = t.detach()[take]
+        return bool(better.any())
 
     from rich.progress import Progress
 
@@ -403,7 +407,12 @@ def train(
                 optim.step()
                 history[step] = float(loss.detach())
                 if (step + 1) % config.eval_every == 0 or step == config.steps - 1:
-                    keep_best(step)
+                    stale = 0 if keep_best(step) else stale + 1
+                    # Early stop: the verification NLL of every network that has V data has
+                    # not improved for `patience` evaluations (it overfits within ~100 steps).
+                    if config.patience and has_v.any() and stale >= config.patience:
+                        steps_run = step + 1
+                        break
                 bar.advance(task)
     finally:
         store = pyro.get_param_store()
@@ -420,7 +429,8 @@ def train(
         obs_scale=obs_scale,
         target_scale=target_scale,
         variance_scale=np.ones(m_count),
-        history=history,
+        history=history[:steps_run],
+        report={"steps_run": float(steps_run)} | {f"{_label(k)}/best_step": float(b) for k, b in zip(keys, best_step)},
     )
 
 

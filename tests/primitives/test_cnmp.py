@@ -110,6 +110,23 @@ def test_same_seed_same_weights():
     assert len(pyro.get_param_store().keys()) == 0  # training leaves Pyro's global store clean
 
 
+def test_early_stop_keeps_the_weights_of_the_full_run_up_to_the_stop():
+    """With patience, training stops once verification NLL stalls; the result is the same as
+    training for that many steps without early stopping (same seed, same batch stream)."""
+    inst = toy_instances(8, seed=4, joints=2)
+    groups, verify = {0: inst[:3], 1: inst[3:6]}, {0: inst[6:7], 1: inst[7:]}
+    cfg = replace(FAST, steps=1000, eval_every=20, patience=2)
+    early = train(groups, cfg, seed=3, verification=verify)
+    run = int(early.report["steps_run"])
+    assert run < 1000 and early.history.shape == (run,)
+    assert max(early.report["0/best_step"], early.report["1/best_step"]) == run - 2 * 20
+    full = train(groups, replace(cfg, steps=run, patience=0), seed=3, verification=verify)
+    wa, wb = early.weights(1), full.weights(1)
+    assert all(np.array_equal(wa[k], wb[k]) for k in wa)
+    with pytest.raises(Exception, match="patience"):
+        replace(cfg, patience=-1)
+
+
 def test_training_runs_on_one_thread_and_restores_the_count():
     inst = toy_instances(3, seed=2, joints=2)
     old = torch.get_num_threads()

@@ -40,7 +40,9 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
       iterations per slice (the same budget as Algorithm 1), every second one with collision
       repair (a colliding primitive bent around the obstacle by a smooth interior bump of at
       most 0.3 rad and, where the end collides, an endpoint offset within the Mahalanobis
-      bound; :func:`bayeskino.planning.deform.repair`);
+      bound; :func:`bayeskino.planning.deform.repair`; where that fails, the primitive is
+      moved in the null space of the tool position — the arm moves, the tool point keeps its
+      path and its dynamics and may tilt: :func:`bayeskino.planning.deform.nullspace_repair`);
     - ``algorithm1``: Algorithm 1 as the text describes it (every waypoint checked), 1 attempt;
     - ``algorithm1_published``: the pseudo-code, which checks only each primitive's endpoint
       (its plans are re-checked densely like all the others);
@@ -63,7 +65,7 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
         max_iterations=max(1, planner.max_iterations // _RESTARTS),
         time_limit_s=None,
     )
-    repairing = replace(improved, repair=True)
+    repairing = replace(improved, repair=True, repair_nullspace="position")
     # trials stop on iteration counts, never on wall time, so outcomes do not depend on the machine
     faithful = replace(planner, time_limit_s=None)
     return (

@@ -2,7 +2,12 @@
 
 Numpy in, numpy out. ``Robot`` wraps a pytorch-kinematics chain; the hot paths (collision,
 the planner's validity callables) use the numpy kernels of :mod:`bayeskino.chain`, tested equal.
+``Robot`` and ``load_robot`` are imported on first use: they bring in torch and
+pytorch-kinematics (seconds per process), which the numpy checkers never need — the
+evaluation's worker processes only build validity callables.
 """
+
+from typing import TYPE_CHECKING, Any
 
 from bayeskino.chain import IKResult as IKResult
 from bayeskino.chain import gen3_spec as gen3_spec
@@ -10,10 +15,12 @@ from bayeskino.robot.collision import GEN3_SELF_PAIRS as GEN3_SELF_PAIRS
 from bayeskino.robot.collision import CollisionChecker as CollisionChecker
 from bayeskino.robot.collision import default_self_pairs as default_self_pairs
 from bayeskino.robot.fcl_check import FCLCollisionChecker as FCLCollisionChecker
-from bayeskino.robot.kinematics import Robot as Robot
-from bayeskino.robot.kinematics import load_robot as load_robot
 from bayeskino.robot.validity import densify as densify
 from bayeskino.robot.validity import make_validity as make_validity
+
+if TYPE_CHECKING:  # for type checkers and the API docs; at run time see __getattr__ below
+    from bayeskino.robot.kinematics import Robot as Robot
+    from bayeskino.robot.kinematics import load_robot as load_robot
 
 __all__ = [
     "GEN3_SELF_PAIRS",
@@ -27,3 +34,11 @@ __all__ = [
     "load_robot",
     "make_validity",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in ("Robot", "load_robot"):
+        from bayeskino.robot import kinematics
+
+        return getattr(kinematics, name)
+    raise AttributeError(f"module 'bayeskino.robot' has no attribute {name!r}")

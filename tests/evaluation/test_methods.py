@@ -19,7 +19,9 @@ def test_faithful_baselines_keep_algorithm1_and_bayeskino_spends_the_same_budget
     assert methods["algorithm1_published"].endpoint_only and not methods["algorithm1"].endpoint_only
     b = methods["bayeskino"]
     assert not b.planner.repair and b.alternate is not None and b.alternate.repair
-    assert dataclasses.replace(b.alternate, repair=False) == b.planner  # the repair is the only difference
+    assert b.alternate.repair_nullspace == "position" and b.planner.repair_nullspace == "off"
+    # the repair is the only difference
+    assert dataclasses.replace(b.alternate, repair=False, repair_nullspace="off") == b.planner
     # restarts: the same iteration budget per slice as Algorithm 1's N_max
     assert b.attempts * b.planner.max_iterations == base.max_iterations
     assert b.planner.time_limit_s is None and b.alternate.time_limit_s is None

@@ -166,22 +166,23 @@ class CNMP(nn.Module):
         m = mask.unsqueeze(-1)
         return (h * m).sum(-2) / m.sum(-2).clamp_min(1.0)
 
-    def query_features(self, phase: torch.Tensor) -> torch.Tensor:
+    def query_features(self, phase: torch.Tensor, *, encoded: bool = False) -> torch.Tensor:
         """The phase part of the decoder's first layer, W_q·φ(t), without its bias.
 
         The first layer acts on [r, φ(t)], so it splits into W_r·r (once per conditioning
-        set) plus W_q·φ(t) (once per phase): on a fixed grid the second term is computed for
-        the P grid points, not for every one of the B·Q targets.
+        set, in :meth:`decode`) plus W_q·φ(t) (once per query phase).
 
         Args:
-            phase: (M, ..., ) phases (a leading model axis; e.g. (M, P) for a grid).
+            phase: (M, ...) phases with a leading model axis, or with ``encoded`` their
+                features (M, ..., 1 + 2K) from :func:`phase_encoding`.
+            encoded: ``phase`` already holds the Fourier features.
 
         Returns:
             (M, ..., H) with H the first decoder width.
         """
         first = self.decoder[0]
         w_q = first.weight[:, -(1 + 2 * self.phase_features) :]
-        q = phase_encoding(phase, self.phase_features)
+        q = phase if encoded else phase_encoding(phase, self.phase_features)
         shape = q.shape
         out = torch.bmm(q.reshape(shape[0], -1, shape[-1]), w_q)
         return out.reshape(*shape[:-1], out.shape[-1])
@@ -216,7 +217,7 @@ class CNMP(nn.Module):
             query: (M, B, Q) query phases; or, with ``grid``, (M, B, Q) integer indices into it.
             grid: optional (P,) phase grid the query indexes (training queries lie on it);
                 then the first decoder layer is split (:meth:`query_features`, :meth:`decode`),
-                the same function up to float rounding.
+                the same function up to float rounding, about 3× fewer first-layer operations.
 
         Returns:
             mu_net (M, B, Q, J) and sigma_net = softplus(raw) (M, B, Q, J), in scaled units,
@@ -231,10 +232,10 @@ class CNMP(nn.Module):
             out = self.decoder(torch.cat([r, q], dim=-1))
             mu, raw = out.split(self.num_joints, dim=-1)
             return mu, F.softplus(raw)
-        m = query.shape[0]
-        g = self.query_features(grid.expand(m, grid.shape[-1]))  # (M, P, H)
-        flat = torch.gather(g, 1, query.reshape(m, -1, 1).expand(-1, -1, g.shape[-1]))
-        return self.decode(r, flat.reshape(*query.shape, g.shape[-1]))
+        # φ of the grid is a constant table: index it, then only the phase part of the first
+        # layer (1 + 2K inputs, not latent + 1 + 2K) runs per target.
+        features = phase_encoding(grid, self.phase_features)[query]  # (M, B, Q, 1 + 2K)
+        return self.decode(r, self.query_features(features, encoded=True))
 
 
 def predictive(

@@ -1,4 +1,4 @@
-"""Training (Pyro SVI), prediction and calibration of the CNMPs; the one numpy <-> torch converter.
+"""Training (Pyro ELBO), prediction and calibration of the CNMPs; the one numpy <-> torch converter.
 
 Everything outside this module speaks numpy: aligned :class:`PrimitiveInstance` values go in,
 a :class:`TrainedCNMP` handle (opaque outside the package) comes out, and predictions come
@@ -10,9 +10,14 @@ cross-validation fold), all trained in one batched loop. A step draws, for every
 and the endpoint (t=1, Δθ_end), plus 0..``num_extra_context`` random observations, and
 ``num_targets`` random phase points as targets. Targets are the residual over the
 minimum-jerk interpolant, scaled per joint. The loss is eq. (1), the Gaussian negative
-log-likelihood, optimised by Pyro's SVI with an empty guide (maximum likelihood). Every
+log-likelihood: Pyro's ``Trace_ELBO`` of the model with an empty guide (maximum likelihood,
+what SVI would step), minimised by one torch Adam over the stacked weights. Every
 ``eval_every`` steps the verification NLL of each network is measured and its best weights
-are kept (the original CNMP keeps its best model on validation data).
+are kept (the original CNMP keeps its best model on validation data); training stops once no
+network with verification data has improved for ``patience`` evaluations. On the bartender
+slices the verification NLL is lowest after 25-200 steps and then grows by orders of
+magnitude (σ shrinks onto the three or four training instances), so the default stops after
+300-400 of the 600 steps with the same kept weights. Training runs on one torch thread.
 
 Calibration: on verification data the z-scores (Δθ − μ)/σ of interior phase points are
 pooled and a variance scale c is fitted so that the central 90 and 95 % intervals of the
@@ -276,7 +281,7 @@ def train(
     verification: Mapping[Hashable, Sequence[PrimitiveInstance]] | None = None,
     progress: bool | None = None,
 ) -> TrainedCNMP:
-    """Train one CNMP per key, all in one batched Pyro SVI loop.
+    """Train one CNMP per key, all in one batched loop on the Pyro model's ELBO.
 
     Args:
         groups: key -> aligned training instances Y (phase = the common grid of

@@ -14,7 +14,8 @@ Per run:
   Torch threads are left at torch's default, as in ``bayeskino run`` (``--threads N`` sets them).
 - Leave-one-demonstration-out ``cross_validate`` of every slice (ground-truth segmentation,
   default config): pooled held-out RMSE of the mean (rad), calibrated coverage of the 90/95 %
-  intervals, raw 90 % coverage, largest endpoint error.
+  intervals, raw 90 % coverage, largest endpoint error. Both versions run it on one torch
+  thread (the figures do not depend on it; the old code's run time would).
 
 Usage: ``python benchmarks/bench_cnmp.py [--before REV] [--repeat N] [--stages DIR] [--no-cv]``.
 """
@@ -90,6 +91,7 @@ def worker(args: argparse.Namespace) -> None:
         cal[s] = float(lib.variance_scale[0])
     out.update(library_s=lib_t, types=types, variance_scale=cal, load_lib=_loadavg())
     if not args.no_cv:
+        torch.set_num_threads(1)  # both versions: quality does not depend on it, run time does
         gt = make_bartender_demos(5, seed=0)
         zs, zr, err, cv_t, end = [], [], [], 0.0, 0.0
         for s in SLICES:

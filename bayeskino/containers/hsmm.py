@@ -59,6 +59,14 @@ class HSMMConfig:
             ``ar_noise_scale`` gives about one standardised unit at the prior noise level (a
             lambda of 1 with innovations of ~1e-3 would pin A to the random walk, so that states
             differ by their noise only and one state gets reused for unrelated movements).
+        ar_structure: ``"full"`` (default): one vector AR over all features; ``"paired"``: features
+            ``[positions (J); velocities (J)]`` (F = 2J, e.g. ``features="q+qd"``), each joint an affine
+            AR of its own position and velocity with diagonal noise (2x2 blocks plus intercept per
+            joint, see :mod:`bayeskino.hsmm.ar_paired`): a state is one damped movement to one goal.
+            ``"located"``: the velocities as in ``"paired"``, the positions by a Gaussian location per
+            state (Normal-inverse-gamma, the ``niw_*`` prior) instead of their AR, so that a state
+            is a movement (or a hold) at a place. Both need ``ar_order >= 1``, the Gibbs sampler and
+            ``emission="diag"``.
         ar_noise_scale: prior mean of the innovation covariance ``Sigma_k`` is ``ar_noise_scale * I``
             (standardised units squared; nu0 = F + niw_nu0_extra as for the Gaussian emissions).
     """
@@ -94,6 +102,7 @@ class HSMMConfig:
     ar_order: int = 0
     ar_prior_precision: float = 0.01
     ar_noise_scale: float = 0.01
+    ar_structure: Literal["full", "paired", "located"] = "full"
 
     def __post_init__(self) -> None:
         if self.max_states < 2:
@@ -146,6 +155,13 @@ class HSMMConfig:
         if self.ar_order < 0 or int(self.ar_order) != self.ar_order:
             raise ConfigError(
                 f"HSMMConfig.ar_order must be an int >= 0 (0: Gaussian emissions, p: AR(p)), got {self.ar_order!r}."
+            )
+        if self.ar_structure not in ("full", "paired", "located"):
+            raise ConfigError(f"HSMMConfig.ar_structure must be full, paired or located, got {self.ar_structure!r}.")
+        if self.ar_structure != "full" and (self.ar_order < 1 or self.emission != "diag"):
+            raise ConfigError(
+                "HSMMConfig.ar_structure='paired' is a per-joint AR with diagonal noise: set ar_order >= 1 and "
+                f"emission='diag' (got ar_order={self.ar_order}, emission={self.emission!r})."
             )
         if self.ar_order >= self.min_length:
             raise ConfigError(

@@ -49,6 +49,7 @@ from jax.scipy.special import digamma, gammaln, polygamma
 from numpyro.infer.mcmc import MCMCKernel
 
 from bayeskino.containers.hsmm import HSMMConfig
+from bayeskino.hsmm import ar_paired
 from bayeskino.hsmm._random import log_gamma_sample
 from bayeskino.hsmm.durations import AbstractDuration, duration_family, duration_tables
 from bayeskino.hsmm.messages import HSMMSample, hsmm_sample
@@ -322,7 +323,17 @@ class HSMMGibbs(MCMCKernel):
         self.xx = jnp.einsum("ntf,ntg->ntfg", self.x, self.x).reshape(n, t, f * f)
         self.label_dtype = jnp.int8 if config.max_states < 127 else jnp.int16
         self.ar_order = int(config.ar_order)
-        if self.ar_order > 0:
+        self.paired = config.ar_structure in ("paired", "located") and self.ar_order > 0
+        self.located = config.ar_structure == "located" and self.ar_order > 0
+        if self.paired:
+            self.num_joints = ar_paired.check_paired(f)
+            self.reg = ar_paired.paired_regressors(self.x, self.ar_order)  # (N, T, J, P)
+            self.num_regressors = self.reg.shape[-1]
+            self.mask_ar = mask * (jnp.arange(t) >= self.ar_order)[None, :].astype(self.dtype)
+            self.m_ref = ar_paired.pooled_fit(self.x, self.reg, self.mask_ar)
+            self.rr, self.yr, self.ryy = ar_paired.frame_stats(self.x, self.reg, self.m_ref)
+            self.m0 = ar_paired.paired_prior_mean(f, self.ar_order, self.dtype) - self.m_ref
+        elif self.ar_order > 0:
             self.reg = lagged_regressors(self.x, self.ar_order)  # (N, T, P)
             p = self.reg.shape[-1]
             self.num_regressors = p
@@ -376,6 +387,14 @@ class HSMMGibbs(MCMCKernel):
     # ----------------------------------------------------------------------------- pieces
     def emission_log_likelihoods(self, params: GibbsParams) -> Array:
         """(N, T, L) emission log densities of the kernel's data under ``params`` (Gaussian or AR)."""
+        if self.paired:
+            var = jnp.diagonal(params.cov, axis1=1, axis2=2)
+            if not self.located:
+                return ar_paired.paired_ar_emission_log_likelihoods(self.x, self.reg, params.ar, var, self.ar_order)
+            j = self.num_joints
+            ll = ar_paired.paired_ar_emission_log_likelihoods(self.x, self.reg, params.ar, var, self.ar_order, first=j)
+            loc = emission_log_likelihoods(self.x[..., :j], params.mean[:, :j], params.cov[:, :j, :j])
+            return ll + jnp.where((jnp.arange(self.x.shape[1]) >= self.ar_order)[None, :, None], loc, 0.0)
         if self.ar_order > 0:
             return ar_emission_log_likelihoods(self.x, self.reg, params.ar, params.cov, self.ar_order)
         return emission_log_likelihoods(self.x, params.mean, params.cov)
@@ -392,7 +411,12 @@ class HSMMGibbs(MCMCKernel):
             duration = jnp.exp(jnp.diagonal(log_rows))[:, None]
         zero_n = jnp.zeros((num,), dt)
         zero_stats = (zero_n, jnp.zeros((num, f), dt), jnp.zeros((num, f, f), dt))
-        if self.ar_order > 0:
+        if self.paired:
+            p, j = self.num_regressors, self.num_joints
+            zj = jnp.zeros((num, j), dt)
+            zr, zy = jnp.zeros((num, j, p, p), dt), jnp.zeros((num, f, p), dt)
+            zero_stats += (zero_n, zr, zy, jnp.zeros((num, f), dt), zj, zj)
+        elif self.ar_order > 0:
             p = self.num_regressors
             zero_stats += (zero_n, jnp.zeros((num, p, p), dt), jnp.zeros((num, f, p), dt), jnp.zeros((num, f, f), dt))
         mean, cov, ar = self._sample_emissions(ke, *zero_stats)
@@ -421,6 +445,8 @@ class HSMMGibbs(MCMCKernel):
         Gaussian: NIW (NIG) draws of ``(mean, cov)``; AR: MNIW draws of ``(A, Sigma)`` with the
         frames' posterior mean as ``mean``. Returns ``(mean (L, F), cov (L, F, F), ar (L, F, P))``.
         """
+        if self.paired:
+            return self._sample_paired(key, *stats)
         if self.ar_order > 0:
             return self._sample_ar(key, *stats)
         mean, cov = self._sample_niw(key, *stats)
@@ -476,6 +502,38 @@ class HSMMGibbs(MCMCKernel):
         if cfg.emission == "full":
             return nu0, cfg.ar_noise_scale * (nu0 - f - 1.0 if nu0 - f - 1.0 > 0 else 1.0)
         return nu0, cfg.ar_noise_scale * max(nu0 - 2.0, 1e-3)
+
+    def _paired_noise_prior(self) -> tuple[float, float]:
+        """(a0, b0) of the per-dimension IG prior of the paired AR (the diagonal full AR's)."""
+        nu0, psi_s = self._ar_noise_prior()
+        return 0.5 * nu0, 0.5 * psi_s
+
+    def _location_prior(self) -> tuple[float, float, float]:
+        """(kappa0, a0, b0) of the per-dimension Normal-inverse-gamma location (the diag NIG prior)."""
+        cfg, f = self.config, self.num_features
+        nu0 = f + cfg.niw_nu0_extra
+        return cfg.niw_kappa0, 0.5 * nu0, 0.5 * cfg.niw_scale * max(nu0 - 2.0, 1e-3)
+
+    def _location_stats(self, ar_stats: tuple) -> tuple[Array, Array, Array]:
+        """Location statistics (count, sum, sum of squares) of the positions of the AR frames."""
+        j = self.num_joints
+        return ar_stats[0], ar_stats[4][:, :j], ar_stats[5][:, :j]
+
+    def _sample_paired(
+        self, key: Array, count: Array, sx: Array, sxx: Array, *ar_stats: Array
+    ) -> tuple[Array, Array, Array]:
+        """Per-joint AR draws (see :mod:`.ar_paired`): ``(mean (L, F), cov (L, F, F) diag, coef (L, F, P))``."""
+        a0, b0 = self._paired_noise_prior()
+        b, var = ar_paired.paired_sample(key, *ar_stats[:4], self.m0, self.config.ar_prior_precision, a0, b0)
+        mean = sx / (self.config.niw_kappa0 + count)[:, None]
+        if self.located:
+            j = self.num_joints
+            k_loc = jax.random.fold_in(key, 1)
+            mu, var_q = ar_paired.location_sample(k_loc, *self._location_stats(ar_stats), *self._location_prior())
+            mean = mean.at[:, :j].set(mu)
+            var = var.at[:, :j].set(var_q)
+        cov = var[:, :, None] * jnp.eye(self.num_features, dtype=self.dtype)[None]
+        return mean, cov, self.m_ref[None] + b
 
     def _ar_posterior(self, n: Array, srr: Array, syr: Array, syy: Array) -> tuple[Array, Array, Array]:
         """MNIW posterior of every state's ``B = A - M_ref`` from its additive regression statistics.
@@ -540,8 +598,10 @@ class HSMMGibbs(MCMCKernel):
         sxx = jnp.einsum("ntl,ntk->lk", w, self.xx).reshape(num, f, f)
         if self.ar_order == 0:
             return count, sx, sxx
-        p = self.num_regressors
         wa = onehot * self.mask_ar[..., None]
+        if self.paired:
+            return count, sx, sxx, *ar_paired.paired_stats(wa, self.rr, self.yr, self.ryy, self.x, self.num_joints)
+        p = self.num_regressors
         srr = jnp.einsum("ntl,ntk->lk", wa, self.rr).reshape(num, p, p)
         syr = jnp.einsum("ntl,ntk->lk", wa, self.yr).reshape(num, f, p)
         syy = jnp.einsum("ntl,ntk->lk", wa, self.ryy).reshape(num, f, f)
@@ -699,6 +759,13 @@ class HSMMGibbs(MCMCKernel):
 
         ``stats`` as returned by :meth:`_emission_stats` (additive: merged states sum them).
         """
+        if self.paired:
+            a0, b0 = self._paired_noise_prior()
+            if not self.located:
+                return ar_paired.paired_collapsed(*ar_stats[:4], self.m0, self.config.ar_prior_precision, a0, b0)
+            j = self.num_joints
+            ar = ar_paired.paired_collapsed(*ar_stats[:4], self.m0, self.config.ar_prior_precision, a0, b0, first=j)
+            return ar + ar_paired.location_collapsed(*self._location_stats(ar_stats), *self._location_prior())
         if self.ar_order > 0:
             return self._collapsed_ar(*ar_stats)
         return self._collapsed_niw(count, sx, sxx)

@@ -47,6 +47,10 @@ def model_parameters(config: HSMMConfig, num_features: int) -> dict[str, Array]:
     num, f = config.max_states, num_features
     if config.duration == "negbin":
         raise ConfigError("NUTS cannot sample the NB shape r (discrete); use sampler='gibbs' or another family.")
+    if config.ar_order > 0 and config.ar_structure != "full":
+        raise ConfigError(
+            f"the NumPyro model has the full AR only; ar_structure={config.ar_structure!r} needs sampler='gibbs'."
+        )
     beta = numpyro.sample("beta", dist.Dirichlet(jnp.full((num,), config.gamma / num)))
     conc = config.alpha * beta[None, :] + config.kappa * jnp.eye(num)
     rows = numpyro.sample("rows", dist.Dirichlet(conc).to_event(1))

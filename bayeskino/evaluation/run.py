@@ -37,7 +37,7 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
       (each primitive deformed as dq + m(s)·δ, its learnt residual kept, δ bounded by 6 in the
       type's endpoint Mahalanobis metric), placing plans must pass through the shaking state
       (the task's dynamic feature), shortcut post-processing, 8 restarts of N_max/8
-      iterations per slice (the same budget as Algorithm 1), every second one with collision
+      iterations per slice (the same budget as Algorithm 1), all with collision
       repair (a colliding primitive bent around the obstacle by a smooth interior bump of at
       most 0.3 rad and, where the end collides, an endpoint offset within the Mahalanobis
       bound; :func:`bayeskino.planning.deform.repair`; where that fails, the primitive is
@@ -69,7 +69,7 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
     # trials stop on iteration counts, never on wall time, so outcomes do not depend on the machine
     faithful = replace(planner, time_limit_s=None)
     return (
-        MethodSpec("bayeskino", planner=improved, attempts=_RESTARTS, alternate=repairing),
+        MethodSpec("bayeskino", planner=repairing, attempts=_RESTARTS),
         MethodSpec("algorithm1", planner=faithful),
         MethodSpec("algorithm1_published", planner=faithful, endpoint_only=True),
         MethodSpec("replay", kind="replay"),

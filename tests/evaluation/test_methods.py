@@ -18,10 +18,8 @@ def test_faithful_baselines_keep_algorithm1_and_bayeskino_spends_the_same_budget
         assert not m.planner.repair and m.planner.perturbations == 0 and not m.planner.goal_completion
     assert methods["algorithm1_published"].endpoint_only and not methods["algorithm1"].endpoint_only
     b = methods["bayeskino"]
-    assert not b.planner.repair and b.alternate is not None and b.alternate.repair
-    assert b.alternate.repair_nullspace == "position" and b.planner.repair_nullspace == "off"
-    # the repair is the only difference
-    assert dataclasses.replace(b.alternate, repair=False, repair_nullspace="off") == b.planner
+    # every restart repairs: first the bump, then the null-space fallback that keeps the tool position
+    assert b.planner.repair and b.planner.repair_nullspace == "position" and b.alternate is None
     # restarts: the same iteration budget per slice as Algorithm 1's N_max
     assert b.attempts * b.planner.max_iterations == base.max_iterations
-    assert b.planner.time_limit_s is None and b.alternate.time_limit_s is None
+    assert b.planner.time_limit_s is None

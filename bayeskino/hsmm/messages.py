@@ -125,19 +125,20 @@ def _forward(
     offset = jnp.concatenate([jnp.zeros((num_seq, 1), dtype), jnp.cumsum(row_max, axis=1)], axis=1)
     log_tr = log_transition.astype(dtype)
     g0 = jnp.broadcast_to(log_initial.astype(dtype), (num_seq, num_states))
-    # Circular window: G[s] lives in slot s mod D; the duration table is rotated to match, using
-    # rev2[(-e) mod D + q] = duration of the segment [(e-1-q) mod D .. e) for slot q.
-    rev = log_duration.T.astype(dtype)[::-1]
-    rev2 = jnp.concatenate([rev, rev], axis=0)  # (2D, L)
-    window0 = jnp.full((num_seq, d_max, num_states), -jnp.inf, dtype).at[:, 0].set(g0)
+    # Circular window, duration-major with the sequences and states flattened into one minor axis
+    # (N L): G[s] lives in row s mod D; the duration table is rotated to match, using
+    # rev2[(-e) mod D + q] = duration of the segment [(e-1-q) mod D .. e) for row q.
+    rev = jnp.tile(log_duration.T.astype(dtype)[::-1], (1, num_seq))  # (D, N L)
+    rev2 = jnp.concatenate([rev, rev], axis=0)  # (2D, N L)
+    window0 = jnp.full((d_max, num_seq * num_states), -jnp.inf, dtype).at[0].set(g0.reshape(-1))
 
     def step(carry: tuple[Array, Array], c_e: Array) -> tuple[tuple[Array, Array], tuple[Array, Array]]:
         window, e = carry
         dur_e = lax.dynamic_slice_in_dim(rev2, (-e) % d_max, d_max, axis=0)
-        a_e = c_e + reduce(window + dur_e[None], 1)  # (N, L) a segment of j ends at e
+        a_e = c_e + reduce(window + dur_e, 0).reshape(num_seq, num_states)  # a segment of j ends at e
         start_e = reduce(a_e[:, :, None] + log_tr[None], 1)  # (N, L) a segment of j starts at e
         g_e = start_e - c_e
-        window = lax.dynamic_update_slice_in_dim(window, g_e[:, None], e % d_max, axis=1)
+        window = lax.dynamic_update_slice_in_dim(window, g_e.reshape(1, -1), e % d_max, axis=0)
         return (window, e + 1), (a_e, g_e)
 
     cum_tm = jnp.swapaxes(cum[:, 1:], 0, 1)  # (T, N, L)
@@ -246,72 +247,76 @@ def _backtrack(
     length: Array,
     censored: bool,
     choose: object,
+    reduce: object,
     key: Array,
 ) -> HSMMSample:
-    """Walk back from the end of one sequence, choosing one segment (state, duration) at a time."""
+    """Walk back from the end of one sequence, choosing one segment (state, duration) at a time.
+
+    Each segment is drawn in two stages from the forward messages, ``p(j | e, next) ∝
+    a[e, j] P[j, next]`` (``a`` is the filter's ``log_end``) and then ``p(d | j, e) ∝
+    G[e - d, j] p_j(d)``: O(L + D) work per segment instead of O(L D) for the joint.
+    """
     t_max, num_states = filt.log_start.shape
     d_max = log_duration.shape[1]
     dtype = filt.log_start.dtype
-    dur_t = log_duration.T.astype(dtype)
-    end_table = log_survival.T.astype(dtype) if censored else dur_t
-    log_tr = log_transition.astype(dtype)
-    durations = jnp.arange(1, d_max + 1, dtype=jnp.int32)
-    padded = jnp.concatenate([jnp.full((d_max, num_states), -jnp.inf, dtype), filt.log_start], axis=0)
+    # Tables with the durations reversed, so that slot q of a window is the segment [e - D + q, e).
+    dur_rev = log_duration.astype(dtype)[:, ::-1]
+    end_rev = log_survival.astype(dtype)[:, ::-1] if censored else dur_rev
+    log_tr_t = log_transition.astype(dtype).T  # row j: P[:, j]
+    dur_of_slot = jnp.arange(d_max, 0, -1, dtype=jnp.int32)
+    # Column D + s of the state-major, left-padded copy holds G[s]: contiguous windows per state.
+    padded_t = jnp.concatenate([jnp.full((num_states, d_max), -jnp.inf, dtype), filt.log_start.T], axis=1)
+    n = length.astype(jnp.int32)
+    # The last segment ends at n under the end table (survival when censored): a[n] recomputed.
+    c_n = lax.dynamic_index_in_dim(filt.cumulative, n, 0, keepdims=False)
+    last = lax.dynamic_slice_in_dim(padded_t, n, d_max, axis=1) + end_rev  # (L, D)
+    a_last = c_n + reduce(jnp.where(dur_of_slot <= n, last, -jnp.inf), 1)
+    # Two uniforms per segment, drawn up front (at most one segment per sample).
+    uniforms = jax.random.uniform(key, (t_max, 2), dtype)
 
     def body(carry: tuple) -> tuple:
-        e, nxt, k, marker, seg_state, seg_start, seg_len, key = carry
-        key, sub = jax.random.split(key)
-        c_e = lax.dynamic_index_in_dim(filt.cumulative, e, 0, keepdims=False)
-        window = lax.dynamic_slice_in_dim(padded, e, d_max, axis=0)[::-1]  # (D, L), row k: s = e-1-k
+        e, nxt, k, marker = carry
+        u = lax.dynamic_index_in_dim(uniforms, k, 0, keepdims=False)
         is_last = nxt < 0
-        table = jnp.where(is_last, end_table, dur_t)
-        trans_col = jnp.where(is_last, jnp.zeros((num_states,), dtype), log_tr[:, jnp.maximum(nxt, 0)])
-        w = c_e[None, :] + window + table + trans_col[None, :]
-        w = jnp.where((durations <= e)[:, None], w, -jnp.inf)
-        flat = choose(sub, w.reshape(-1)).astype(jnp.int32)
-        d = flat // num_states + 1
-        j = flat % num_states
-        s = e - d
+        a_e = lax.dynamic_index_in_dim(filt.log_end, jnp.maximum(e - 1, 0), 0, keepdims=False)
+        trans = lax.dynamic_index_in_dim(log_tr_t, jnp.maximum(nxt, 0), 0, keepdims=False)
+        j = choose(u[0], jnp.where(is_last, a_last, a_e + trans)).astype(jnp.int32)
+        window = lax.dynamic_slice(padded_t, (j, e), (1, d_max))[0]
+        table = jnp.where(
+            is_last,
+            lax.dynamic_index_in_dim(end_rev, j, 0, keepdims=False),
+            lax.dynamic_index_in_dim(dur_rev, j, 0, keepdims=False),
+        )
+        w = jnp.where(dur_of_slot <= e, window + table, -jnp.inf)
+        s = e - lax.dynamic_index_in_dim(dur_of_slot, choose(u[1], w), 0, keepdims=False)
         marker = marker.at[s].set(j + 1)
-        seg_state = seg_state.at[k].set(j)
-        seg_start = seg_start.at[k].set(s)
-        seg_len = seg_len.at[k].set(d)
-        return s, j, k + 1, marker, seg_state, seg_start, seg_len, key
+        return s, j, k + 1, marker
 
-    init = (
-        length.astype(jnp.int32),
-        jnp.asarray(-1, jnp.int32),
-        jnp.asarray(0, jnp.int32),
-        jnp.zeros((t_max,), jnp.int32),
-        jnp.full((t_max,), -1, jnp.int32),
-        jnp.zeros((t_max,), jnp.int32),
-        jnp.zeros((t_max,), jnp.int32),
-        key,
-    )
-    _, _, num, marker, seg_state, seg_start, seg_len, _ = lax.while_loop(lambda c: c[0] > 0, body, init)
-    # Forward-fill the segment labels written at each segment start.
+    init = (n, jnp.asarray(-1, jnp.int32), jnp.asarray(0, jnp.int32), jnp.zeros((t_max,), jnp.int32))
+    _, _, num, marker = lax.while_loop(lambda c: c[0] > 0, body, init)
+    # marker[s] = state + 1 where a segment starts at s: labels by forward fill, segments in order.
     pos = jnp.arange(t_max, dtype=jnp.int32)
-    idx = lax.cummax(jnp.where(marker > 0, pos, 0))
-    states = jnp.where(pos < length, marker[idx] - 1, -1)
-    # Segments were recorded last-to-first; put them in time order.
-    order = jnp.where(pos < num, num - 1 - pos, pos)
-    valid = pos < num
-    seg_state = jnp.where(valid, seg_state[order], -1)
-    seg_start = jnp.where(valid, seg_start[order], 0)
-    seg_len = jnp.where(valid, seg_len[order], 0)
+    starts = marker > 0
+    idx = lax.cummax(jnp.where(starts, pos, 0))
+    valid = pos < n
+    states = jnp.where(valid, marker[idx] - 1, -1)
+    seg = jnp.where(valid, jnp.cumsum(starts.astype(jnp.int32)) - 1, t_max)  # out of range -> dropped
+    seg_at_start = jnp.where(starts, seg, t_max)
+    seg_state = jnp.full((t_max,), -1, jnp.int32).at[seg_at_start].set(marker - 1, mode="drop")
+    seg_start = jnp.zeros((t_max,), jnp.int32).at[seg_at_start].set(pos, mode="drop")
+    seg_len = jnp.zeros((t_max,), jnp.int32).at[seg].add(1, mode="drop")
     return HSMMSample(states.astype(jnp.int32), seg_state, seg_start, seg_len, num)
 
 
-def _sample_choice(key: Array, logits: Array) -> Array:
-    """One categorical draw by inverse CDF (a single uniform; cheaper than Gumbel noise)."""
-    p = jnp.exp(logits - jnp.max(logits))
-    c = jnp.cumsum(p)
-    u = jax.random.uniform(key, (), c.dtype) * c[-1]
-    return jnp.minimum(jnp.searchsorted(c, u, side="right"), logits.shape[0] - 1)
+def _sample_choice(u: Array, logits: Array) -> Array:
+    """One categorical draw by inverse CDF from a uniform ``u`` in [0, 1)."""
+    c = jnp.cumsum(jnp.exp(logits - jnp.max(logits)))
+    # The first index whose cumulative mass exceeds u * total (a zero-mass index never is).
+    return jnp.minimum(jnp.sum(c <= u * c[-1]), logits.shape[0] - 1)
 
 
-def _argmax_choice(key: Array, logits: Array) -> Array:
-    del key
+def _argmax_choice(u: Array, logits: Array) -> Array:
+    del u
     return jnp.argmax(logits)
 
 
@@ -323,6 +328,7 @@ def _decode(
     length: Array | int | None,
     censored: bool,
     choose: object,
+    reduce: object,
     key: Array,
 ) -> HSMMSample:
     num_seq, t_max, _ = filt.log_start.shape
@@ -330,7 +336,7 @@ def _decode(
     keys = jax.random.split(key, num_seq)
 
     def one(f: HSMMFiltered, n_n: Array, k_n: Array) -> HSMMSample:
-        return _backtrack(f, log_transition, log_duration, log_survival, n_n, censored, choose, k_n)
+        return _backtrack(f, log_transition, log_duration, log_survival, n_n, censored, choose, reduce, k_n)
 
     return jax.vmap(one)(filt, n, keys)
 
@@ -358,7 +364,7 @@ def hsmm_sample(
     """
     ll, ln, single = _batched("hsmm_sample", log_likelihoods, length)
     filt = _forward(log_initial, log_transition, log_duration, log_survival, ll, ln, censored, _lse)
-    smp = _decode(filt, log_transition, log_duration, log_survival, ln, censored, _sample_choice, key)
+    smp = _decode(filt, log_transition, log_duration, log_survival, ln, censored, _sample_choice, _lse, key)
     return _unbatch((smp, filt.log_likelihood), single)
 
 
@@ -383,7 +389,9 @@ def hsmm_viterbi(
     """
     ll, ln, single = _batched("hsmm_viterbi", log_likelihoods, length)
     filt = _forward(log_initial, log_transition, log_duration, log_survival, ll, ln, censored, _max)
-    smp = _decode(filt, log_transition, log_duration, log_survival, ln, censored, _argmax_choice, jax.random.key(0))
+    smp = _decode(
+        filt, log_transition, log_duration, log_survival, ln, censored, _argmax_choice, _max, jax.random.key(0)
+    )
     return _unbatch((smp, filt.log_likelihood), single)
 
 

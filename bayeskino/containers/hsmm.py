@@ -46,6 +46,9 @@ class HSMMConfig:
         init_clusters: k-means clusters of the initial segmentation; 0 spreads chains over
             several sizes (L/4 .. L/2), which with the joint-density choice of the reference
             guards against one chain's local mode.
+        init_changepoints: how many chains (the last ones) start from change points of the speed
+            profile (:func:`bayeskino.hsmm.moves.changepoint_labels`) instead of k-means of the
+            frames; the reference is chosen by joint density over all chains.
         chain_method: numpyro chain method, ``"sequential"``, ``"parallel"`` (needs
             ``numpyro.set_host_device_count`` before JAX starts) or ``"vectorized"``.
         ar_order: 0 (default) for i.i.d. Gaussian emissions per state; p >= 1 for vector
@@ -103,6 +106,7 @@ class HSMMConfig:
     ar_prior_precision: float = 0.01
     ar_noise_scale: float = 0.01
     ar_structure: Literal["full", "paired", "located"] = "full"
+    init_changepoints: int = 0
 
     def __post_init__(self) -> None:
         if self.max_states < 2:
@@ -147,6 +151,11 @@ class HSMMConfig:
         if self.init_clusters < 0 or self.init_clusters > self.max_states:
             raise ConfigError(
                 f"HSMMConfig.init_clusters must be in 0..max_states={self.max_states}, got {self.init_clusters}."
+            )
+        if not 0 <= self.init_changepoints <= self.num_chains:
+            raise ConfigError(
+                f"HSMMConfig.init_changepoints must be in 0..num_chains={self.num_chains}, "
+                f"got {self.init_changepoints}."
             )
         if self.chain_method not in ("sequential", "parallel", "vectorized"):
             raise ConfigError(

@@ -18,7 +18,7 @@ import numpy as np
 from bayeskino.containers.demos import DemoSet
 from bayeskino.containers.hsmm import HSMMConfig, HSMMPosterior, Segment
 from bayeskino.errors import ConfigError, HSMMDurationWarning, InsufficientDataError, ValidationError
-from bayeskino.hsmm.moves import kmeans_labels
+from bayeskino.hsmm.moves import changepoint_labels, kmeans_labels
 from bayeskino.hsmm.relabel import reference_order, relabel_draws
 
 __all__ = ["demo_features", "fit", "fit_arrays", "fit_slices", "kmeans_labels"]
@@ -351,9 +351,13 @@ def _run_mcmc(
         flat = np.concatenate([xpad[i, : lengths[i]] for i in range(n)])
         seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
         labels = np.zeros((c, n, t_max), np.int32)
+        first_cp = c - config.init_changepoints
         for ci, k in enumerate(_init_clusters(config, flat.shape[0], wide=split_merge)):
-            lab = kmeans_labels(flat, k, seed=seed + ci)
-            for i, s in enumerate(np.split(lab, np.cumsum(lengths)[:-1])):
+            if ci >= first_cp:
+                parts = changepoint_labels([xpad[i, : lengths[i]] for i in range(n)], k, seed=seed + ci)
+            else:
+                parts = np.split(kmeans_labels(flat, k, seed=seed + ci), np.cumsum(lengths)[:-1])
+            for i, s in enumerate(parts):
                 labels[ci, i, : s.size] = s
         keys = jax.random.split(key, c) if c > 1 else key[None]
         chains = [kernel.init(keys[ci], 0, jnp.asarray(labels[ci]), (), {}) for ci in range(c)]

@@ -26,6 +26,7 @@ warm-up and never while draws are collected, so the collected chain is the exact
 from __future__ import annotations
 
 import inspect
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -34,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.special import betaln, gammaln, logsumexp
 
-__all__ = ["MoveResult", "SplitMerge", "kmeans_labels"]
+__all__ = ["MoveResult", "SplitMerge", "changepoint_labels", "kmeans_labels"]
 
 
 def kmeans_labels(x: np.ndarray, k: int, *, seed: int, iterations: int = 25) -> np.ndarray:
@@ -53,6 +54,55 @@ def kmeans_labels(x: np.ndarray, k: int, *, seed: int, iterations: int = 25) -> 
             if np.any(lab == j):
                 centres[j] = x[lab == j].mean(0)
     return ((x[:, None, :] - centres[None]) ** 2).sum(-1).argmin(1)
+
+
+def changepoint_labels(
+    sequences: list[np.ndarray], k: int, *, seed: int, window: int = 9, min_gap: int = 20
+) -> list[np.ndarray]:
+    """Initial labels from change points of the speed profile, segments clustered by k-means.
+
+    A movement primitive starts and ends where the motion slows down, so every sequence is cut
+    at the deepest local minima of its smoothed frame-to-frame speed ``|x_t - x_{t-1}|`` (at
+    least ``min_gap`` samples apart and from the ends); the segments' mean features are then
+    clustered into ``k`` groups (a hold cut into pieces gets one label from its location), and
+    every frame takes its segment's cluster.
+
+    Args:
+        sequences: N arrays (T_n, F) of standardised features.
+        k: clusters (states) at most.
+        seed: k-means seed.
+        window: moving-average width of the speed, samples.
+        min_gap: shortest segment, samples.
+
+    Returns:
+        N int arrays (T_n,) of labels in 0..k-1.
+    """
+    bounds, feats = [], []
+    for x in sequences:
+        t = x.shape[0]
+        speed = np.linalg.norm(np.diff(x, axis=0), axis=1)
+        speed = np.r_[speed[:1], speed]
+        w = max(1, min(window, t))
+        smooth = np.convolve(speed, np.ones(w) / w, mode="same")
+        cuts: list[int] = []
+        for c in np.argsort(smooth, kind="stable"):
+            if min_gap <= c <= t - min_gap and all(abs(c - o) >= min_gap for o in cuts):
+                lo, hi = max(0, c - min_gap // 2), min(t, c + min_gap // 2 + 1)
+                if smooth[c] <= smooth[lo:hi].min():
+                    cuts.append(int(c))
+        edges = np.r_[0, np.sort(np.asarray(cuts, np.int64)), t]
+        bounds.append(edges)
+        feats.extend(x[a:b].mean(0) for a, b in itertools.pairwise(edges))
+    feats_arr = np.asarray(feats)
+    lab = kmeans_labels(feats_arr, min(k, feats_arr.shape[0]), seed=seed)
+    out, i = [], 0
+    for x, edges in zip(sequences, bounds, strict=True):
+        r = np.empty(x.shape[0], np.int64)
+        for a, b in itertools.pairwise(edges):
+            r[a:b] = lab[i]
+            i += 1
+        out.append(r)
+    return out
 
 
 @dataclass(frozen=True)

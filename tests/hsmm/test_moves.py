@@ -3,6 +3,8 @@ repair a merged and a split state."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -64,3 +66,34 @@ def test_improve_repairs(planted, case):
     # at the truth no move raises the score
     again = mover.improve(res.labels, np.random.default_rng(1))
     assert again.merges == again.splits == 0
+
+
+def test_changepoint_labels_cut_at_speed_minima_and_cluster_by_place():
+    """Min-jerk point-to-point moves between three goals (A -> B -> C -> A -> B), each 60 samples,
+    noisy: the cuts land at the stops (within 3 samples) and moves to the same goal share a label."""
+    from bayeskino.hsmm.moves import changepoint_labels
+
+    rng = np.random.default_rng(0)
+    goals = np.array([[0.0, 0.0], [2.0, 1.0], [0.5, 3.0]])
+    order = [0, 1, 2, 0, 1]
+    s = np.linspace(0.0, 1.0, 60, endpoint=False)
+    mj = s**3 * (10 - 15 * s + 6 * s**2)
+    seqs = []
+    for _ in range(3):
+        parts = [goals[a] + mj[:, None] * (goals[b] - goals[a]) for a, b in itertools.pairwise(order)]
+        seqs.append(np.vstack(parts) + 0.002 * rng.normal(size=(240, 2)))
+    labels = changepoint_labels(seqs, 3, seed=1)
+    for lab in labels:
+        cuts = np.flatnonzero(np.diff(lab)) + 1
+        assert cuts.size == 3, cuts
+        np.testing.assert_allclose(cuts, [60, 120, 180], atol=3)
+        assert len({int(lab[30]), int(lab[90]), int(lab[150])}) == 3
+        assert lab[210] == lab[30]  # the 1st and 4th moves are both A -> B
+    assert len({int(lab[30]) for lab in labels}) == 1  # the same move gets the same label in every sequence
+
+
+def test_init_changepoints_config_range():
+    from bayeskino.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="init_changepoints"):
+        HSMMConfig(num_chains=2, init_changepoints=3)

@@ -132,9 +132,13 @@ def test_chained_sequences_have_known_boundaries() -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="goal 0.9 not met. Autoregressive emissions (ar_order=1, this test) hold a whole stroke in one "
-    "state but the chains are erratic: matched accuracy 0.78 (key 0, this test), 0.53-0.87 (keys 0-1) with "
-    "earlier k-means starts, 0.81 at ar_prior_precision=1.0: one state often spans two shapes (e.g. Angle "
-    "and CShape), whose strokes a single linear dynamical regime fits. Gaussian emissions: 0.45. Issue 8",
+    "state: matched accuracy 0.78 (key 0, this test), 0.53-0.87 (keys 0-1) with earlier k-means starts, 0.81 at "
+    "ar_prior_precision=1.0; change-point starts (init_changepoints=1, split-merge) 0.786/0.781/0.790 on keys "
+    "0/1/2, 4 states. The ground truth scores 243-259 nats below the fit (key 0, benchmarks/hsmm_truth_score.py): "
+    "the model prefers a fourth state shared by about 15 samples of each of the second and third shape (near "
+    "their junction) to one state per shape, a model limit that no sampler change fixes. "
+    "Per-joint AR (ar_structure='paired') 0.79, with a location term 0.46; "
+    "Gaussian emissions 0.45. Issue 8",
 )
 def test_hsmm_segments_chained_shapes() -> None:
     hsmm = pytest.importorskip("bayeskino.hsmm")

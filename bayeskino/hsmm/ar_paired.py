@@ -29,7 +29,8 @@ structure beats the full AR. ``"paired"`` pick 0.72 / place 0.51 / reset 0.76 (2
 a per-joint random walk fits every hold wherever it is (rest and grasp share a state) and the
 shake splits into three phase-of-cycle states; ``"located"`` pick 0.62 / place 0.39 / reset 0.61
 (6 / 15 / 6 states): the location term splits each movement like the Gaussian emissions. LASA
-(key 0) ``"paired"`` 0.79. Under both the ground-truth labelling has a lower collapsed score than
+(key 0) ``"paired"`` 0.79, ``"located"`` 0.46 even with the location variances held near 0.5
+(``niw_nu0_extra=100, niw_scale=0.5``). Under both the ground-truth labelling has a lower collapsed score than
 the found one (a model limit, not a sampler one), so they stay opt-in.
 """
 

@@ -118,7 +118,7 @@ class CNMPConfig:
     calibration: Literal["pooled", "per_type", "none"] = "pooled"
     window_power: float = 4.0
     phase_features: int = 16
-    patience: int = 2
+    patience: int = 1
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "encoder_widths", tuple(int(w) for w in self.encoder_widths))

@@ -16,8 +16,9 @@ what SVI would step), minimised by one torch Adam over the stacked weights. Ever
 are kept (the original CNMP keeps its best model on validation data); training stops once no
 network with verification data has improved for ``patience`` evaluations. On the bartender
 slices the verification NLL is lowest after 25-200 steps and then grows by orders of
-magnitude (σ shrinks onto the three or four training instances), so the default stops after
-300-400 of the 600 steps with the same kept weights. Training runs on one torch thread.
+magnitude (σ shrinks onto the three or four training instances), so the default (one
+evaluation, 100 steps, of patience) stops after 200-300 of the 600 steps with the same
+held-out figures. Training runs on one torch thread.
 
 Calibration: on verification data the z-scores (Δθ − μ)/σ of interior phase points are
 pooled and a variance scale c is fitted so that the central 90 and 95 % intervals of the

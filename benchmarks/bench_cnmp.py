@@ -82,14 +82,15 @@ def worker(args: argparse.Namespace) -> None:
         demos = make_bartender_demos(5, seed=0)
         posts = {s: posterior_from_labels(demos, s) for s in SLICES}
     seeds = np.random.SeedSequence(args.seed).generate_state(8)
-    lib_t, types, cal = {}, {}, {}
+    lib_t, types, cal, steps = {}, {}, {}, {}
     for i, s in enumerate(SLICES):
         t0 = time.perf_counter()
         lib = build_library(demos, posts[s], config, seed=int(seeds[2]) + i, num_variants=20, on_few="drop")
         lib_t[s] = time.perf_counter() - t0
         types[s] = len(lib.states)
         cal[s] = float(lib.variance_scale[0])
-    out.update(library_s=lib_t, types=types, variance_scale=cal, load_lib=_loadavg())
+        steps[s] = lib.calibration.get("steps_run", config.steps)  # absent before early stopping
+    out.update(library_s=lib_t, types=types, variance_scale=cal, steps_run=steps, load_lib=_loadavg())
     if not args.no_cv:
         torch.set_num_threads(1)  # both versions: quality does not depend on it, run time does
         gt = make_bartender_demos(5, seed=0)
@@ -160,7 +161,7 @@ def main() -> None:
             for label in labels:
                 rows.append((label, _run(label, versions[label], args)))
                 print(label, json.dumps(rows[-1][1]), flush=True)
-    head = f"{'code':7} {'load':>5} {'pick':>6} {'place':>6} {'reset':>6} {'lib s':>6} {'types':>8}"
+    head = f"{'code':7} {'load':>5} {'pick':>6} {'place':>6} {'reset':>6} {'lib s':>6} {'types':>8} {'steps':>11}"
     if not args.no_cv:
         head += f" {'cv s':>6} {'rmse':>7} {'cal90':>6} {'cal95':>6} {'raw90':>6} {'endpt':>8}"
     seg = args.stages or "ground truth"
@@ -170,6 +171,7 @@ def main() -> None:
         lt = r["library_s"]
         line = f"{label:7} {r['load_start']:>5} " + " ".join(f"{lt[s]:6.1f}" for s in SLICES)
         line += f" {sum(lt.values()):6.1f} {'/'.join(str(r['types'][s]) for s in SLICES):>8}"
+        line += f" {'/'.join(str(int(r.get('steps_run', {}).get(s, 0))) for s in SLICES):>11}"
         if not args.no_cv:
             line += f" {r['cv_s']:6.1f} {r['rmse']:7.4f} {r['cal90']:6.3f} {r['cal95']:6.3f} {r['raw90']:6.3f}"
             line += f" {r['endpoint']:8.1e}"

@@ -7,9 +7,11 @@ with one BLAS/torch thread.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
-from collections.abc import Callable, Sequence
+import sys
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, TypeVar
 
@@ -23,18 +25,32 @@ R = TypeVar("R")
 _CONTEXT: Any = None
 
 
+_ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def _init_worker(context: Any) -> None:
     global _CONTEXT
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    for var in _ONE_THREAD:
         os.environ[var] = "1"
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover - torch is an optional extra
-        pass
+    if "torch" in sys.modules:  # only when unpickling the context brought it in: importing it costs seconds
+        sys.modules["torch"].set_num_threads(1)
     _CONTEXT = context
+
+
+@contextlib.contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """Spawned workers inherit the environment at start: one BLAS/OpenMP thread each (one worker per core)."""
+    saved = {v: os.environ.get(v) for v in _ONE_THREAD}
+    os.environ.update({v: "1" for v in _ONE_THREAD})
+    try:
+        yield
+    finally:
+        for v, old in saved.items():
+            if old is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = old
 
 
 def _call(fn: Callable[[Any, Any], Any], task: Any) -> Any:
@@ -96,9 +112,8 @@ def map_tasks(
         workers = int(arg) if arg else max(1, min(len(tasks), os.cpu_count() or 1))
         # spawn, not fork: JAX and torch run threads, and forking a threaded process can deadlock
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(
-            max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(context,)
-        ) as pool:
+        pool_args = {"max_workers": workers, "mp_context": ctx, "initializer": _init_worker, "initargs": (context,)}
+        with _single_threaded_children(), ProcessPoolExecutor(**pool_args) as pool:
             futures = {pool.submit(_call, fn, t): i for i, t in enumerate(tasks)}
             from concurrent.futures import as_completed
 

@@ -15,12 +15,17 @@ The forward recursion works with ``G[s, j] = log p(y[:s], segment j starts at s)
 costs ``a[e, j] = C[e, j] + logsumexp_d(G[e-d, j] + log_duration[j, d-1])``: an O(D L) window per
 step and no (T, D, L) tensor. The window of ``G`` rides in the carry of ``lax.scan``.
 
+Backward sampling (and the Viterbi backtrack) chooses one segment at a time from the stored
+forward messages, in two stages: its state from ``log_end`` and the transition into the next
+segment (O(L)), then its duration from that state's column of ``G`` (O(D)).
+
 Every function is written for one sequence; ``jax.vmap`` batches them over padded sequences
 (pass ``length`` per sequence; positions past ``length`` are ignored).
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
@@ -308,11 +313,32 @@ def _backtrack(
     return HSMMSample(states.astype(jnp.int32), seg_state, seg_start, seg_len, num)
 
 
+def _inverse_cdf(p: Array, target: Array) -> Array:
+    """First index whose cumulative mass (a triangular product, no scan) exceeds ``target``, (n,) p."""
+    n = p.shape[0]
+    c = p @ jnp.triu(jnp.ones((n, n), p.dtype))
+    # Rounding may leave target at or past the total: never return an index of zero mass.
+    last = jnp.max(jnp.where(p > 0, jnp.arange(n), 0))
+    return jnp.minimum(jnp.sum(c <= target), last)
+
+
 def _sample_choice(u: Array, logits: Array) -> Array:
-    """One categorical draw by inverse CDF from a uniform ``u`` in [0, 1)."""
-    c = jnp.cumsum(jnp.exp(logits - jnp.max(logits)))
-    # The first index whose cumulative mass exceeds u * total (a zero-mass index never is).
-    return jnp.minimum(jnp.sum(c <= u * c[-1]), logits.shape[0] - 1)
+    """One categorical draw by inverse CDF from a uniform ``u`` in [0, 1).
+
+    Long vectors go in two levels (blocks of ``b ~ sqrt(n)``: block, then index in the block),
+    which keeps the cumulative sums small products instead of a scan.
+    """
+    n = logits.shape[0]
+    p = jnp.exp(logits - jnp.max(logits))
+    if n <= 32:
+        return _inverse_cdf(p, u * jnp.sum(p))
+    b = math.isqrt(n - 1) + 1
+    blocks = jnp.pad(p, (0, b * b - n)).reshape(b, b)
+    sums = jnp.sum(blocks, axis=1)
+    k = _inverse_cdf(sums, u * jnp.sum(sums))
+    before = jnp.sum(jnp.where(jnp.arange(b) < k, sums, 0.0))
+    row = lax.dynamic_index_in_dim(blocks, k, 0, keepdims=False)
+    return k * b + _inverse_cdf(row, u * jnp.sum(sums) - before)
 
 
 def _argmax_choice(u: Array, logits: Array) -> Array:

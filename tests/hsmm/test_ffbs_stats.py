@@ -52,3 +52,27 @@ def test_ffbs_matches_exact_posterior(x64, t, num, d_max, censored):
     smp, _ = hsmm_sample(jax.random.key(1), *jargs, censored=censored)
     lab = np.concatenate([[s] * d for s, d in zip(np.asarray(smp.seg_state), np.asarray(smp.seg_length)) if d > 0])
     assert np.array_equal(lab, np.asarray(smp.states))
+
+
+@pytest.mark.statistical
+@pytest.mark.parametrize("n", [20, 250])
+def test_backtrack_choice_matches_probabilities(n):
+    """The backtrack's categorical draw (one level for short, two levels for long vectors) against its pmf."""
+    import jax
+    import jax.numpy as jnp
+
+    from bayeskino.hsmm.messages import _sample_choice
+
+    rng = np.random.default_rng(n)
+    logits = rng.normal(size=n) * 2.0
+    logits[rng.choice(n, n // 5, replace=False)] = -np.inf
+    logits[-1] = -np.inf  # a zero-mass last entry must never be drawn, even at u -> 1
+    probs = np.exp(logits - logits.max())
+    probs /= probs.sum()
+    choose = jax.jit(jax.vmap(lambda v: _sample_choice(v, jnp.asarray(logits, jnp.float32))))
+    u = jax.random.uniform(jax.random.key(0), (50_000,))
+    counts = np.bincount(np.asarray(choose(u)), minlength=n)
+    assert counts[probs == 0].sum() == 0
+    assert _chi2_pvalue(counts, probs) > ALPHA
+    edges = np.asarray(choose(jnp.asarray([0.0, np.nextafter(np.float32(1.0), np.float32(0.0))], jnp.float32)))
+    assert np.all(probs[edges] > 0)

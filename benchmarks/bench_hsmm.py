@@ -1,19 +1,21 @@
 """HSMM Gibbs benchmark on the anchor data (5 x 1500 x 14, L=20, D_max=250; see shared/data/hsmm_anchor).
 
-Prints, per seed: compile time and median seconds per sweep of one chain (jitted sweep, blocking),
-the wall time of a full fit (4 chains x 200 sweeps: 100 warm-up with split-merge moves in its first
-70 %, then 100 collected draws), the seconds per chain-sweep of that fit (compile and moves
-included), the seconds spent in the split-merge moves and how many merges / splits they accepted,
-bulk ESS per second of the summed log-likelihood, and the frame accuracy (after optimal one-to-one
-matching) of the reference segmentation and of each chain's last draw. The classical implementation
-(pyhsmm) took 1.81-2.71 s per iteration on this machine.
+Prints, per seed: compile time, the median wall and process-CPU seconds per sweep of one chain
+(jitted sweep, blocking, 20 sweeps after 30 warm-up sweeps), the wall time of a full fit (4 chains
+x 200 sweeps: 100 warm-up with split-merge moves in its first 70 %, then 100 collected draws),
+the seconds per chain-sweep of that fit (compile and moves included), the seconds spent in the
+split-merge moves and how many merges / splits they accepted, bulk ESS per second of the summed
+log-likelihood, and the frame accuracy (after optimal one-to-one matching) of the reference
+segmentation and of each chain's last draw. The classical implementation (pyhsmm) took
+1.81-2.71 s per iteration on this machine.
 
-Last measured (2026-12-13, 4 chains x 200 sweeps, L=20, D_max=250, load average 3-5 on the 2 cores,
-so the times are inflated): reference accuracy 0.9997 / 0.9999 / 0.9996 on seeds 0 / 1 / 2, every
-chain's last draw 0.999-0.9997 with 8 states (without the moves seed 0 reached 0.968: its chains
-kept 6-10 states); fit wall 141 / 189 / 162 s. The bench on seed 0 at load 3.2: accuracy 0.9996,
-0.120 s per sweep (1 chain; 0.070 s was measured quiet before), compile 14.2 s, fit 109 s of which
-15.3 s in the split-merge moves (28 chain-rounds), ESS/s 3.62.
+Last measured (2026-12-13, seed 0, load average 7-9 on the 2 cores: every wall time is inflated,
+the CPU time much less): one sweep 0.141 s wall median, 0.069 s CPU (the sweep before the
+backtrack and forward rework: 0.14-0.17 s wall, 0.115-0.119 s CPU, timed in the same session at
+load 7; the new one 0.079-0.084 s wall, 0.055-0.058 s CPU in that comparison), compile 54 s under
+that load; accuracy 0.9997 (chains 0.9992-0.9997, 8 states), fit 146 s of which 24.8 s in the
+split-merge moves (13 merges / 5 splits), ESS/s 2.74. Earlier full run (before the rework, load
+3-5): reference accuracy 0.9997 / 0.9999 / 0.9996 on seeds 0 / 1 / 2, fit wall 141 / 189 / 162 s.
 
 Usage: ``python benchmarks/bench_hsmm.py [--seeds 0 1 2] [--sweeps 200] [--chains 4] [--no-split-merge]``.
 """
@@ -34,7 +36,12 @@ CLASSICAL_S_PER_ITER = {0: 1.81, 1: 1.92, 2: 1.85}
 CLASSICAL_ACC = {0: 0.9997, 1: 0.8189, 2: 0.9989}
 
 
-def sweep_timing(x: np.ndarray, config, repeats: int = 20) -> tuple[float, float]:
+def sweep_timing(x: np.ndarray, config, repeats: int = 20) -> tuple[float, float, float]:
+    """(compile s, median wall s, median process CPU s) of one jitted sweep of one chain.
+
+    The CPU time is what the sweep itself costs when other jobs share the cores (the wall time
+    then also counts the time the process waits for a core).
+    """
     import jax
     import jax.numpy as jnp
 
@@ -52,12 +59,13 @@ def sweep_timing(x: np.ndarray, config, repeats: int = 20) -> tuple[float, float
     for _ in range(30):  # past the first sweeps, whose many short segments make the backtrack long
         state = sweep(state)
     jax.block_until_ready(state)
-    times = []
+    times, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         state = jax.block_until_ready(sweep(state))
         times.append(time.perf_counter() - t0)
-    return compile_s, float(np.median(times))
+        cpu.append(time.process_time() - c0)
+    return compile_s, float(np.median(times)), float(np.median(cpu))
 
 
 def main() -> None:
@@ -81,14 +89,16 @@ def main() -> None:
         title=f"HSMM Gibbs on the anchor data (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
     )
     for col in (
-        "seed", "compile s", "s / sweep (1 chain)", "speed-up vs pyhsmm", "fit wall s", "fit s / chain-sweep",
-        "moves s", "merges / splits", "ESS/s loglik", "R-hat loglik", "accuracy", "per-chain accuracy",
+        "seed", "compile s", "s / sweep (1 chain)", "CPU s / sweep", "speed-up vs pyhsmm", "fit wall s",
+        "fit s / chain-sweep", "moves s", "merges / splits", "ESS/s loglik", "R-hat loglik", "accuracy",
+        "per-chain accuracy",
         "pyhsmm accuracy", "states used",
     ):  # fmt: skip
         table.add_column(col, justify="right")
     for seed in a.seeds:
         data = np.load(ANCHOR / f"anchor_seed{seed}.npz")
-        compile_s, per_sweep = sweep_timing(data["X"], cfg)
+        load_sweep = os.getloadavg()[0]
+        compile_s, per_sweep, cpu_sweep = sweep_timing(data["X"], cfg)
         t0 = time.perf_counter()
         post = hsmm.fit_arrays(list(data["X"]), cfg, key=seed, split_merge=not a.no_split_merge)
         wall = time.perf_counter() - t0
@@ -101,6 +111,7 @@ def main() -> None:
             str(seed),
             f"{compile_s:.1f}",
             f"{per_sweep:.3f}",
+            f"{cpu_sweep:.3f}",
             f"{CLASSICAL_S_PER_ITER[seed] / per_sweep:.0f}x",
             f"{wall:.0f}",
             f"{wall / (a.chains * a.sweeps):.3f}",
@@ -115,7 +126,8 @@ def main() -> None:
         )
         console.print(
             f"seed {seed}: accuracy {acc:.4f} (chains {' '.join(f'{v:.4f}' for v in chain_acc)}), "
-            f"{per_sweep:.3f} s/sweep (1 chain), compile {compile_s:.1f} s, fit {wall:.0f} s, "
+            f"{per_sweep:.3f} s/sweep (1 chain; CPU {cpu_sweep:.3f} s, load {load_sweep:.1f}), "
+            f"compile {compile_s:.1f} s, fit {wall:.0f} s, "
             f"moves {d.get('split_merge_s', 0.0):.1f} s, ESS/s {d['ess_log_likelihood'] / wall:.2f}, "
             f"load {os.getloadavg()[0]:.1f}"
         )

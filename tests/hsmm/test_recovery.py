@@ -88,14 +88,14 @@ def test_bartender_states_and_shake(bartender_fits):
     strict=True,
     reason="goal 0.95 not met. Gaussian emissions (this fixture) split each 2-3 s joint-space motion into "
     "several states: accuracy 0.37-0.59 over seeds 0-2 and all slices, 8-17 states. Full AR(1) emissions "
-    "(ar_order=1) with the split-merge warm-up: pick 0.97/0.97/0.71, place 0.87/0.76/0.68, reset 0.72/0.56/0.76 "
-    "(seeds 0/1/2; seed 0 re-measured 0.95/0.72/0.72 with 3/5/2 states), the shake its own state. By the "
-    "collapsed joint density (benchmarks/hsmm_truth_score.py, seed 0) the ground truth beats the fit on place "
-    "(+484 nats: lift and to_shake share a state, the sampler misses the truth) but loses on pick (-90) and "
-    "reset (-313): the AR model's optimum merges holds at different places (rest with grasp, rest with "
-    "retreat), which no sampler change fixes; change-point starts (init_changepoints=1) find the denser "
-    "2-state pick (0.71). Per-joint AR (ar_structure='paired') 0.72/0.51/0.76, with a Gaussian location of the "
-    "positions ('located') 0.62/0.39/0.61 (seed 0). Issue 3",
+    "(ar_order=1) with the split-merge warm-up, re-measured: pick 0.95/0.97/0.71, place 0.72/0.70/0.68, reset "
+    "0.72/0.55/0.76 (seeds 0/1/2), 2-5 states, the shake its own state. By the collapsed joint density "
+    "(benchmarks/hsmm_truth_score.py) the ground truth loses to the fit on 8 of 9 slices (truth - fit: pick "
+    "-90/-108/-229, place +484/-431/-501, reset -313/-359/-374 nats): the AR model's optimum merges holds at "
+    "different places (rest with grasp, rest with retreat) and consecutive movements (lift, to_shake, carry), "
+    "a model limit no sampler change fixes; only seed-0 place is a sampler miss. Change-point starts "
+    "(init_changepoints=1) find the denser 2-state pick on seed 0 (0.71). Per-joint AR (ar_structure='paired') "
+    "0.72/0.51/0.76, with a Gaussian location of the positions ('located') 0.62/0.39/0.61 (seed 0). Issue 3",
 )
 def test_bartender_phase_accuracy(bartender_fits):
     from bayeskino import hsmm

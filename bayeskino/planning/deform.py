@@ -458,23 +458,32 @@ def nullspace_repair(
     sel = np.arange(n_pts)
     if points is not None and points < n_pts:
         sel = np.unique(np.linspace(0, n_pts - 1, max(points, 2)).round().astype(np.int64))
-    shape = np.concatenate([np.asarray(basis, float), np.asarray(blend, float)[None]])  # (nb + 1, P)
-    sub = shape[:, sel]
-    x_ref = np.asarray(task_points(full_path), float)
+    shape = np.concatenate([np.asarray(basis, float), np.asarray(blend, float)[None]])[:, sel]  # (nb + 1, S)
+    base = full_path[sel]
+    x_ref = np.asarray(task_points(base), float)
     eye = np.eye(j)
-    q = full_path.copy()
+    q = base.copy()  # the iterations move the phase points only; the full path follows at the end
+    best = -np.inf
+    stalled = 0
     for _ in range(steps):
-        c = np.asarray(clearance(q[sel]), float)
+        c = np.asarray(clearance(q), float)
         if bool(np.all(c >= 0.5 * target)):  # Gauss–Newton approaches the target from below
-            return q
+            return _full_nullspace_path(full_path, sel, q - base, task_points)
+        if float(c.min()) < best + 5e-4:  # less than 0.5 mm gained: a second such step ends it
+            stalled += 1
+            if stalled >= 2:
+                return None
+        else:
+            stalled = 0
+        best = max(best, float(c.min()))
         act = np.flatnonzero(c < target)
         _, proj = nullspace_projectors(task_points, q)
         if not np.any(np.trace(proj, axis1=1, axis2=2) > 0.5):
             return None
-        rows = np.concatenate([q[sel][act, None, :], q[sel][act, None, :] + h * eye], axis=1).reshape(-1, j)
+        rows = np.concatenate([q[act, None, :], q[act, None, :] + h * eye], axis=1).reshape(-1, j)
         cf = np.asarray(clearance(rows), float).reshape(act.size, j + 1)
-        grad = np.einsum("aij,aj->ai", proj[sel][act], (cf[:, 1:] - cf[:, :1]) / h)  # N ∇clearance
-        g = (sub[:, act].T[:, :, None] * grad[:, None, :]).reshape(act.size, -1)
+        grad = np.einsum("aij,aj->ai", proj[act], (cf[:, 1:] - cf[:, :1]) / h)  # N ∇clearance
+        g = (shape[:, act].T[:, :, None] * grad[:, None, :]).reshape(act.size, -1)
         gg = g @ g.T
         tr = float(np.trace(gg))
         if not np.isfinite(tr) or tr <= 1e-18:
@@ -486,7 +495,26 @@ def nullspace_repair(
             disp *= trust / peak
         q = q + disp
         q[1:] = _task_correct(task_points, q[1:], x_ref[1:], steps=1)
-        q[0] = full_path[0]
-        if float(np.abs(q - full_path).max()) > max_offset:
+        q[0] = base[0]
+        if float(np.abs(q - base).max()) > max_offset:
             return None
-    return q if bool(np.all(np.asarray(clearance(q[sel]), float) >= 0.5 * target)) else None
+    if bool(np.all(np.asarray(clearance(q), float) >= 0.5 * target)):
+        return _full_nullspace_path(full_path, sel, q - base, task_points)
+    return None
+
+
+def _full_nullspace_path(
+    path: np.ndarray, sel: np.ndarray, disp: np.ndarray, task_points: EndEffectorFn
+) -> np.ndarray:
+    """The whole repaired path from the displacements of its phase points ``sel``.
+
+    The displacement is smooth in the phase, so it is interpolated linearly between the phase
+    points; one Newton step per point then restores the original task values (the
+    interpolated displacement is in the null space only up to first order).
+    """
+    idx = np.arange(path.shape[0])
+    full = np.stack([np.interp(idx, sel, disp[:, k]) for k in range(path.shape[1])], axis=1)
+    out = path + full
+    out[1:] = _task_correct(task_points, out[1:], np.asarray(task_points(path[1:]), float), steps=1)
+    out[0] = path[0]
+    return out

@@ -24,7 +24,8 @@ def log_gamma_sample(key: Array, shape: Array, *, rounds: int = 12) -> Array:
     c = 1.0 / jnp.sqrt(9.0 * d)
     k_n, k_u, k_b = jax.random.split(key, 3)
     x = jax.random.normal(k_n, (rounds, *a.shape), dt)
-    u = jax.random.uniform(k_u, (rounds, *a.shape), dt, minval=1e-38)
+    tiny = jnp.finfo(dt).tiny  # not 1e-38: that is subnormal in float32, flushed to 0 on CPU, and log(0) = -inf
+    u = jax.random.uniform(k_u, (rounds, *a.shape), dt, minval=tiny)
     v = 1.0 + c * x
     v3 = v * v * v
     ok = (v > 0) & (jnp.log(u) < 0.5 * x * x + d - d * v3 + d * jnp.log(jnp.where(v3 > 0, v3, 1.0)))
@@ -32,5 +33,5 @@ def log_gamma_sample(key: Array, shape: Array, *, rounds: int = 12) -> Array:
     v3_acc = jnp.take_along_axis(v3, first[None], 0)[0]
     v3_acc = jnp.where(jnp.any(ok, axis=0), v3_acc, 1.0)
     log_g = jnp.log(d) + jnp.log(v3_acc)
-    ub = jax.random.uniform(k_b, a.shape, dt, minval=1e-38)
+    ub = jax.random.uniform(k_b, a.shape, dt, minval=tiny)
     return log_g + jnp.log(ub) / a

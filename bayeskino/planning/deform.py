@@ -503,9 +503,7 @@ def nullspace_repair(
     return None
 
 
-def _full_nullspace_path(
-    path: np.ndarray, sel: np.ndarray, disp: np.ndarray, task_points: EndEffectorFn
-) -> np.ndarray:
+def _full_nullspace_path(path: np.ndarray, sel: np.ndarray, disp: np.ndarray, task_points: EndEffectorFn) -> np.ndarray:
     """The whole repaired path from the displacements of its phase points ``sel``.
 
     The displacement is smooth in the phase, so it is interpolated linearly between the phase

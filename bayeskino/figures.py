@@ -113,7 +113,7 @@ def figure_plans(
         tp = plan_task(
             start_q, goals, spaces, libraries, is_valid=is_valid, check_motion=check_motion, ee_position=ee_position,
             config=spec_m.planner, seed=r.seed, tolerance=tol, slices=slices, attempts=spec_m.attempts,
-            alternate=spec_m.alternate,
+            alternate=spec_m.alternate, backtrack=spec_m.backtrack,
         )  # fmt: skip
         plans.append(tp)
         panels.append(

@@ -27,6 +27,9 @@ __all__ = ["EvaluationConfig", "default_methods", "find_shake_state", "make_cont
 #: needs are heavy-tailed: in the workcell without obstacles a median of about 150, but one
 #: tree in five needs more than 1,000).
 _RESTARTS = 8
+#: Times a failing slice of the ``bayeskino`` method may re-plan the slice before it (a slice that
+#: ends in a posture far from the demonstrated ones can leave the next slice unsolvable).
+_BACKTRACK = 2
 
 
 def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
@@ -42,7 +45,9 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
       most 0.3 rad and, where the end collides, an endpoint offset within the Mahalanobis
       bound; :func:`bayeskino.planning.deform.repair`; where that fails, the primitive is
       moved in the null space of the tool position — the arm moves, the tool point keeps its
-      path and its dynamics and may tilt: :func:`bayeskino.planning.deform.nullspace_repair`);
+      path and its dynamics and may tilt: :func:`bayeskino.planning.deform.nullspace_repair`),
+      and a slice that fails may send the planner back to re-plan the slice before it, twice
+      at most (``plan_task``'s ``backtrack``);
     - ``algorithm1``: Algorithm 1 as the text describes it (every waypoint checked), 1 attempt;
     - ``algorithm1_published``: the pseudo-code, which checks only each primitive's endpoint
       (its plans are re-checked densely like all the others);
@@ -69,7 +74,7 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
     # trials stop on iteration counts, never on wall time, so outcomes do not depend on the machine
     faithful = replace(planner, time_limit_s=None)
     return (
-        MethodSpec("bayeskino", planner=repairing, attempts=_RESTARTS),
+        MethodSpec("bayeskino", planner=repairing, attempts=_RESTARTS, backtrack=_BACKTRACK),
         MethodSpec("algorithm1", planner=faithful),
         MethodSpec("algorithm1_published", planner=faithful, endpoint_only=True),
         MethodSpec("replay", kind="replay"),

@@ -36,6 +36,8 @@ class MethodSpec:
         time_limit_s: time per slice for ``"rrtconnect"``, s.
         alternate: planner settings of every second attempt (``plan_task``'s ``alternate``),
             or None.
+        backtrack: re-plans of the previous slice when a slice fails (``plan_task``'s
+            ``backtrack``; 0 = the paper).
     """
 
     name: str
@@ -45,6 +47,7 @@ class MethodSpec:
     attempts: int = 1
     time_limit_s: float = 5.0
     alternate: PlannerConfig | None = None
+    backtrack: int = 0
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -172,6 +175,7 @@ def _run_tree(ctx: EvalContext, method: MethodSpec, scene: Scene, seed: int) -> 
         q_max=ctx.spec.q_max,
         attempts=method.attempts,
         alternate=method.alternate,
+        backtrack=method.backtrack,
     )
     elapsed = time.perf_counter() - t0
     out: dict = {

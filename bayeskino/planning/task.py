@@ -49,6 +49,7 @@ def plan_task(
     attempts: int = 1,
     clearance: ClearanceFn | None = None,
     alternate: PlannerConfig | None = None,
+    backtrack: int = 0,
 ) -> TaskPlan:
     """Plan the slices in order, each from where the previous one ended.
 
@@ -71,6 +72,13 @@ def plan_task(
         alternate: a second planner setting; attempts then alternate between ``config``
             (attempts 1, 3, …) and ``alternate`` (2, 4, …) — e.g. restarts without and with
             collision repair, so each gets its share of a slice's attempts.
+        backtrack: how many times a slice that fails all its attempts may send the planner
+            back to re-plan the slice before it with fresh seeds (0 = the paper: stop at the
+            first failing slice). A slice ends wherever its last primitive ends — the goal point
+            fixes the tool, not the arm — and the next slice's primitives, joint-space motions
+            learnt from the demonstrated postures, may not reach their goal from a posture far
+            from those (a placing plan that ended 1.6 rad away in one joint left the reset
+            unsolvable even without obstacles).
 
     Returns:
         :class:`TaskPlan` with one plan per slice planned (the last one failed if the task did).
@@ -81,21 +89,28 @@ def plan_task(
     """
     if attempts < 1:
         raise PlanningError(f"attempts must be >= 1, got {attempts}.")
+    if backtrack < 0:
+        raise PlanningError(f"backtrack must be >= 0, got {backtrack}.")
     for s in slices:
         for what, m in (("goal", goals), ("sample space", spaces), ("library", libraries)):
             if s not in m:
                 raise PlanningError(f"slice {s!r} has no {what}; provide one for each of {list(slices)}.")
     seeds = np.random.SeedSequence(seed).spawn(len(slices))
-    q = np.asarray(start_q, float)
-    plans = []
-    for s, ss in zip(slices, seeds, strict=True):
+    plans: list = []
+    furthest: list = []  # the failed attempt that got furthest, reported when the task fails
+    left = backtrack
+    i = 0
+    while i < len(slices):
+        s = slices[i]
         tol = tolerance[s] if isinstance(tolerance, Mapping) else float(tolerance)
+        q = np.asarray(start_q, float) if i == 0 else plans[i - 1].q[-1]
         problem = PlanningProblem(
             start_q=q, goal_position=np.asarray(goals[s], float), goal_tolerance=tol, name=s,
             q_min=q_min, q_max=q_max, reach=reach,
         )  # fmt: skip
         result = None
-        for a, child in enumerate(ss.spawn(attempts)):
+        # spawn() continues the slice's seed stream, so a re-planned slice gets fresh seeds
+        for a, child in enumerate(seeds[i].spawn(attempts)):
             result = plan(
                 problem, spaces[s], libraries[s],
                 is_valid=is_valid, check_motion=check_motion, ee_position=ee_position,
@@ -105,8 +120,18 @@ def plan_task(
             if result.success:
                 break
         assert result is not None
+        del plans[i:]
         plans.append(result)
-        if not result.success:
-            break
-        q = result.q[-1]
+        if result.success:
+            i += 1
+            continue
+        if len(plans) > len(furthest):
+            furthest = list(plans)
+        if left > 0 and i > 0:
+            # the previous slice may have ended where this one cannot start from: re-plan it
+            left -= 1
+            i -= 1
+            continue
+        plans = furthest
+        break
     return TaskPlan(plans=tuple(plans), slice_names=tuple(slices))

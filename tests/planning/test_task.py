@@ -126,3 +126,40 @@ def test_attempts_alternate_between_the_two_settings(task):
     assert two.plans[0].num_iterations > 1  # attempt 2: alternate
     three = run(one, 3, dataclasses.replace(CFG, max_iterations=2))
     assert three.plans[0].num_iterations == 1 and not three.success  # attempt 3: config again
+
+
+def test_backtrack_replans_the_previous_slice_when_the_next_cannot_start(monkeypatch):
+    """A fake slice planner: pick ends at q = seed % 3, place succeeds only from q = 2, so without
+    backtracking the task fails unless pick's first solution ends there; with ``backtrack`` pick
+    is re-planned with fresh seeds, and a failed task reports the attempt that got furthest."""
+    from types import SimpleNamespace
+
+    import bayeskino.planning.task as task_mod
+
+    calls = []
+
+    def fake_plan(problem, space, library, *, seed, **kw):
+        calls.append((problem.name, seed))
+        if problem.name == "pick":
+            return SimpleNamespace(success=True, q=np.full((2, 3), float(seed % 3)), slice_name="pick")
+        return SimpleNamespace(success=bool(problem.start_q[0] == 2.0), q=problem.start_q[None], slice_name="place")
+
+    monkeypatch.setattr(task_mod, "plan", fake_plan)
+    args = (Q0, {"pick": np.zeros(3), "place": np.zeros(3)}, {"pick": 0, "place": 0}, {"pick": 0, "place": 0})
+    kw = dict(is_valid=None, check_motion=None, ee_position=None, config=CFG, slices=("pick", "place"))
+    outcomes = {}
+    for bt in (0, 4):
+        ok = 0
+        for seed in range(30):
+            calls.clear()
+            tp = plan_task(*args, seed=seed, backtrack=bt, **kw)
+            ok += tp.success
+            assert len(tp.plans) == 2 and tp.plans[0].success  # reported: the attempt that reached place
+            assert sum(c[0] == "pick" for c in calls) <= 1 + bt
+            seeds = [c[1] for c in calls if c[0] == "pick"]
+            assert len(set(seeds)) == len(seeds)  # every re-plan of pick has a fresh seed
+        outcomes[bt] = ok
+    # P(success) is 1/3 per pick solution: about 10/30 without, about 26/30 with 4 backtracks
+    assert outcomes[0] <= 16 and outcomes[4] >= 22 and outcomes[4] > outcomes[0], outcomes
+    with pytest.raises(PlanningError):
+        plan_task(*args, seed=0, backtrack=-1, **kw)

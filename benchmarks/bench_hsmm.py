@@ -9,7 +9,11 @@ log-likelihood, and the frame accuracy (after optimal one-to-one matching) of th
 segmentation and of each chain's last draw. The classical implementation (pyhsmm) took
 1.81-2.71 s per iteration on this machine.
 
-Last measured (2026-12-13, seed 0, load average 7-9 on the 2 cores: every wall time is inflated,
+Idle machine (2026-12-13, seed 0, load average 1.0): 0.057 s per sweep wall median (CPU 0.068 s),
+32x pyhsmm's 1.81 s, compile 7.6 s, fit 63 s (moves 8.7 s, 13 merges / 5 splits), accuracy 0.9997,
+8 states, ESS/s 6.33, R-hat 1.00.
+
+Loaded (2026-12-13, seed 0, load average 7-9 on the 2 cores: every wall time is inflated,
 the CPU time much less): one sweep 0.141 s wall median, 0.069 s CPU (the sweep before the
 backtrack and forward rework: 0.14-0.17 s wall, 0.115-0.119 s CPU, timed in the same session at
 load 7; the new one 0.079-0.084 s wall, 0.055-0.058 s CPU in that comparison), compile 54 s under

@@ -116,6 +116,17 @@ def _jacobians(ee_position: EndEffectorFn, q: np.ndarray, h: float) -> tuple[np.
     return ee[:, 0], jac
 
 
+def _forward_jacobian(fn: Callable[[np.ndarray], np.ndarray], q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Values (B, M) and forward finite-difference Jacobians (B, M, J) of ``fn`` at (B, J) ``q``.
+
+    One batched call of B·(J + 1) rows; a scalar-valued ``fn`` (clearance) gives M = 1.
+    """
+    b, j = q.shape
+    rows = np.concatenate([q[:, None, :], q[:, None, :] + h * np.eye(j)], axis=1).reshape(-1, j)
+    f = np.asarray(fn(rows), float).reshape(b, j + 1, -1)
+    return f[:, 0], ((f[:, 1:] - f[:, :1]) / h).transpose(0, 2, 1)
+
+
 def complete_to_goal(
     q_end: np.ndarray,
     goal: np.ndarray,
@@ -298,7 +309,6 @@ def repair(
         wmat = np.zeros((nb * j + j, nb * j + j))
         wmat[: nb * j, : nb * j] = np.diag(w)
         wmat[nb * j :, nb * j :] = 0.5 * (cov + cov.T)
-    eye = np.eye(j)
     moved = False
     for _ in range(steps):
         q = path + basis.T @ coef
@@ -308,18 +318,14 @@ def repair(
         act = np.flatnonzero(c < target)
         if act.size == 0:
             break
-        rows = np.concatenate([q[act, None, :], q[act, None, :] + h * eye], axis=1).reshape(-1, j)
-        cf = np.asarray(clearance(rows), float).reshape(act.size, j + 1)
-        grad = (cf[:, 1:] - cf[:, :1]) / h  # (A, J)
+        grad = _forward_jacobian(clearance, q[act], h)[1][:, 0]  # (A, J)
         g = (basis[:, act].T[:, :, None] * grad[:, None, :]).reshape(act.size, nb * j)  # (A, nb·J)
         r = target - c[act]
         if move_end:
             g = np.concatenate([g, blend[act, None] * grad], axis=1)
             if hold:
-                ee_rows = np.concatenate([q[-1:], q[-1:] + h * eye])
-                ee = np.asarray(ee_position(ee_rows), float)
-                jac = ((ee[1:] - ee[:1]) / h).T  # (3, J)
-                g = np.concatenate([g, np.concatenate([np.zeros((3, nb * j)), jac], axis=1)])
+                ee, jac = _forward_jacobian(ee_position, q[-1:], h)  # (1, 3), (1, 3, J)
+                g = np.concatenate([g, np.concatenate([np.zeros((3, nb * j)), jac[0]], axis=1)])
                 r = np.concatenate([r, ee_hold - ee[0]])
         gw = g @ wmat
         gg = gw @ g.T
@@ -366,15 +372,13 @@ def nullspace_projectors(
     """
     q = np.atleast_2d(np.asarray(q, float))
     b, j = q.shape
-    rows = np.concatenate([q[:, None, :], q[:, None, :] + h * np.eye(j)], axis=1).reshape(-1, j)
-    x = np.asarray(task_points(rows), float).reshape(b, j + 1, -1)
-    jac = ((x[:, 1:] - x[:, :1]) / h).transpose(0, 2, 1)  # (B, M, J)
+    x, jac = _forward_jacobian(task_points, q, h)  # (B, M), (B, M, J)
     _, s, vt = np.linalg.svd(jac)  # vt: (B, J, J)
     sv = np.zeros((b, j))
     sv[:, : s.shape[1]] = s
     null = (sv < rtol * np.maximum(sv[:, :1], 1e-300)).astype(float)  # (B, J)
     proj = np.einsum("bki,bk,bkj->bij", vt, null, vt)
-    return x[:, 0], proj
+    return x, proj
 
 
 def _task_correct(
@@ -393,12 +397,9 @@ def _task_correct(
         (B, J) corrected configurations, rad.
     """
     q = np.array(q, float)
-    b, j = q.shape
     for _ in range(steps):
-        rows = np.concatenate([q[:, None, :], q[:, None, :] + h * np.eye(j)], axis=1).reshape(-1, j)
-        x = np.asarray(task_points(rows), float).reshape(b, j + 1, -1)
-        jac = ((x[:, 1:] - x[:, :1]) / h).transpose(0, 2, 1)  # (B, M, J)
-        q = q + np.einsum("bjm,bm->bj", np.linalg.pinv(jac, rcond=1e-4), x_ref - x[:, 0])
+        x, jac = _forward_jacobian(task_points, q, h)
+        q = q + np.einsum("bjm,bm->bj", np.linalg.pinv(jac, rcond=1e-4), x_ref - x)
     return q
 
 
@@ -461,14 +462,15 @@ def nullspace_repair(
     shape = np.concatenate([np.asarray(basis, float), np.asarray(blend, float)[None]])[:, sel]  # (nb + 1, S)
     base = full_path[sel]
     x_ref = np.asarray(task_points(base), float)
-    eye = np.eye(j)
     q = base.copy()  # the iterations move the phase points only; the full path follows at the end
     best = -np.inf
     stalled = 0
-    for _ in range(steps):
+    for it in range(steps + 1):
         c = np.asarray(clearance(q), float)
         if bool(np.all(c >= 0.5 * target)):  # Gauss–Newton approaches the target from below
             return _full_nullspace_path(full_path, sel, q - base, task_points)
+        if it == steps:
+            break
         if float(c.min()) < best + 5e-4:  # less than 0.5 mm gained: a second such step ends it
             stalled += 1
             if stalled >= 2:
@@ -480,9 +482,7 @@ def nullspace_repair(
         _, proj = nullspace_projectors(task_points, q)
         if not np.any(np.trace(proj, axis1=1, axis2=2) > 0.5):
             return None
-        rows = np.concatenate([q[act, None, :], q[act, None, :] + h * eye], axis=1).reshape(-1, j)
-        cf = np.asarray(clearance(rows), float).reshape(act.size, j + 1)
-        grad = np.einsum("aij,aj->ai", proj[act], (cf[:, 1:] - cf[:, :1]) / h)  # N ∇clearance
+        grad = np.einsum("aij,aj->ai", proj[act], _forward_jacobian(clearance, q[act], h)[1][:, 0])  # N ∇clearance
         g = (shape[:, act].T[:, :, None] * grad[:, None, :]).reshape(act.size, -1)
         gg = g @ g.T
         tr = float(np.trace(gg))
@@ -498,8 +498,6 @@ def nullspace_repair(
         q[0] = base[0]
         if float(np.abs(q - base).max()) > max_offset:
             return None
-    if bool(np.all(np.asarray(clearance(q), float) >= 0.5 * target)):
-        return _full_nullspace_path(full_path, sel, q - base, task_points)
     return None
 
 

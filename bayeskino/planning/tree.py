@@ -637,6 +637,12 @@ def _repair_candidates(
     """
     out: list[tuple[int, np.ndarray | None, np.ndarray | None, int]] = []
     seen: set[int] = set()
+
+    def recheck(q: np.ndarray) -> tuple[bool, int]:
+        """A proposed repair checked at the planner's resolution: (valid, configurations checked)."""
+        dense = checkpoints(q, config.waypoint_step)
+        return bool(np.all(np.asarray(is_valid(dense), bool))), int(dense.shape[0])
+
     for c in cand_cols:
         if c in seen:
             continue
@@ -678,9 +684,8 @@ def _repair_candidates(
             if hold is not None and float(np.linalg.norm(ee_position((q_par + t_new[-1])[None])[0] - goal)) > tol:
                 t_new = None  # the repair lost the goal
             if t_new is not None:
-                dense = checkpoints(q_par + t_new, config.waypoint_step)
-                n_checked += int(dense.shape[0])
-                valid = bool(np.all(np.asarray(is_valid(dense), bool)))
+                valid, n = recheck(q_par + t_new)
+                n_checked += n
             new_off = off0 + delta if np.any(delta) or cand_offs[i] is not None else None
         if not valid and config.repair_nullspace != "off":
             # the tool's path is fine, the arm is in the way: move the elbow, keep the tool
@@ -694,9 +699,9 @@ def _repair_candidates(
                 max_offset=config.nullspace_max_offset,
             )
             if q_ns is not None:
-                dense = checkpoints(q_ns, config.waypoint_step)
-                n_checked += int(dense.shape[0])
-                if bool(np.all(np.asarray(is_valid(dense), bool))):
+                ok_ns, n = recheck(q_ns)
+                n_checked += n
+                if ok_ns:
                     valid, t_new = True, q_ns - q_par
                     new_off = off0 + (t_new[-1] - trajs[i][-1])
         if res is None and not valid and config.repair_nullspace == "off":

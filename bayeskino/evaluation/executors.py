@@ -30,8 +30,8 @@ _ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 def _init_worker(context: Any) -> None:
     global _CONTEXT
-    for var in _ONE_THREAD:
-        os.environ[var] = "1"
+    # the one-thread variables are already in the environment: _single_threaded_children set them
+    # before the spawn, when BLAS reads them (here, after unpickling numpy, would be too late)
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
     if "torch" in sys.modules:  # only when unpickling the context brought it in: importing it costs seconds
         sys.modules["torch"].set_num_threads(1)

@@ -95,9 +95,6 @@ class EvaluationConfig:
         recheck_step: step of the independent dense re-check, rad.
         methods: method names to run (a subset of :func:`default_methods`), or empty for all.
         executor: ``"local"``, ``"local:N"``, ``"inline"`` or ``"dask://HOST:PORT"``.
-        methods_revision: revision of :func:`default_methods`; it is part of the pipeline's
-            cache key of the trial stage (which does not see the methods themselves), so a
-            change of the methods' settings recomputes cached trials instead of reusing them.
     """
 
     num_trials: int = 100
@@ -108,7 +105,6 @@ class EvaluationConfig:
     recheck_step: float = 0.005
     methods: tuple[str, ...] = ()
     executor: str = "local"
-    methods_revision: int = 2
 
     def __post_init__(self) -> None:
         if self.num_trials < 1:

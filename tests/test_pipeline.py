@@ -166,11 +166,16 @@ def test_corrupt_artifact_is_recomputed_not_read(quick_run, tmp_path: Path) -> N
 
     out = tmp_path / "run"
     shutil.copytree(SMOKE_DIR / "stages", out / "stages")
-    victim = next((out / "stages").glob("library-reset-*.npz"))
-    victim.write_bytes(victim.read_bytes()[:300])  # what a crash of a non-atomic writer would leave
-    with pytest.raises(ArtifactError):
-        load(victim)
+    # Corrupt every reset library in the copy: a cache used across config changes holds stale
+    # artifacts under other keys, and the one this run needs must be among the victims.
+    victims = sorted((out / "stages").glob("library-reset-*.npz"))
+    for victim in victims:
+        victim.write_bytes(victim.read_bytes()[:300])  # what a crash of a non-atomic writer would leave
+        with pytest.raises(ArtifactError):
+            load(victim)
     result = run(None, quick_config(), seed=0, out_dir=out, progress=False, evaluate=False)
     assert "library-reset" not in result.reused and "library-pick" in result.reused
-    load(victim)  # rewritten whole
+    rewritten = [v for v in victims if v.stat().st_size > 300]
+    assert len(rewritten) == 1  # the run's own artifact, rewritten whole
+    load(rewritten[0])
     assert result.libraries["reset"].states == quick_run.libraries["reset"].states

@@ -5,6 +5,7 @@ Orchestration that calls several stages (planning, timing, robot); the pipeline 
 
 from bayeskino.evaluation.executors import map_tasks as map_tasks
 from bayeskino.evaluation.executors import parse_executor as parse_executor
+from bayeskino.evaluation.metrics import band_amplitude as band_amplitude
 from bayeskino.evaluation.metrics import band_power_ratio as band_power_ratio
 from bayeskino.evaluation.metrics import dtw_to_nearest as dtw_to_nearest
 from bayeskino.evaluation.metrics import spectral_peak as spectral_peak
@@ -26,6 +27,7 @@ __all__ = [
     "EvaluationConfig",
     "MethodSpec",
     "ObstacleProtocol",
+    "band_amplitude",
     "band_power_ratio",
     "default_methods",
     "dtw_to_nearest",

@@ -16,7 +16,8 @@
 3. A trial succeeds when the whole task — pick, place, reset — reaches every goal within
    the tolerance, collision-free at every waypoint (re-checked densely at a finer step),
    ending each slice in a valid finishing state of its HSMM, with the shake present in the
-   placing slice (a spectral peak in 2–4 Hz of the timed trajectory).
+   placing slice (after a 1 Hz high-pass, a spectral peak in 2–4 Hz of the timed
+   trajectory, and a 2–4 Hz amplitude of at least half the demonstrated one).
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ from bayeskino.containers.primitives import PrimitiveLibrary
 from bayeskino.containers.robot import RobotSpec, Scene
 from bayeskino.errors import ConfigError
 from bayeskino.evaluation.executors import map_tasks
-from bayeskino.evaluation.metrics import SHAKE_BAND_HZ, band_power_ratio
+from bayeskino.evaluation.metrics import SHAKE_BAND_HZ, SHAKE_WINDOW_S, band_amplitude, band_power_ratio
 from bayeskino.evaluation.protocol import ObstacleProtocol, make_candidate_obstacles, trial_draws
 from bayeskino.evaluation.trial import EvalContext, MethodSpec, run_trial
 
@@ -121,8 +121,9 @@ def find_shake_state(demos: DemoSet, posterior: HSMMPosterior) -> tuple[int, flo
     the largest share is the shake if that share exceeds 0.3.
 
     Returns:
-        (state, demonstrated amplitude: mean over joints of the joint-angle std within the
-        shake segments, rad), or (-1, nan) when no state shakes.
+        (state, demonstrated amplitude: the mean over the shake segments of their 2–4 Hz
+        joint-angle amplitude, :func:`~bayeskino.evaluation.metrics.band_amplitude`, rad), or
+        (-1, nan) when no state shakes.
     """
     rate = 1.0 / float(np.median(np.diff(demos.demos[0].t)))
     shares: dict[int, list[float]] = {}
@@ -134,7 +135,7 @@ def find_shake_state(demos: DemoSet, posterior: HSMMPosterior) -> tuple[int, flo
         if q.shape[0] < 16:
             continue
         shares.setdefault(seg.state, []).append(band_power_ratio(q, rate, SHAKE_BAND_HZ))
-        amps.setdefault(seg.state, []).append(float(np.mean(np.std(q - q.mean(0), axis=0))))
+        amps.setdefault(seg.state, []).append(band_amplitude(q, rate, SHAKE_BAND_HZ, window_s=SHAKE_WINDOW_S))
     if not shares:
         return -1, float("nan")
     best = max(shares, key=lambda s: float(np.mean(shares[s])))

@@ -15,7 +15,14 @@ from bayeskino.containers.planning import PlannerConfig, SampleSpace, TaskPlan
 from bayeskino.containers.primitives import PrimitiveLibrary
 from bayeskino.containers.robot import RobotSpec, Scene
 from bayeskino.errors import BayeskinoError
-from bayeskino.evaluation.metrics import SHAKE_BAND_HZ, dtw_to_nearest, spectral_peak
+from bayeskino.evaluation.metrics import (
+    SHAKE_BAND_HZ,
+    SHAKE_HIGHPASS_HZ,
+    SHAKE_WINDOW_S,
+    band_amplitude,
+    dtw_to_nearest,
+    spectral_peak,
+)
 from bayeskino.evaluation.protocol import trial_scene
 
 __all__ = ["EvalContext", "MethodSpec", "run_trial"]
@@ -64,7 +71,8 @@ class EvalContext:
         slices: task slices in order.
         posteriors, libraries, spaces: per slice.
         shake_state: the shaking type of the placing slice (-1 when none).
-        shake_amplitude: demonstrated shake amplitude (joint-angle std in the shake), rad.
+        shake_amplitude: demonstrated shake amplitude (2–4 Hz RMS of the joint angles, norm over
+            joints, :func:`~bayeskino.evaluation.metrics.band_amplitude`), rad.
         demo_q: full demonstrated joint paths, (T_n, J) each.
         demo_slices: slice -> (start, stop) per demonstration.
         demo_rate_hz: demonstration sampling rate, Hz.
@@ -118,14 +126,24 @@ def _densify(q: np.ndarray, step: float) -> np.ndarray:
     return densify(q, step)
 
 
+#: A shake is present when its 2–4 Hz amplitude is at least this share of the demonstrated one.
+SHAKE_MIN_AMPLITUDE_RATIO: float = 0.5
+
+
 def _shake_metrics(ctx: EvalContext, q: np.ndarray, rate_hz: float) -> tuple[bool, float, float]:
-    """(present, peak frequency Hz, amplitude ratio) of a joint path sampled at ``rate_hz``."""
+    """(present, peak frequency Hz, amplitude ratio) of a joint path sampled at ``rate_hz``.
+
+    The shake is present when, above a 1 Hz high-pass (a slow bend of the primitive around an
+    obstacle is not the shake's business), the spectral peak lies in the shake band, and the
+    band's oscillation amplitude (RMS, best 1 s window) is at least half the demonstrated one (a path that merely
+    wiggles is no shake).
+    """
     if q.shape[0] < 16:
         return False, float("nan"), float("nan")
-    peak = spectral_peak(q, rate_hz)
-    amp = float(np.mean(np.std(q - np.mean(q, axis=0), axis=0)))
+    peak = spectral_peak(q, rate_hz, min_hz=SHAKE_HIGHPASS_HZ, highpass_hz=SHAKE_HIGHPASS_HZ)
+    amp = band_amplitude(q, rate_hz, SHAKE_BAND_HZ, window_s=SHAKE_WINDOW_S)
     ratio = amp / ctx.shake_amplitude if ctx.shake_amplitude > 0 else float("nan")
-    present = SHAKE_BAND_HZ[0] <= peak <= SHAKE_BAND_HZ[1]
+    present = SHAKE_BAND_HZ[0] <= peak <= SHAKE_BAND_HZ[1] and ratio >= SHAKE_MIN_AMPLITUDE_RATIO
     return bool(present), peak, ratio
 
 

@@ -8,7 +8,7 @@ from scipy.stats import binomtest
 
 from bayeskino.containers.evaluation import wilson_interval
 from bayeskino.errors import ValidationError
-from bayeskino.evaluation.metrics import band_power_ratio, dtw_to_nearest, spectral_peak
+from bayeskino.evaluation.metrics import band_amplitude, band_power_ratio, dtw_to_nearest, highpass, spectral_peak
 from bayeskino.evaluation.protocol import trial_draws
 
 
@@ -45,6 +45,34 @@ def test_shake_metrics_find_a_known_oscillation() -> None:
     assert spectral_peak(drift + shake, rate) == pytest.approx(3.1, abs=0.15)
     assert band_power_ratio(drift + shake, rate) > 0.8
     assert band_power_ratio(drift + 0.05 * np.sin(2 * np.pi * 0.8 * t)[:, None], rate) < 0.1
+
+
+def test_shake_under_a_slow_bend_is_found_after_the_high_pass() -> None:
+    # a shaking primitive bent around an obstacle: a 0.5 Hz bend of 0.3 rad under a 0.03 rad shake
+    rate = 100.0
+    t = np.arange(0, 3.2, 1 / rate)
+    bend = 0.3 * np.exp(-(((t - 1.6) / 0.5) ** 2))[:, None] * np.array([1.0, 0.5])  # a bump, ~0.6 Hz
+    shake = 0.03 * np.sin(2 * np.pi * 2.7 * t)[:, None] * np.array([1.0, 0.0])
+    assert spectral_peak(bend + shake, rate) < 1.0  # the bend holds the peak of the raw spectrum
+    assert spectral_peak(bend + shake, rate, min_hz=1.0, highpass_hz=1.0) == pytest.approx(2.7, abs=0.1)
+    # band RMS of a sinusoid of amplitude a is a / sqrt(2); the bend does not count
+    assert band_amplitude(bend + shake, rate) == pytest.approx(0.03 / np.sqrt(2), rel=0.05)
+    assert band_amplitude(bend, rate) < 0.001
+    assert highpass(bend, rate, 1.0).std() < 0.1 * bend.std()
+
+
+def test_band_amplitude_window_measures_a_partial_oscillation_at_its_strength() -> None:
+    rate = 100.0
+    t = np.arange(0, 8, 1 / rate)
+    x = np.where((t > 2) & (t < 4), 0.04 * np.sin(2 * np.pi * 3.0 * t), 0.0)
+    whole = band_amplitude(x, rate)
+    best = band_amplitude(x, rate, window_s=1.0)
+    assert whole == pytest.approx(0.04 / np.sqrt(2) * 0.5, rel=0.1)  # a quarter of the time: RMS halves
+    assert best == pytest.approx(0.04 / np.sqrt(2), rel=0.05)
+    with pytest.raises(ValidationError):
+        band_amplitude(x, rate, band=(2.0, 60.0))
+    with pytest.raises(ValidationError):
+        band_amplitude(x, rate, window_s=0.0)
 
 
 def test_dtw_to_nearest_picks_the_closest_path() -> None:

@@ -136,7 +136,7 @@ def figure_plans(
 def _save_fig7_trajectory(task: Any, demos: DemoSet, posteriors: Mapping[str, Any], path: Path) -> None:
     """Time a successful task plan and save it with its six Fig. 7 snapshot times."""
     from bayeskino.chain import gen3_spec
-    from bayeskino.evaluation.run import find_shake_state
+    from bayeskino.evaluation.run import find_shake_states
     from bayeskino.io import save
     from bayeskino.timing import time_plan
 
@@ -153,11 +153,11 @@ def _save_fig7_trajectory(task: Any, demos: DemoSet, posteriors: Mapping[str, An
 
     pick = slice_window("pick") if "pick" in names else (0.0, traj.duration)
     place_a, place_b = slice_window("place") if "place" in names else (pick[1], traj.duration)
-    shake_state, _ = find_shake_state(demos, posteriors["place"]) if "place" in posteriors else (-1, 0.0)
+    shake_states, _ = find_shake_states(demos, posteriors["place"]) if "place" in posteriors else ((), 0.0)
     shake = (place_a, place_b)
-    if "place" in names and shake_state >= 0:
+    if "place" in names and shake_states:
         i = names.index("place")
-        local = np.flatnonzero(task.plans[i].states == shake_state)
+        local = np.flatnonzero(np.isin(task.plans[i].states, shake_states))
         if local.size:
             g = starts[i] + int(local[0])
             shake = (float(seg_t[g]), float(seg_t[g + 1]))

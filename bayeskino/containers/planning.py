@@ -36,6 +36,9 @@ class SampleSpace:
         visited_states: labels of the states that every demonstration of the slice visits in the
             reference segmentation (the shake, in the placing slice); a planner option can
             require a plan to visit them all.
+        visit_any: labels of which a plan must visit at least one (empty: no such demand),
+            under the same planner option — for a feature the HSMM split over several states
+            (the shake of some demonstrations in one state, of the others in another).
     """
 
     slice_name: str
@@ -49,6 +52,7 @@ class SampleSpace:
     p_min: float
     dead_end: np.ndarray
     visited_states: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    visit_any: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
     def __post_init__(self) -> None:
         s = frozen_array(self, "states", self.states, ndim=1, dtype=np.int64)
@@ -62,6 +66,7 @@ class SampleSpace:
         frozen_array(self, "finishing_states", self.finishing_states, ndim=1, dtype=np.int64)
         dead = frozen_array(self, "dead_end", self.dead_end, shape=(k,), dtype=bool)
         frozen_array(self, "visited_states", self.visited_states, ndim=1, dtype=np.int64)
+        frozen_array(self, "visit_any", self.visit_any, ndim=1, dtype=np.int64)
         sums = p.sum(-1)
         ok = np.where(dead[None, :], np.isclose(sums, 0.0) | np.isclose(sums, 1.0), np.isclose(sums, 1.0))
         check(bool(np.all(ok)), self, "every row of p_next must sum to 1.")
@@ -150,8 +155,9 @@ class PlannerConfig:
             undeformed variants are always allowed.
         require_visits: a plan succeeds only when its path visits every state of
             ``SampleSpace.visited_states`` (the states all demonstrations of the slice went
-            through): the HSMM's transition posterior keeps prior mass on edges that bypass
-            the shake, and this keeps the demonstrated task structure.
+            through) and at least one of ``SampleSpace.visit_any`` when that is not empty: the
+            HSMM's transition posterior keeps prior mass on edges that bypass the shake, and
+            this keeps the demonstrated task structure.
         repair: collision repair (beyond the paper): when every candidate of a drawn column
             collides, the one with a valid end and the fewest colliding waypoints is bent
             around the obstacle by a smooth bump Σ_i b_i(s) c_i that vanishes with zero

@@ -15,7 +15,7 @@ from bayeskino.evaluation.protocol import trial_draws as trial_draws
 from bayeskino.evaluation.protocol import trial_scene as trial_scene
 from bayeskino.evaluation.run import EvaluationConfig as EvaluationConfig
 from bayeskino.evaluation.run import default_methods as default_methods
-from bayeskino.evaluation.run import find_shake_state as find_shake_state
+from bayeskino.evaluation.run import find_shake_states as find_shake_states
 from bayeskino.evaluation.run import make_context as make_context
 from bayeskino.evaluation.run import run_trials as run_trials
 from bayeskino.evaluation.trial import EvalContext as EvalContext
@@ -31,7 +31,7 @@ __all__ = [
     "band_power_ratio",
     "default_methods",
     "dtw_to_nearest",
-    "find_shake_state",
+    "find_shake_states",
     "make_candidate_obstacles",
     "make_context",
     "map_tasks",

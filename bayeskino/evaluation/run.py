@@ -19,7 +19,7 @@ from bayeskino.evaluation.metrics import SHAKE_BAND_HZ, SHAKE_WINDOW_S, band_amp
 from bayeskino.evaluation.protocol import ObstacleProtocol, make_candidate_obstacles, trial_draws
 from bayeskino.evaluation.trial import EvalContext, MethodSpec, run_trial
 
-__all__ = ["EvaluationConfig", "default_methods", "find_shake_state", "make_context", "run_trials"]
+__all__ = ["EvaluationConfig", "default_methods", "find_shake_states", "make_context", "run_trials"]
 
 
 #: Attempts per slice of the ``bayeskino`` method, N_max / _RESTARTS iterations each: the same
@@ -113,17 +113,20 @@ class EvaluationConfig:
             raise ConfigError("EvaluationConfig.tolerance must be > 0.")
 
 
-def find_shake_state(demos: DemoSet, posterior: HSMMPosterior) -> tuple[int, float]:
-    """The placing slice's shaking type: the state whose segments carry most 2–4 Hz power.
+def find_shake_states(demos: DemoSet, posterior: HSMMPosterior) -> tuple[tuple[int, ...], float]:
+    """The placing slice's shaking types: the states whose segments carry mostly 2–4 Hz power.
 
     No ground truth is used: for every state of the reference segmentation, the share of the
-    joint-angle spectral power in the shake band is averaged over its segments; the state with
-    the largest share is the shake if that share exceeds 0.3.
+    joint-angle spectral power in the shake band is averaged over its segments; every state
+    whose share exceeds 0.3 shakes. There may be several: the HSMM may segment the shake of
+    some demonstrations as one state and of the others as another (seen on the built-in demos),
+    and each of them is a demonstrated way to shake.
 
     Returns:
-        (state, demonstrated amplitude: the mean over the shake segments of their 2–4 Hz
-        joint-angle amplitude, :func:`~bayeskino.evaluation.metrics.band_amplitude`, rad), or
-        (-1, nan) when no state shakes.
+        (states, strongest share first; demonstrated amplitude: the mean over the shake
+        segments of their 2–4 Hz joint-angle amplitude,
+        :func:`~bayeskino.evaluation.metrics.band_amplitude`, rad), or ((), nan) when no state
+        shakes.
     """
     rate = 1.0 / float(np.median(np.diff(demos.demos[0].t)))
     shares: dict[int, list[float]] = {}
@@ -136,12 +139,11 @@ def find_shake_state(demos: DemoSet, posterior: HSMMPosterior) -> tuple[int, flo
             continue
         shares.setdefault(seg.state, []).append(band_power_ratio(q, rate, SHAKE_BAND_HZ))
         amps.setdefault(seg.state, []).append(band_amplitude(q, rate, SHAKE_BAND_HZ, window_s=SHAKE_WINDOW_S))
-    if not shares:
-        return -1, float("nan")
-    best = max(shares, key=lambda s: float(np.mean(shares[s])))
-    if float(np.mean(shares[best])) < 0.3:
-        return -1, float("nan")
-    return int(best), float(np.mean(amps[best]))
+    mean_share = {k: float(np.mean(v)) for k, v in shares.items()}
+    states = tuple(sorted((k for k, v in mean_share.items() if v >= 0.3), key=lambda k: -mean_share[k]))
+    if not states:
+        return (), float("nan")
+    return tuple(int(k) for k in states), float(np.mean([a for k in states for a in amps[k]]))
 
 
 def make_context(
@@ -175,13 +177,14 @@ def make_context(
     slice_goals = {s: np.asarray(goals[s] if s in goals else goals[SLICE_GOALS[s]], float) for s in slices}
 
     candidates = make_candidate_obstacles(demos, spec, config.protocol, seed=seed)
-    shake_state, amp = find_shake_state(demos, posteriors["place"]) if "place" in posteriors else (-1, np.nan)
+    shake_states, amp = find_shake_states(demos, posteriors["place"]) if "place" in posteriors else ((), np.nan)
     # The task's dynamic feature is the shake: plans of methods with ``require_visits`` must pass
-    # through the shaking state in the placing slice (and nothing more is imposed elsewhere).
+    # through one of the shaking states in the placing slice (and nothing more is imposed).
     spaces = {
         s: replace(
             sp,
-            visited_states=np.array([shake_state] if s == "place" and shake_state >= 0 else [], dtype=np.int64),
+            visited_states=np.zeros(0, np.int64),
+            visit_any=np.array(shake_states if s == "place" else (), dtype=np.int64),
         )
         for s, sp in spaces.items()
     }
@@ -202,7 +205,7 @@ def make_context(
         posteriors=dict(posteriors),
         libraries=dict(libraries),
         spaces=dict(spaces),
-        shake_state=shake_state,
+        shake_states=shake_states,
         shake_amplitude=amp,
         demo_q=tuple(d.q for d in demos.demos),
         demo_slices={s: demos.slices[s] for s in slices},
@@ -250,6 +253,6 @@ def run_trials(
             "margin": config.margin,
             "check_step": config.check_step,
             "recheck_step": config.recheck_step,
-            "shake_state": ctx.shake_state,
+            "shake_states": list(ctx.shake_states),
         },
     )

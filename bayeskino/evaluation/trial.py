@@ -70,7 +70,7 @@ class EvalContext:
         tolerance: goal tolerance δ, m.
         slices: task slices in order.
         posteriors, libraries, spaces: per slice.
-        shake_state: the shaking type of the placing slice (-1 when none).
+        shake_states: the shaking types of the placing slice (empty when none).
         shake_amplitude: demonstrated shake amplitude (2–4 Hz RMS of the joint angles, norm over
             joints, :func:`~bayeskino.evaluation.metrics.band_amplitude`), rad.
         demo_q: full demonstrated joint paths, (T_n, J) each.
@@ -92,7 +92,7 @@ class EvalContext:
     posteriors: Mapping[str, HSMMPosterior]
     libraries: Mapping[str, PrimitiveLibrary]
     spaces: Mapping[str, SampleSpace]
-    shake_state: int
+    shake_states: tuple[int, ...]
     shake_amplitude: float
     demo_q: tuple[np.ndarray, ...]
     demo_slices: Mapping[str, tuple[tuple[int, int], ...]]
@@ -222,16 +222,19 @@ def _run_tree(ctx: EvalContext, method: MethodSpec, scene: Scene, seed: int) -> 
     ee = fk(ctx.spec, task.q)[:, ctx.spec.ee_index, :3, 3]
     out["dtw_to_demo"] = dtw_to_nearest(ee, ctx.demo_ee)[0]
     place = next((p for p in task.plans if p.slice_name == "place"), None)
-    if place is not None and ctx.shake_state >= 0:
-        if ctx.shake_state not in set(place.states.tolist()):
+    if place is not None and ctx.shake_states:
+        ptraj = time_plan(place, ctx.posteriors["place"], ctx.spec)
+        rate = 1.0 / float(np.median(np.diff(ptraj.t)))
+        t_seg = ptraj.segment_times
+        shakes = [
+            _shake_metrics(ctx, ptraj.q[(ptraj.t >= t_seg[i]) & (ptraj.t <= t_seg[i + 1])], rate)
+            for i in np.flatnonzero(np.isin(ptraj.segment_states, ctx.shake_states))
+        ]
+        if not shakes:
             out["failure"] = "place:no_shake"
             return out
-        ptraj = time_plan(place, ctx.posteriors["place"], ctx.spec)
-        i = int(np.flatnonzero(ptraj.segment_states == ctx.shake_state)[0])
-        t_a, t_b = ptraj.segment_times[i], ptraj.segment_times[i + 1]
-        rate = 1.0 / float(np.median(np.diff(ptraj.t)))
-        seg = ptraj.q[(ptraj.t >= t_a) & (ptraj.t <= t_b)]
-        present, peak, ratio = _shake_metrics(ctx, seg, rate)
+        # the plan shakes if one of its shaking primitives does; report the strongest
+        present, peak, ratio = max(shakes, key=lambda m: (m[0], np.nan_to_num(m[2], nan=-1.0)))
         out.update(shake_present=present, shake_peak_hz=peak, shake_amplitude_ratio=ratio)
         if not present:
             out["failure"] = "place:shake_lost"

@@ -23,8 +23,8 @@
   (:func:`checkpoints`).
 * **Goal** (line 6): success when a new node's end effector (``ee_position`` of its end
   configuration) is within δ of the goal *and* its state is a valid finishing state of the
-  slice (with ``config.require_visits``, also: its path visits every state that all
-  demonstrations of the slice visit, e.g. the shake). The goal is tested at primitive ends
+  slice (with ``config.require_visits``, also: its path visits every state of
+  ``space.visited_states`` and one of ``space.visit_any``, e.g. the shake). The goal is tested at primitive ends
   only: stopping mid-primitive would cut its dynamics.
 * **Stop** at success, when the termination condition fires (N_max iterations, time limit;
   status TIMEOUT), or when the pool is empty (the discrete space is exhausted; status
@@ -367,10 +367,16 @@ def plan(
     goal, tol = problem.goal_position, problem.goal_tolerance
     n_states, n_cols = space.states.size, space.variant_state.size
     finishing = np.isin(space.states, space.finishing_states)
-    required = 0
+    required, required_any = 0, 0
     if config.require_visits:
         for k in np.flatnonzero(np.isin(space.states, space.visited_states)):
             required |= 1 << int(k)
+        for k in np.flatnonzero(np.isin(space.states, space.visit_any)):
+            required_any |= 1 << int(k)
+        if space.visit_any.size and not required_any:
+            raise SampleSpaceError(
+                f"visit_any {space.visit_any.tolist()} names no state of the sample space {space.states.tolist()}."
+            )
     col_score = _column_scores(space)
     per_tree = config.draws == "per_tree"
     draw = int(rng.integers(space.num_draws)) if per_tree else -1
@@ -422,13 +428,21 @@ def plan(
         table_h = space.p_next[draw] if per_tree else mean_table
         hops = _hops_to_finish(space, table_h).astype(float)
         # with require_visits, a node that has not visited a required state yet is as far as
-        # the way to that state and on from it to a finishing state
+        # the way to that state and on from it to a finishing state; for the visit_any group,
+        # the way through the nearest of its states
         req = [int(r) for r in range(n_states) if required >> r & 1]
         via = {r: _hops_to(space, table_h, np.arange(n_states) == r).astype(float) + hops[r] for r in req}
+        group = [int(r) for r in range(n_states) if required_any >> r & 1]
+        if group:
+            via_any = np.min([_hops_to(space, table_h, np.arange(n_states) == r) + hops[r] for r in group], axis=0)
+            in_group = np.isin(np.arange(n_states), group)
         root_hops = float(hops[p_start > 0].min() + 1)
         if req:
             root_hops = max(root_hops, max(float(via[r][p_start > 0].min() + 1) for r in req))
-        finite = np.concatenate([hops[hops <= n_states], *[v[v <= 2 * n_states] for v in via.values()]])
+        if group:
+            root_hops = max(root_hops, float(via_any[p_start > 0].min() + 1))
+        extra = [via_any[via_any <= 2 * n_states]] if group else []
+        finite = np.concatenate([hops[hops <= n_states], *[v[v <= 2 * n_states] for v in via.values()], *extra])
         h_max = max(1.0, float(finite.max(initial=0.0)) + 1)
         d0 = max(float(np.linalg.norm(ee_goal0 - goal)), 1e-9)
 
@@ -438,6 +452,8 @@ def plan(
             for r in req:
                 if not visits >> r & 1:
                     h = np.maximum(h, np.where(ks == r, hops[ks], via[r][ks]))
+            if group and not visits & required_any:
+                h = np.maximum(h, np.where(in_group[ks], hops[ks], via_any[ks]))
             return h
 
         def weight(node_dist: float, kidx: int, visits: int = 0) -> float:
@@ -542,7 +558,7 @@ def plan(
                 traj = trajs[i] if deforming or repaired[i] else None
                 child = tree.add(qn, node, int(c), ck, tree.depth[node] + 1, float(dn), traj, cand_offs[i])
                 tree.children[node] += 1
-                if dn <= tol and finishing[ck] and tree.visits[child] & required == required:
+                if dn <= tol and finishing[ck] and _visits_ok(tree.visits[child], required, required_any):
                     found = child
                     break
                 if tree.depth[child] < max_d and not space.dead_end[ck]:
@@ -571,9 +587,15 @@ def plan(
             col_score,
             p_start,
             required,
+            required_any,
         )
         n_motion_checks += extra
     return _make_plan(tree, nodes, dq, space, draw, status, n_state_checks, n_motion_checks, n_iter, t_start, problem)
+
+
+def _visits_ok(visits: int, required: int, required_any: int) -> bool:
+    """Whether a path's visited-state bits include every ``required`` bit and one ``required_any`` bit."""
+    return visits & required == required and (not required_any or bool(visits & required_any))
 
 
 @dataclass(frozen=True)
@@ -795,6 +817,7 @@ def _shortcut(
     col_score: np.ndarray,
     p_start: np.ndarray,
     required: int = 0,
+    required_any: int = 0,
 ) -> tuple[list[int], int]:
     """Drop runs of primitives when the state machine allows it and the path gets shorter.
 
@@ -827,11 +850,11 @@ def _shortcut(
                     continue
                 if b == m and not finishing[space.variant_state[new[-1]]]:
                     continue
-                if required:
+                if required or required_any:
                     mask = 0
                     for c_new in new:
                         mask |= 1 << int(space.variant_state[c_new])
-                    if mask & required != required:
+                    if not _visits_ok(mask, required, required_any):
                         continue
                 q = tree.q[nodes[a - 1]] if a > 0 else tree.q[0]
                 ok, qs = True, []

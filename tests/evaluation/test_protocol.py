@@ -83,3 +83,27 @@ def test_dtw_to_nearest_picks_the_closest_path() -> None:
     d, i = dtw_to_nearest(path, [demo_a, demo_b])
     assert i == 1
     assert d == pytest.approx(0.01, abs=0.01)
+
+
+def test_find_shake_states_finds_a_shake_split_over_two_states() -> None:
+    from dataclasses import replace
+
+    from bayeskino.demos import make_bartender_demos
+    from bayeskino.evaluation.run import find_shake_states
+    from bayeskino.primitives.ground_truth import posterior_from_labels
+
+    demos = make_bartender_demos(3, seed=0)
+    shake, rest = demos.phase_names.index("shake"), demos.phase_names.index("rest")
+    states, amp = find_shake_states(demos, posterior_from_labels(demos, "place"))
+    assert states == (shake,)
+    # the generator's elbow amplitude is 0.03-0.06 rad; the band RMS (norm over joints) is near amp / sqrt(2)
+    elbow = demos.ground_truth["shake_amplitude"]
+    assert 0.5 * elbow.min() / np.sqrt(2) < amp < 2.0 * elbow.max()
+    # the second demonstration's shake segmented as another state (label 0 does not occur in the
+    # placing slice): both states shake, and nothing else does
+    d1 = demos.demos[1]
+    split = replace(
+        demos, demos=(demos.demos[0], replace(d1, phase=np.where(d1.phase == shake, rest, d1.phase)), *demos.demos[2:])
+    )
+    states, _ = find_shake_states(split, posterior_from_labels(split, "place"))
+    assert sorted(states) == sorted((shake, rest))

@@ -210,6 +210,26 @@ def test_require_visits_keeps_the_demonstrated_states(setup):
     assert all({2, 5, 7} <= set(p.states.tolist()) for p in kept if p.success)
 
 
+def test_visit_any_needs_one_state_of_the_group(setup):
+    from dataclasses import replace
+
+    sp, lib = setup
+    world = CircleWorld(EASY)
+    strict = PlannerConfig(max_iterations=600, time_limit_s=None, waypoint_step=0.05, require_visits=True)
+    # one-state group: as strict as requiring state 5
+    only5 = replace(sp, visited_states=np.zeros(0, np.int64), visit_any=np.array([5]))
+    kept = [_plan((only5, lib), world, seed=s, config=strict) for s in range(20)]
+    assert sum(p.success for p in kept) >= 14
+    assert all(5 in p.states for p in kept if p.success)
+    # a group that also holds the start type 2 is met by every path: the bypass 2 -> 7 comes back
+    either = replace(sp, visited_states=np.zeros(0, np.int64), visit_any=np.array([2, 5]))
+    loose = [_plan((either, lib), world, seed=s, config=strict) for s in range(30)]
+    assert any(p.success and 5 not in p.states for p in loose)
+    assert all({2, 5} & set(p.states.tolist()) for p in loose if p.success)
+    with pytest.raises(SampleSpaceError, match="visit_any"):
+        _plan((replace(sp, visit_any=np.array([99])), lib), world, seed=0, config=strict)
+
+
 def test_hops_through_a_required_state():
     from _toys import PLACE_REF, PLACE_T, PLACE_TYPES
 

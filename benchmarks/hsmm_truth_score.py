@@ -2,7 +2,8 @@
 
 Run: ``python benchmarks/hsmm_truth_score.py --seed 0 --ar-order 1`` (bartender slices) or
 ``--lasa`` (three LASA shapes chained, as ``tests/test_lasa.py``); ``--set key=value`` overrides
-any :class:`HSMMConfig` field (e.g. ``--set ar_structure=paired --set emission=diag``).
+any :class:`HSMMConfig` field (e.g. ``--set ar_structure=paired --set emission=diag``; segmental
+emissions: ``--ar-order 0 --set emission=segmental --set float64=True``).
 
 For each slice it fits the HSMM (``fit_arrays`` with the split-merge warm-up), reports the frame
 accuracy after one-to-one matching, and scores both the reference segmentation and the
@@ -55,7 +56,8 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], help="HSMMConfig field=value")
     args = ap.parse_args()
     extra = {
-        k: ast.literal_eval(v) if v[:1].isdigit() or v[:1] in "-[(" else v for k, v in (s.split("=") for s in args.set)
+        k: ast.literal_eval(v) if v[:1].isdigit() or v[:1] in "-[(" or v in ("True", "False") else v
+        for k, v in (s.split("=") for s in args.set)
     }
     if args.lasa:
         sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))

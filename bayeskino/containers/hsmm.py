@@ -27,7 +27,14 @@ class HSMMConfig:
         alpha, gamma: HDP concentrations (rows ~ Dir(alpha beta + kappa e_i), beta ~ Dir(gamma/L)).
         kappa: sticky self-transition bias (only meaningful for geometric durations).
         init_concentration: Dirichlet concentration of the initial-state distribution.
-        emission: ``"full"`` or ``"diag"`` Gaussian covariance.
+        emission: ``"full"`` or ``"diag"`` Gaussian covariance; ``"segmental"``: segmental-regression
+            emissions (:mod:`bayeskino.hsmm.segmental`): every segment of state k follows the state's
+            curve ``B_k phi(u)`` (Legendre polynomials of degree <= 5 in the segment's normalised
+            phase u) with AR(1) residuals (coefficient 0.9) and a full covariance, under the AR
+            emissions' MNIW prior (``ar_prior_precision``, ``ar_noise_scale``). Needs
+            ``ar_order=0``, the Gibbs sampler and ``float64=True``; a sweep costs about 25 times the AR
+            emissions' (1.5 s on the 5-demonstration place slice, CPU). Experimental: it does not
+            reach the bartender / LASA accuracy goals (see benchmarks/hsmm_segment_score.py).
         niw_kappa0, niw_nu0_extra: NIW prior strength; nu0 = F + niw_nu0_extra.
         niw_scale: prior mean covariance ``niw_scale * I`` (standardised units) when
             ``niw_nu0_extra > 1``, i.e. Psi0 = niw_scale (nu0 - F - 1) I; a large ``niw_nu0_extra``
@@ -81,7 +88,7 @@ class HSMMConfig:
     gamma: float = 6.0
     kappa: float = 0.0
     init_concentration: float = 6.0
-    emission: Literal["full", "diag"] = "full"
+    emission: Literal["full", "diag", "segmental"] = "full"
     niw_kappa0: float = 0.25
     niw_nu0_extra: float = 2.0
     niw_scale: float = 1.0
@@ -135,8 +142,14 @@ class HSMMConfig:
             raise ConfigError("HSMMConfig.niw_nu0_extra must be > 0 (nu0 > F - 1 + 1 keeps the mean finite).")
         if self.duration not in ("poisson", "negbin", "geometric"):
             raise ConfigError(f"HSMMConfig.duration must be poisson, negbin or geometric, got {self.duration!r}.")
-        if self.emission not in ("full", "diag"):
-            raise ConfigError(f"HSMMConfig.emission must be full or diag, got {self.emission!r}.")
+        if self.emission not in ("full", "diag", "segmental"):
+            raise ConfigError(f"HSMMConfig.emission must be full, diag or segmental, got {self.emission!r}.")
+        if self.emission == "segmental" and (self.ar_order != 0 or self.sampler != "gibbs" or not self.float64):
+            raise ConfigError(
+                "HSMMConfig.emission='segmental' needs ar_order=0, sampler='gibbs' and float64=True (its segment "
+                f"scores cancel in float32); got ar_order={self.ar_order}, sampler={self.sampler!r}, "
+                f"float64={self.float64}."
+            )
         if self.features not in ("q", "qd", "q+qd"):
             raise ConfigError(f"HSMMConfig.features must be q, qd or q+qd, got {self.features!r}.")
         if self.sampler not in ("gibbs", "nuts"):

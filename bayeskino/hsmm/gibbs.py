@@ -34,6 +34,11 @@ down to the tiny innovations in float32. The first p frames of each sequence are
 on (emission log-density 0 under every state, outside the statistics).
 With ``emission="diag"`` each output dimension is an independent Normal-inverse-gamma regression.
 
+Segmental emissions (``emission="segmental"``, :mod:`.segmental`, experimental): step 2 draws the
+segmentation from a (N, T, D, L) tensor of whole-segment log-likelihoods instead of per-frame
+densities, and the emission update is the MNIW one above on each frame's segment-phase
+regressors and quasi-differenced observation (prior mean 0, no reference centring: float64).
+
 The kernel's collected sample (``sample_field = "draw"``) is a :class:`GibbsDraw`: the parameters
 *used* for the segmentation of the same sweep, so every draw is a consistent (theta, z) pair.
 """
@@ -49,7 +54,8 @@ from jax.scipy.special import digamma, gammaln, polygamma
 from numpyro.infer.mcmc import MCMCKernel
 
 from bayeskino.containers.hsmm import HSMMConfig
-from bayeskino.hsmm import ar_paired
+from bayeskino.errors import HSMMError
+from bayeskino.hsmm import ar_paired, segmental
 from bayeskino.hsmm._random import log_gamma_sample
 from bayeskino.hsmm.durations import AbstractDuration, duration_family, duration_tables
 from bayeskino.hsmm.messages import HSMMSample, hsmm_sample
@@ -114,6 +120,23 @@ class GibbsDraw(NamedTuple):
     log_joint: Array
     num_segments: Array
     ar: Array | None = None
+
+
+class SegmentalStats(NamedTuple):
+    """Per-state statistics of segmental emissions, in the AR layout.
+
+    A named tuple (not a plain one) because they are not additive over states: relabelling
+    frames joins or cuts segments, which changes their regressors, so split-merge scores
+    recompute them from the labels.
+    """
+
+    count: Array
+    sx: Array
+    sxx: Array
+    n: Array
+    srr: Array
+    syr: Array
+    syy: Array
 
 
 class GibbsState(NamedTuple):
@@ -323,6 +346,7 @@ class HSMMGibbs(MCMCKernel):
         self.xx = jnp.einsum("ntf,ntg->ntfg", self.x, self.x).reshape(n, t, f * f)
         self.label_dtype = jnp.int8 if config.max_states < 127 else jnp.int16
         self.ar_order = int(config.ar_order)
+        self.segmental = config.emission == "segmental"
         self.paired = config.ar_structure in ("paired", "located") and self.ar_order > 0
         self.located = config.ar_structure == "located" and self.ar_order > 0
         if self.paired:
@@ -344,6 +368,12 @@ class HSMMGibbs(MCMCKernel):
             self.yr = jnp.einsum("ntf,ntp->ntfp", resid, self.reg).reshape(n, t, f * p)
             self.ryy = jnp.einsum("ntf,ntg->ntfg", resid, resid).reshape(n, t, f * f)
             self.m0 = ar_prior_mean(f, self.ar_order, self.dtype) - self.m_ref  # prior mean of B = A - M_ref
+        elif self.segmental:
+            p = segmental.SEGMENT_DEGREE + 1
+            self.num_regressors = p
+            self.y_tilde = segmental.quasi_differenced(self.x, segmental.SEGMENT_RHO) * mask[..., None]
+            self.m_ref = jnp.zeros((f, p), self.dtype)  # B_k has prior mean 0 (the curve is the data's)
+            self.m0 = jnp.zeros((f, p), self.dtype)
         else:
             self.num_regressors = 0
         self._init_jit = jax.jit(self._init_impl)
@@ -386,7 +416,14 @@ class HSMMGibbs(MCMCKernel):
 
     # ----------------------------------------------------------------------------- pieces
     def emission_log_likelihoods(self, params: GibbsParams) -> Array:
-        """(N, T, L) emission log densities of the kernel's data under ``params`` (Gaussian or AR)."""
+        """(N, T, L) emission log densities of the kernel's data under ``params`` (Gaussian or AR).
+
+        Segmental emissions have no per-frame densities: see :meth:`segment_log_likelihoods`.
+        """
+        if self.segmental:
+            raise HSMMError(
+                "emission='segmental' scores whole segments, not frames: use HSMMGibbs.segment_log_likelihoods."
+            )
         if self.paired:
             var = jnp.diagonal(params.cov, axis1=1, axis2=2)
             if not self.located:
@@ -398,6 +435,18 @@ class HSMMGibbs(MCMCKernel):
         if self.ar_order > 0:
             return ar_emission_log_likelihoods(self.x, self.reg, params.ar, params.cov, self.ar_order)
         return emission_log_likelihoods(self.x, params.mean, params.cov)
+
+    def segment_log_likelihoods(self, params: GibbsParams) -> Array:
+        """(N, T, D, L) log-likelihoods of every segment ``[s, s + d)`` under every state (segmental emissions)."""
+        return segmental.segment_log_likelihoods(
+            self.y_tilde,
+            params.ar,
+            params.cov,
+            self.lengths,
+            segmental.SEGMENT_DEGREE,
+            segmental.SEGMENT_RHO,
+            self.config.max_duration,
+        )
 
     def _prior_params(self, key: Array) -> GibbsParams:
         cfg, num, f, dt = self.config, self.config.max_states, self.num_features, self.dtype
@@ -416,7 +465,7 @@ class HSMMGibbs(MCMCKernel):
             zj = jnp.zeros((num, j), dt)
             zr, zy = jnp.zeros((num, j, p, p), dt), jnp.zeros((num, f, p), dt)
             zero_stats += (zero_n, zr, zy, jnp.zeros((num, f), dt), zj, zj)
-        elif self.ar_order > 0:
+        elif self.ar_order > 0 or self.segmental:
             p = self.num_regressors
             zero_stats += (zero_n, jnp.zeros((num, p, p), dt), jnp.zeros((num, f, p), dt), jnp.zeros((num, f, f), dt))
         mean, cov, ar = self._sample_emissions(ke, *zero_stats)
@@ -447,7 +496,7 @@ class HSMMGibbs(MCMCKernel):
         """
         if self.paired:
             return self._sample_paired(key, *stats)
-        if self.ar_order > 0:
+        if self.ar_order > 0 or self.segmental:
             return self._sample_ar(key, *stats)
         mean, cov = self._sample_niw(key, *stats)
         return mean, cov, jnp.zeros((*mean.shape, 0), self.dtype)
@@ -477,7 +526,7 @@ class HSMMGibbs(MCMCKernel):
         nu0 = f + cfg.niw_nu0_extra
         nu_n = nu0 + count
         m_n = sx / kappa_n[:, None]
-        if cfg.emission == "full":
+        if cfg.emission != "diag":
             psi0 = cfg.niw_scale * (nu0 - f - 1.0 if nu0 - f - 1.0 > 0 else 1.0) * jnp.eye(f, dtype=dt)
             psi_n = psi0[None] + sxx - kappa_n[:, None, None] * m_n[:, :, None] * m_n[:, None, :]
             psi_n = 0.5 * (psi_n + jnp.swapaxes(psi_n, 1, 2))
@@ -499,7 +548,7 @@ class HSMMGibbs(MCMCKernel):
         """(nu0, psi_s): IW(nu0, psi_s I) (full) or per-dimension IG(nu0 / 2, psi_s / 2) (diag)."""
         cfg, f = self.config, self.num_features
         nu0 = f + cfg.niw_nu0_extra
-        if cfg.emission == "full":
+        if cfg.emission != "diag":
             return nu0, cfg.ar_noise_scale * (nu0 - f - 1.0 if nu0 - f - 1.0 > 0 else 1.0)
         return nu0, cfg.ar_noise_scale * max(nu0 - 2.0, 1e-3)
 
@@ -569,7 +618,7 @@ class HSMMGibbs(MCMCKernel):
         k_cov, k_a = jax.random.split(key)
         nu0, _ = self._ar_noise_prior()
         nu_n = nu0 + n
-        if cfg.emission == "full":
+        if cfg.emission != "diag":
             cov, xf = self._inverse_wishart(k_cov, psi_n, nu_n)
         else:
             b_n = 0.5 * jnp.diagonal(psi_n, axis1=1, axis2=2)
@@ -596,6 +645,14 @@ class HSMMGibbs(MCMCKernel):
         count = jnp.sum(w, axis=(0, 1))
         sx = jnp.einsum("ntl,ntf->lf", w, self.x)
         sxx = jnp.einsum("ntl,ntk->lk", w, self.xx).reshape(num, f, f)
+        if self.segmental:
+            reg = segmental.frame_regressors(
+                labels, self.lengths, segmental.SEGMENT_DEGREE, segmental.SEGMENT_RHO
+            ).astype(self.dtype)
+            srr = jnp.einsum("ntl,ntp,ntq->lpq", w, reg, reg)
+            syr = jnp.einsum("ntl,ntf,ntp->lfp", w, self.y_tilde, reg)
+            syy = jnp.einsum("ntl,ntf,ntg->lfg", w, self.y_tilde, self.y_tilde)
+            return SegmentalStats(count, sx, sxx, count, srr, syr, syy)
         if self.ar_order == 0:
             return count, sx, sxx
         wa = onehot * self.mask_ar[..., None]
@@ -766,7 +823,7 @@ class HSMMGibbs(MCMCKernel):
             j = self.num_joints
             ar = ar_paired.paired_collapsed(*ar_stats[:4], self.m0, self.config.ar_prior_precision, a0, b0, first=j)
             return ar + ar_paired.location_collapsed(*self._location_stats(ar_stats), *self._location_prior())
-        if self.ar_order > 0:
+        if self.ar_order > 0 or self.segmental:
             return self._collapsed_ar(*ar_stats)
         return self._collapsed_niw(count, sx, sxx)
 
@@ -781,7 +838,7 @@ class HSMMGibbs(MCMCKernel):
         nu0, psi_s = self._ar_noise_prior()
         logdet_k = 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol_k, axis1=1, axis2=2)), axis=1)
         half_k = 0.5 * (p * math.log(cfg.ar_prior_precision) - logdet_k)
-        if cfg.emission == "full":
+        if cfg.emission != "diag":
             return _iw_evidence(n, nu0, psi_s, psi_n) + f * half_k
         b_n = 0.5 * jnp.diagonal(psi_n, axis1=1, axis2=2)
         per_dim = half_k[:, None] + _ig_evidence(n, 0.5 * nu0, 0.5 * psi_s, b_n)
@@ -794,7 +851,7 @@ class HSMMGibbs(MCMCKernel):
         nu0 = f + cfg.niw_nu0_extra
         m_n = sx / kappa_n[:, None]
         half_log_kappa = 0.5 * f * (jnp.log(cfg.niw_kappa0) - jnp.log(kappa_n))
-        if cfg.emission == "full":
+        if cfg.emission != "diag":
             psi_s = cfg.niw_scale * (nu0 - f - 1.0 if nu0 - f - 1.0 > 0 else 1.0)
             psi0 = psi_s * jnp.eye(f, dtype=dt)
             psi_n = psi0[None] + sxx - kappa_n[:, None, None] * m_n[:, :, None] * m_n[:, None, :]
@@ -835,19 +892,30 @@ class HSMMGibbs(MCMCKernel):
         params = state.params
         key, k_ffbs, k_upd = jax.random.split(state.rng_key, 3)
         geometric = cfg.duration == "geometric"
-        ll = self.emission_log_likelihoods(params)
         log_tr = _hsmm_transition(params.log_rows, geometric)
         tables = duration_tables(self.family, params.duration, cfg.max_duration)
-        smp, loglik = hsmm_sample(
-            k_ffbs,
-            params.log_initial,
-            log_tr,
-            tables[0],
-            tables[1],
-            ll,
-            length=self.lengths,
-            censored=cfg.censored,
-        )
+        if self.segmental:
+            smp, loglik = segmental.segment_sample(
+                k_ffbs,
+                params.log_initial,
+                log_tr,
+                tables[0],
+                tables[1],
+                self.segment_log_likelihoods(params),
+                self.lengths,
+                censored=cfg.censored,
+            )
+        else:
+            smp, loglik = hsmm_sample(
+                k_ffbs,
+                params.log_initial,
+                log_tr,
+                tables[0],
+                tables[1],
+                self.emission_log_likelihoods(params),
+                length=self.lengths,
+                censored=cfg.censored,
+            )
         labels = jnp.maximum(smp.states, 0)
         stats = self._emission_stats(labels)
         log_joint = self._log_joint(params, log_tr, tables, stats, smp)

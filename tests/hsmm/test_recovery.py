@@ -95,7 +95,13 @@ def test_bartender_states_and_shake(bartender_fits):
     "different places (rest with grasp, rest with retreat) and consecutive movements (lift, to_shake, carry), "
     "a model limit no sampler change fixes; only seed-0 place is a sampler miss. Change-point starts "
     "(init_changepoints=1) find the denser 2-state pick on seed 0 (0.71). Per-joint AR (ar_structure='paired') "
-    "0.72/0.51/0.76, with a Gaussian location of the positions ('located') 0.62/0.39/0.61 (seed 0). Issue 3",
+    "0.72/0.51/0.76, with a Gaussian location of the positions ('located') 0.62/0.39/0.61 (seed 0). "
+    "Segmental-regression emissions (emission='segmental', float64=True, ar_prior_precision=0.001; a quintic "
+    "curve in each segment's normalised phase with AR(1) residuals): seed 0 pick/place/reset 0.62/0.48/0.46, "
+    "5/12/4 states, truth 651/2521/1130 nats below the fit: they give groups of demonstrations states of their "
+    "own (benchmarks/hsmm_segment_score.py; with per-segment random offsets/slopes, scored but not built, the "
+    "truth is still only -94..+233 nats from its best alternative). "
+    "Issue 3",
 )
 def test_bartender_phase_accuracy(bartender_fits):
     from bayeskino import hsmm

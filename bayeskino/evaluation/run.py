@@ -95,6 +95,12 @@ class EvaluationConfig:
         recheck_step: step of the independent dense re-check, rad.
         methods: method names to run (a subset of :func:`default_methods`), or empty for all.
         executor: ``"local"``, ``"local:N"``, ``"inline"`` or ``"dask://HOST:PORT"``.
+        shake_route: which shaking states a placing plan of a ``require_visits`` method must
+            pass through (:func:`find_shake_states`): ``"strongest"`` — the state with the
+            largest 2–4 Hz share; ``"any"`` — one of them. Both are demonstrated ways to shake;
+            "any" gives the planner more primitives, but on the built-in demos of seed 1 the
+            second state's route (a shake the HSMM cut into three segments) cost successes
+            (93 vs 96/100), so "strongest" is the default.
     """
 
     num_trials: int = 100
@@ -105,8 +111,11 @@ class EvaluationConfig:
     recheck_step: float = 0.005
     methods: tuple[str, ...] = ()
     executor: str = "local"
+    shake_route: str = "strongest"
 
     def __post_init__(self) -> None:
+        if self.shake_route not in ("strongest", "any"):
+            raise ConfigError(f"EvaluationConfig.shake_route must be 'strongest' or 'any', got {self.shake_route!r}.")
         if self.num_trials < 1:
             raise ConfigError("EvaluationConfig.num_trials must be >= 1.")
         if not self.tolerance > 0:
@@ -178,6 +187,8 @@ def make_context(
 
     candidates = make_candidate_obstacles(demos, spec, config.protocol, seed=seed)
     shake_states, amp = find_shake_states(demos, posteriors["place"]) if "place" in posteriors else ((), np.nan)
+    if config.shake_route == "strongest":
+        shake_states = shake_states[:1]
     # The task's dynamic feature is the shake: plans of methods with ``require_visits`` must pass
     # through one of the shaking states in the placing slice (and nothing more is imposed).
     spaces = {

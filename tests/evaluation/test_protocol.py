@@ -107,3 +107,12 @@ def test_find_shake_states_finds_a_shake_split_over_two_states() -> None:
     )
     states, _ = find_shake_states(split, posterior_from_labels(split, "place"))
     assert sorted(states) == sorted((shake, rest))
+
+
+def test_evaluation_config_rejects_an_unknown_shake_route() -> None:
+    from bayeskino.errors import ConfigError
+    from bayeskino.evaluation.run import EvaluationConfig
+
+    assert EvaluationConfig().shake_route == "strongest"
+    with pytest.raises(ConfigError, match="shake_route"):
+        EvaluationConfig(shake_route="all")

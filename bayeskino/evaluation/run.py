@@ -82,6 +82,9 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
     )
 
 
+_SHAKE_ROUTES = ("strongest", "any", "strongest_then_any")
+
+
 @dataclass(frozen=True, slots=True)
 class EvaluationConfig:
     """Settings of the 100-trial evaluation.
@@ -97,10 +100,13 @@ class EvaluationConfig:
         executor: ``"local"``, ``"local:N"``, ``"inline"`` or ``"dask://HOST:PORT"``.
         shake_route: which shaking states a placing plan of a ``require_visits`` method must
             pass through (:func:`find_shake_states`): ``"strongest"`` — the state with the
-            largest 2–4 Hz share; ``"any"`` — one of them. Both are demonstrated ways to shake;
-            "any" gives the planner more primitives, but on the built-in demos of seed 1 the
-            second state's route (a shake the HSMM cut into three segments) cost successes
-            (93 vs 96/100), so "strongest" is the default.
+            largest 2–4 Hz share; ``"any"`` — one of them; ``"strongest_then_any"`` (default) —
+            the strongest, and when that task fails at or after the placing slice, the task is
+            planned once more (same seed) accepting any. Both are demonstrated ways to shake;
+            on the built-in demos of seed 1, "any" alone cost successes (93 vs 96/100: the
+            second state's route is the shake cut into three segments, and the informed choice
+            spreads the trees over both routes), yet it solved two of the four trials that
+            "strongest" failed — the fallback keeps every success of "strongest" and adds those.
     """
 
     num_trials: int = 100
@@ -111,11 +117,11 @@ class EvaluationConfig:
     recheck_step: float = 0.005
     methods: tuple[str, ...] = ()
     executor: str = "local"
-    shake_route: str = "strongest"
+    shake_route: str = "strongest_then_any"
 
     def __post_init__(self) -> None:
-        if self.shake_route not in ("strongest", "any"):
-            raise ConfigError(f"EvaluationConfig.shake_route must be 'strongest' or 'any', got {self.shake_route!r}.")
+        if self.shake_route not in _SHAKE_ROUTES:
+            raise ConfigError(f"EvaluationConfig.shake_route must be one of {_SHAKE_ROUTES}, got {self.shake_route!r}.")
         if self.num_trials < 1:
             raise ConfigError("EvaluationConfig.num_trials must be >= 1.")
         if not self.tolerance > 0:
@@ -187,18 +193,23 @@ def make_context(
 
     candidates = make_candidate_obstacles(demos, spec, config.protocol, seed=seed)
     shake_states, amp = find_shake_states(demos, posteriors["place"]) if "place" in posteriors else ((), np.nan)
-    if config.shake_route == "strongest":
-        shake_states = shake_states[:1]
+
     # The task's dynamic feature is the shake: plans of methods with ``require_visits`` must pass
     # through one of the shaking states in the placing slice (and nothing more is imposed).
-    spaces = {
-        s: replace(
-            sp,
-            visited_states=np.zeros(0, np.int64),
-            visit_any=np.array(shake_states if s == "place" else (), dtype=np.int64),
-        )
-        for s, sp in spaces.items()
-    }
+    def requiring(states: tuple[int, ...]) -> dict[str, SampleSpace]:
+        return {
+            s: replace(
+                sp,
+                visited_states=np.zeros(0, np.int64),
+                visit_any=np.array(states if s == "place" else (), dtype=np.int64),
+            )
+            for s, sp in spaces.items()
+        }
+
+    first = shake_states[:1] if config.shake_route != "any" else shake_states
+    fallback = None
+    if config.shake_route == "strongest_then_any" and len(shake_states) > 1:
+        fallback = requiring(shake_states)
     methods = default_methods(planner)
     if config.methods:
         unknown = set(config.methods) - {m.name for m in methods}
@@ -215,8 +226,9 @@ def make_context(
         slices=slices,
         posteriors=dict(posteriors),
         libraries=dict(libraries),
-        spaces=dict(spaces),
-        shake_states=shake_states,
+        spaces=requiring(first),
+        fallback_spaces=fallback,
+        shake_states=shake_states if fallback is not None else first,
         shake_amplitude=amp,
         demo_q=tuple(d.q for d in demos.demos),
         demo_slices={s: demos.slices[s] for s in slices},

@@ -70,7 +70,11 @@ class EvalContext:
         tolerance: goal tolerance δ, m.
         slices: task slices in order.
         posteriors, libraries, spaces: per slice.
-        shake_states: the shaking types of the placing slice (empty when none).
+        shake_states: the shaking types of the placing slice (empty when none): a plan's shake
+            is looked for in its segments of these types.
+        fallback_spaces: per slice, the spaces of a second try of a ``require_visits`` method
+            whose task failed at or after the placing slice (any shaking type allowed; see
+            ``EvaluationConfig.shake_route``), or None.
         shake_amplitude: demonstrated shake amplitude (2–4 Hz RMS of the joint angles, norm over
             joints, :func:`~bayeskino.evaluation.metrics.band_amplitude`), rad.
         demo_q: full demonstrated joint paths, (T_n, J) each.
@@ -101,6 +105,7 @@ class EvalContext:
     margin: float = 0.0
     check_step: float = 0.02
     recheck_step: float = 0.005
+    fallback_spaces: Mapping[str, SampleSpace] | None = None
 
     @property
     def demo_ee(self) -> list[np.ndarray]:
@@ -176,25 +181,33 @@ def _run_tree(ctx: EvalContext, method: MethodSpec, scene: Scene, seed: int) -> 
         def check_motion(q: np.ndarray) -> bool:  # the pseudo-code's IN_COLLISION(parent.q + Δq)
             return bool(is_valid(np.asarray(q)[-1:])[0])
 
+    def solve(spaces: Mapping[str, SampleSpace]) -> TaskPlan:
+        return plan_task(
+            ctx.start_q,
+            ctx.goals,
+            spaces,
+            ctx.libraries,
+            is_valid=is_valid,
+            check_motion=check_motion,
+            ee_position=ee_position,
+            config=method.planner,
+            seed=seed,
+            tolerance=ctx.tolerance,
+            slices=ctx.slices,
+            q_min=ctx.spec.q_min,
+            q_max=ctx.spec.q_max,
+            attempts=method.attempts,
+            alternate=method.alternate,
+            backtrack=method.backtrack,
+        )
+
     t0 = time.perf_counter()
-    task: TaskPlan = plan_task(
-        ctx.start_q,
-        ctx.goals,
-        ctx.spaces,
-        ctx.libraries,
-        is_valid=is_valid,
-        check_motion=check_motion,
-        ee_position=ee_position,
-        config=method.planner,
-        seed=seed,
-        tolerance=ctx.tolerance,
-        slices=ctx.slices,
-        q_min=ctx.spec.q_min,
-        q_max=ctx.spec.q_max,
-        attempts=method.attempts,
-        alternate=method.alternate,
-        backtrack=method.backtrack,
-    )
+    task: TaskPlan = solve(ctx.spaces)
+    if not task.success and ctx.fallback_spaces is not None and method.planner.require_visits and task.plans:
+        # the second route only changes the placing slice: a failure before it would repeat
+        failed_at = ctx.slices.index(task.plans[-1].slice_name)
+        if "place" in ctx.slices and failed_at >= ctx.slices.index("place"):
+            task = solve(ctx.fallback_spaces)
     elapsed = time.perf_counter() - t0
     out: dict = {
         "time_s": elapsed,

@@ -113,6 +113,7 @@ def test_evaluation_config_rejects_an_unknown_shake_route() -> None:
     from bayeskino.errors import ConfigError
     from bayeskino.evaluation.run import EvaluationConfig
 
-    assert EvaluationConfig().shake_route == "strongest"
+    assert EvaluationConfig().shake_route == "strongest_then_any"
     with pytest.raises(ConfigError, match="shake_route"):
         EvaluationConfig(shake_route="all")
+    assert EvaluationConfig(shake_route="any").shake_route == "any"

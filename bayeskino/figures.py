@@ -63,27 +63,33 @@ def figure_plans(
     pdf: bool = False,
     posteriors: Mapping[str, Any] | None = None,
     trajectory_out: str | os.PathLike[str] | None = None,
+    shake_route: str = "strongest_then_any",
 ) -> list[Path]:
     """Fig. 6: the first successful trials, re-planned with their own seeds, beside the demonstrations.
 
     Args:
         demos: the demonstrations (green paths).
-        spaces, libraries: per slice, as the trials used them.
+        spaces, libraries: per slice, as the pipeline built them; with ``posteriors`` the
+            placing slice gets the trials' shake requirement (``shake_route``, see
+            :func:`bayeskino.evaluation.run.shake_requirements`), so the re-plan is the trial's.
         trials: the evaluation (scenes, seeds, which trials succeeded).
         planner: the base :class:`~bayeskino.containers.PlannerConfig` of the run.
         out_dir: output folder.
         method: the method whose plans are drawn (blue paths).
         num_panels: scenes drawn (the paper: 4).
         dpi, pdf: output resolution; also write a PDF.
-        posteriors: per slice; with ``trajectory_out``, the plan of panel (b) (or (a)) is timed
-            and saved there (a JointTrajectory artifact) with its six Fig. 7 snapshot times in
-            ``<stem>_times.npy``: initial posture, during picking, three during shaking, during placing.
+        shake_route: the evaluation's ``EvaluationConfig.shake_route``.
+        posteriors: per slice (needed to re-plan as the trials did); with ``trajectory_out``,
+            the plan of panel (b) (or (a)) is timed and saved there (a JointTrajectory artifact)
+            with its six Fig. 7 snapshot times in ``<stem>_times.npy``: initial posture, during
+            picking, three during shaking, during placing.
     """
     from bayeskino.chain import ee_pose, gen3_spec
     from bayeskino.containers.robot import Scene
     from bayeskino.demos.task import bartender_task, mean_start_posture
     from bayeskino.evaluation.protocol import trial_scene
-    from bayeskino.evaluation.run import default_methods
+    from bayeskino.evaluation.run import default_methods, shake_requirements
+    from bayeskino.evaluation.trial import solve_with_fallback
     from bayeskino.planning import plan_task
     from bayeskino.robot import make_validity
     from bayeskino.scenes import bartender_table
@@ -100,6 +106,9 @@ def figure_plans(
     spec_m = next(m for m in default_methods(planner) if m.name == method)
     tol = float(trials.config.get("tolerance", 0.05))
     margin = float(trials.config.get("margin", 0.01))
+    fallback = None
+    if posteriors is not None and "place" in posteriors:
+        spaces, fallback, _, _ = shake_requirements(demos, posteriors, spaces, shake_route)
     rows = trials.of(method)
     chosen = [r for r in rows if r.success][:num_panels] or list(rows[:num_panels])
     base = Scene((), bartender_table(), "bartender")
@@ -110,11 +119,17 @@ def figure_plans(
         is_valid, check_motion, ee_position = make_validity(
             spec, scene, margin=margin, step=spec_m.planner.waypoint_step
         )
-        tp = plan_task(
-            start_q, goals, spaces, libraries, is_valid=is_valid, check_motion=check_motion, ee_position=ee_position,
-            config=spec_m.planner, seed=r.seed, tolerance=tol, slices=slices, attempts=spec_m.attempts,
-            alternate=spec_m.alternate, backtrack=spec_m.backtrack,
-        )  # fmt: skip
+
+        world = {"is_valid": is_valid, "check_motion": check_motion, "ee_position": ee_position}
+
+        def solve(sp: Mapping[str, Any], seed: int = r.seed, world: dict = world) -> Any:
+            return plan_task(
+                start_q, goals, sp, libraries, **world,
+                config=spec_m.planner, seed=seed, tolerance=tol, slices=slices, attempts=spec_m.attempts,
+                alternate=spec_m.alternate, backtrack=spec_m.backtrack,
+            )  # fmt: skip
+
+        tp = solve_with_fallback(solve, spaces, fallback if spec_m.planner.require_visits else None)
         plans.append(tp)
         panels.append(
             PlanPanel(
@@ -206,5 +221,8 @@ def write_run_figures(result: Any, out_dir: str | os.PathLike[str], *, seed: int
     if result.trials is not None:
         planner = result.config.planner
         paths += figure_success(result.trials, out)
-        paths += figure_plans(result.demos, result.spaces, result.libraries, result.trials, planner, out)
+        paths += figure_plans(
+            result.demos, result.spaces, result.libraries, result.trials, planner, out,
+            posteriors=result.posteriors, shake_route=result.config.evaluation.shake_route,
+        )  # fmt: skip
     return paths

@@ -27,7 +27,7 @@ def main(out_dir: str | os.PathLike[str], *, smoke: bool) -> list[Path]:
     return figure_plans(
         result.demos, result.spaces, result.libraries, result.trials, result.config.planner, out_dir,
         dpi=80 if smoke else 200, pdf=not smoke, posteriors=result.posteriors,
-        trajectory_out=CACHE / "fig7_trajectory.npz",
+        trajectory_out=CACHE / "fig7_trajectory.npz", shake_route=result.config.evaluation.shake_route,
     )  # fmt: skip
 
 

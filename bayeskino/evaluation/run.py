@@ -19,7 +19,14 @@ from bayeskino.evaluation.metrics import SHAKE_BAND_HZ, SHAKE_WINDOW_S, band_amp
 from bayeskino.evaluation.protocol import ObstacleProtocol, make_candidate_obstacles, trial_draws
 from bayeskino.evaluation.trial import EvalContext, MethodSpec, run_trial
 
-__all__ = ["EvaluationConfig", "default_methods", "find_shake_states", "make_context", "run_trials"]
+__all__ = [
+    "EvaluationConfig",
+    "default_methods",
+    "find_shake_states",
+    "make_context",
+    "run_trials",
+    "shake_requirements",
+]
 
 
 #: Attempts per slice of the ``bayeskino`` method, N_max / _RESTARTS iterations each: the same
@@ -161,6 +168,43 @@ def find_shake_states(demos: DemoSet, posterior: HSMMPosterior) -> tuple[tuple[i
     return tuple(int(k) for k in states), float(np.mean([a for k in states for a in amps[k]]))
 
 
+def shake_requirements(
+    demos: DemoSet,
+    posteriors: Mapping[str, HSMMPosterior],
+    spaces: Mapping[str, SampleSpace],
+    shake_route: str = "strongest_then_any",
+) -> tuple[dict[str, SampleSpace], dict[str, SampleSpace] | None, tuple[int, ...], float]:
+    """The sample spaces the trials plan in: the placing slice must pass through a shaking state.
+
+    The task's dynamic feature is the shake: plans of methods with ``require_visits`` must pass
+    through the shaking state(s) of ``shake_route`` (see :class:`EvaluationConfig`) in the
+    placing slice, and nothing more is imposed elsewhere.
+
+    Returns:
+        (spaces of the first try, spaces of the fallback try or None, the shaking states a
+        plan's shake is looked for in, the demonstrated shake amplitude in rad — see
+        :func:`find_shake_states`).
+    """
+    if shake_route not in _SHAKE_ROUTES:
+        raise ConfigError(f"shake_route must be one of {_SHAKE_ROUTES}, got {shake_route!r}.")
+    shake_states, amp = find_shake_states(demos, posteriors["place"]) if "place" in posteriors else ((), np.nan)
+
+    def requiring(states: tuple[int, ...]) -> dict[str, SampleSpace]:
+        return {
+            s: replace(
+                sp,
+                visited_states=np.zeros(0, np.int64),
+                visit_any=np.array(states if s == "place" else (), dtype=np.int64),
+            )
+            for s, sp in spaces.items()
+        }
+
+    first = shake_states[:1] if shake_route != "any" else shake_states
+    if shake_route == "strongest_then_any" and len(shake_states) > 1:
+        return requiring(first), requiring(shake_states), shake_states, amp
+    return requiring(first), None, first, amp
+
+
 def make_context(
     demos: DemoSet,
     spec: RobotSpec,
@@ -192,24 +236,7 @@ def make_context(
     slice_goals = {s: np.asarray(goals[s] if s in goals else goals[SLICE_GOALS[s]], float) for s in slices}
 
     candidates = make_candidate_obstacles(demos, spec, config.protocol, seed=seed)
-    shake_states, amp = find_shake_states(demos, posteriors["place"]) if "place" in posteriors else ((), np.nan)
-
-    # The task's dynamic feature is the shake: plans of methods with ``require_visits`` must pass
-    # through one of the shaking states in the placing slice (and nothing more is imposed).
-    def requiring(states: tuple[int, ...]) -> dict[str, SampleSpace]:
-        return {
-            s: replace(
-                sp,
-                visited_states=np.zeros(0, np.int64),
-                visit_any=np.array(states if s == "place" else (), dtype=np.int64),
-            )
-            for s, sp in spaces.items()
-        }
-
-    first = shake_states[:1] if config.shake_route != "any" else shake_states
-    fallback = None
-    if config.shake_route == "strongest_then_any" and len(shake_states) > 1:
-        fallback = requiring(shake_states)
+    first, fallback, shake_states, amp = shake_requirements(demos, posteriors, spaces, config.shake_route)
     methods = default_methods(planner)
     if config.methods:
         unknown = set(config.methods) - {m.name for m in methods}
@@ -226,9 +253,9 @@ def make_context(
         slices=slices,
         posteriors=dict(posteriors),
         libraries=dict(libraries),
-        spaces=requiring(first),
+        spaces=first,
         fallback_spaces=fallback,
-        shake_states=shake_states if fallback is not None else first,
+        shake_states=shake_states,
         shake_amplitude=amp,
         demo_q=tuple(d.q for d in demos.demos),
         demo_slices={s: demos.slices[s] for s in slices},

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,7 +25,7 @@ from bayeskino.evaluation.metrics import (
 )
 from bayeskino.evaluation.protocol import trial_scene
 
-__all__ = ["EvalContext", "MethodSpec", "run_trial"]
+__all__ = ["EvalContext", "MethodSpec", "run_trial", "solve_with_fallback"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,6 +170,24 @@ def _first_collision_slice(ctx: EvalContext, scene: Scene, paths: Mapping[str, n
     return ""
 
 
+def solve_with_fallback(
+    solve: Callable[[Mapping[str, SampleSpace]], TaskPlan],
+    spaces: Mapping[str, SampleSpace],
+    fallback: Mapping[str, SampleSpace] | None,
+) -> TaskPlan:
+    """Plan a task in ``spaces``; if it fails at or after the placing slice, once more in ``fallback``.
+
+    ``solve`` plans the whole task in the spaces it is given (same seed each time). The
+    fallback only changes the placing slice (which shaking states it must visit), so a failure
+    before that slice is not retried: it would repeat.
+    """
+    task = solve(spaces)
+    if task.success or fallback is None or not task.plans:
+        return task
+    # the plans run up to the slice that failed: the fallback helps once the placing slice is reached
+    return solve(fallback) if any(p.slice_name == "place" for p in task.plans) else task
+
+
 def _run_tree(ctx: EvalContext, method: MethodSpec, scene: Scene, seed: int) -> dict:
     from bayeskino.planning import plan_task
     from bayeskino.robot import make_validity
@@ -202,12 +220,7 @@ def _run_tree(ctx: EvalContext, method: MethodSpec, scene: Scene, seed: int) -> 
         )
 
     t0 = time.perf_counter()
-    task: TaskPlan = solve(ctx.spaces)
-    if not task.success and ctx.fallback_spaces is not None and method.planner.require_visits and task.plans:
-        # the second route only changes the placing slice: a failure before it would repeat
-        failed_at = ctx.slices.index(task.plans[-1].slice_name)
-        if "place" in ctx.slices and failed_at >= ctx.slices.index("place"):
-            task = solve(ctx.fallback_spaces)
+    task = solve_with_fallback(solve, ctx.spaces, ctx.fallback_spaces if method.planner.require_visits else None)
     elapsed = time.perf_counter() - t0
     out: dict = {
         "time_s": elapsed,

@@ -367,16 +367,17 @@ def plan(
     goal, tol = problem.goal_position, problem.goal_tolerance
     n_states, n_cols = space.states.size, space.variant_state.size
     finishing = np.isin(space.states, space.finishing_states)
-    required, required_any = 0, 0
+    # each demand is a bit mask of state indices of which the path must visit one: every state
+    # of visited_states is a demand of its own, the visit_any group is one demand
+    demands: tuple[int, ...] = ()
     if config.require_visits:
-        for k in np.flatnonzero(np.isin(space.states, space.visited_states)):
-            required |= 1 << int(k)
-        for k in np.flatnonzero(np.isin(space.states, space.visit_any)):
-            required_any |= 1 << int(k)
-        if space.visit_any.size and not required_any:
+        demands = tuple(1 << int(k) for k in np.flatnonzero(np.isin(space.states, space.visited_states)))
+        group = sum(1 << int(k) for k in np.flatnonzero(np.isin(space.states, space.visit_any)))
+        if space.visit_any.size and not group:
             raise SampleSpaceError(
                 f"visit_any {space.visit_any.tolist()} names no state of the sample space {space.states.tolist()}."
             )
+        demands += (group,) if group else ()
     col_score = _column_scores(space)
     per_tree = config.draws == "per_tree"
     draw = int(rng.integers(space.num_draws)) if per_tree else -1
@@ -427,33 +428,27 @@ def plan(
     if informed:
         table_h = space.p_next[draw] if per_tree else mean_table
         hops = _hops_to_finish(space, table_h).astype(float)
-        # with require_visits, a node that has not visited a required state yet is as far as
-        # the way to that state and on from it to a finishing state; for the visit_any group,
-        # the way through the nearest of its states
-        req = [int(r) for r in range(n_states) if required >> r & 1]
-        via = {r: _hops_to(space, table_h, np.arange(n_states) == r).astype(float) + hops[r] for r in req}
-        group = [int(r) for r in range(n_states) if required_any >> r & 1]
-        if group:
-            via_any = np.min([_hops_to(space, table_h, np.arange(n_states) == r) + hops[r] for r in group], axis=0)
-            in_group = np.isin(np.arange(n_states), group)
+        # with require_visits, a node whose path has not met a demand yet is as far as the way
+        # to the nearest state of that demand and on from it to a finishing state
+        members = [[r for r in range(n_states) if m >> r & 1] for m in demands]
+        via_state = {
+            r: _hops_to(space, table_h, np.arange(n_states) == r).astype(float) + hops[r] for rs in members for r in rs
+        }
+        via = [np.min([via_state[r] for r in rs], axis=0) for rs in members]
+        inside = [np.isin(np.arange(n_states), rs) for rs in members]
         root_hops = float(hops[p_start > 0].min() + 1)
-        if req:
-            root_hops = max(root_hops, max(float(via[r][p_start > 0].min() + 1) for r in req))
-        if group:
-            root_hops = max(root_hops, float(via_any[p_start > 0].min() + 1))
-        extra = [via_any[via_any <= 2 * n_states]] if group else []
-        finite = np.concatenate([hops[hops <= n_states], *[v[v <= 2 * n_states] for v in via.values()], *extra])
+        if via:
+            root_hops = max(root_hops, max(float(v[p_start > 0].min() + 1) for v in via))
+        finite = np.concatenate([hops[hops <= n_states], *[v[v <= 2 * n_states] for v in via]])
         h_max = max(1.0, float(finite.max(initial=0.0)) + 1)
         d0 = max(float(np.linalg.norm(ee_goal0 - goal)), 1e-9)
 
         def hops_of(ks: np.ndarray, visits: int) -> np.ndarray:
             """(n,) the heuristic h of children of states ``ks`` under a parent with ``visits``."""
             h = hops[ks]
-            for r in req:
-                if not visits >> r & 1:
-                    h = np.maximum(h, np.where(ks == r, hops[ks], via[r][ks]))
-            if group and not visits & required_any:
-                h = np.maximum(h, np.where(in_group[ks], hops[ks], via_any[ks]))
+            for m, v, ins in zip(demands, via, inside, strict=True):
+                if not visits & m:
+                    h = np.maximum(h, np.where(ins[ks], hops[ks], v[ks]))
             return h
 
         def weight(node_dist: float, kidx: int, visits: int = 0) -> float:
@@ -558,7 +553,7 @@ def plan(
                 traj = trajs[i] if deforming or repaired[i] else None
                 child = tree.add(qn, node, int(c), ck, tree.depth[node] + 1, float(dn), traj, cand_offs[i])
                 tree.children[node] += 1
-                if dn <= tol and finishing[ck] and _visits_ok(tree.visits[child], required, required_any):
+                if dn <= tol and finishing[ck] and _visits_ok(tree.visits[child], demands):
                     found = child
                     break
                 if tree.depth[child] < max_d and not space.dead_end[ck]:
@@ -586,16 +581,15 @@ def plan(
             finishing,
             col_score,
             p_start,
-            required,
-            required_any,
+            demands,
         )
         n_motion_checks += extra
     return _make_plan(tree, nodes, dq, space, draw, status, n_state_checks, n_motion_checks, n_iter, t_start, problem)
 
 
-def _visits_ok(visits: int, required: int, required_any: int) -> bool:
-    """Whether a path's visited-state bits include every ``required`` bit and one ``required_any`` bit."""
-    return visits & required == required and (not required_any or bool(visits & required_any))
+def _visits_ok(visits: int, demands: tuple[int, ...]) -> bool:
+    """Whether a path's visited-state bits meet every demand (share a bit with each of its masks)."""
+    return all(visits & m for m in demands)
 
 
 @dataclass(frozen=True)
@@ -816,8 +810,7 @@ def _shortcut(
     finishing: np.ndarray,
     col_score: np.ndarray,
     p_start: np.ndarray,
-    required: int = 0,
-    required_any: int = 0,
+    demands: tuple[int, ...] = (),
 ) -> tuple[list[int], int]:
     """Drop runs of primitives when the state machine allows it and the path gets shorter.
 
@@ -850,11 +843,11 @@ def _shortcut(
                     continue
                 if b == m and not finishing[space.variant_state[new[-1]]]:
                     continue
-                if required or required_any:
+                if demands:
                     mask = 0
                     for c_new in new:
                         mask |= 1 << int(space.variant_state[c_new])
-                    if not _visits_ok(mask, required, required_any):
+                    if not _visits_ok(mask, demands):
                         continue
                 q = tree.q[nodes[a - 1]] if a > 0 else tree.q[0]
                 ok, qs = True, []

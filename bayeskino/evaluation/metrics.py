@@ -96,11 +96,7 @@ def band_amplitude(
 
 
 def _spectrum(signal: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    x = np.asarray(signal, float)
-    if x.ndim == 1:
-        x = x[:, None]
-    if x.shape[0] < 8:
-        raise ValidationError(f"a spectrum needs at least 8 samples, got {x.shape[0]}.")
+    x = _columns(signal)
     # cubic detrend: the slow part of a primitive (its blend from start to end) must not leak
     # into the low bins and hide an oscillation riding on it
     t = np.linspace(-1.0, 1.0, x.shape[0])

@@ -140,8 +140,8 @@ def _shake_metrics(ctx: EvalContext, q: np.ndarray, rate_hz: float) -> tuple[boo
 
     The shake is present when, above a 1 Hz high-pass (a slow bend of the primitive around an
     obstacle is not the shake's business), the spectral peak lies in the shake band, and the
-    band's oscillation amplitude (RMS, best 1 s window) is at least half the demonstrated one (a path that merely
-    wiggles is no shake).
+    band's oscillation amplitude (RMS, best 1 s window) is at least half the demonstrated one
+    (a path that merely wiggles is no shake).
     """
     if q.shape[0] < 16:
         return False, float("nan"), float("nan")

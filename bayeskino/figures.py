@@ -89,9 +89,7 @@ def figure_plans(
     from bayeskino.demos.task import bartender_task, mean_start_posture
     from bayeskino.evaluation.protocol import trial_scene
     from bayeskino.evaluation.run import default_methods, shake_requirements
-    from bayeskino.evaluation.trial import solve_with_fallback
-    from bayeskino.planning import plan_task
-    from bayeskino.robot import make_validity
+    from bayeskino.evaluation.trial import solve_with_fallback, task_solver
     from bayeskino.scenes import bartender_table
     from bayeskino.viz.plans import PlanPanel, plot_plan_grid
 
@@ -106,6 +104,7 @@ def figure_plans(
     spec_m = next(m for m in default_methods(planner) if m.name == method)
     tol = float(trials.config.get("tolerance", 0.05))
     margin = float(trials.config.get("margin", 0.01))
+    check_step = float(trials.config.get("check_step", spec_m.planner.waypoint_step))
     fallback = None
     if posteriors is not None and "place" in posteriors:
         spaces, fallback, _, _ = shake_requirements(demos, posteriors, spaces, shake_route)
@@ -116,19 +115,10 @@ def figure_plans(
     plans = []
     for k, r in enumerate(chosen):
         scene = trial_scene(base, trials.candidate_obstacles, r.obstacles)
-        is_valid, check_motion, ee_position = make_validity(
-            spec, scene, margin=margin, step=spec_m.planner.waypoint_step
-        )
-
-        world = {"is_valid": is_valid, "check_motion": check_motion, "ee_position": ee_position}
-
-        def solve(sp: Mapping[str, Any], seed: int = r.seed, world: dict = world) -> Any:
-            return plan_task(
-                start_q, goals, sp, libraries, **world,
-                config=spec_m.planner, seed=seed, tolerance=tol, slices=slices, attempts=spec_m.attempts,
-                alternate=spec_m.alternate, backtrack=spec_m.backtrack,
-            )  # fmt: skip
-
+        solve, ee_position = task_solver(
+            spec_m, spec, scene, start_q=start_q, goals=goals, libraries=libraries, tolerance=tol,
+            margin=margin, check_step=check_step, slices=slices, seed=r.seed,
+        )  # fmt: skip
         tp = solve_with_fallback(solve, spaces, fallback if spec_m.planner.require_visits else None)
         plans.append(tp)
         panels.append(

@@ -25,7 +25,7 @@ from bayeskino.evaluation.metrics import (
 )
 from bayeskino.evaluation.protocol import trial_scene
 
-__all__ = ["EvalContext", "MethodSpec", "run_trial", "solve_with_fallback"]
+__all__ = ["EvalContext", "MethodSpec", "run_trial", "solve_with_fallback", "task_solver"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -188,12 +188,45 @@ def solve_with_fallback(
     return solve(fallback) if any(p.slice_name == "place" for p in task.plans) else task
 
 
-def _run_tree(ctx: EvalContext, method: MethodSpec, scene: Scene, seed: int) -> dict:
+def task_solver(
+    method: MethodSpec,
+    spec: RobotSpec,
+    scene: Scene,
+    *,
+    start_q: np.ndarray,
+    goals: Mapping[str, np.ndarray],
+    libraries: Mapping[str, PrimitiveLibrary],
+    tolerance: float,
+    margin: float,
+    check_step: float,
+    slices: tuple[str, ...],
+    seed: int,
+) -> tuple[Callable[[Mapping[str, SampleSpace]], TaskPlan], Callable[[np.ndarray], np.ndarray]]:
+    """The task planner of one tree method in one scene, as a trial runs it.
+
+    Shared by the trials and the figures that re-plan them (Fig. 6), so a re-plan is the trial's.
+
+    Args:
+        method: a ``kind="tree"`` method (its planner, attempts, alternate, backtrack; with
+            ``endpoint_only`` motions are checked at their end posture only).
+        spec, scene: the robot and the trial's world.
+        start_q: (J,) start posture, rad.
+        goals: slice -> (3,) goal point, m.
+        libraries: slice -> primitive library.
+        tolerance: goal tolerance, m.
+        margin: collision margin while planning, m.
+        check_step: densification step of the motion checks, rad.
+        slices: task slices in order.
+        seed: the trial's planner seed.
+
+    Returns:
+        ``solve(spaces)`` (plans the whole task in the given sample spaces, same seed each call)
+        and ``ee_position`` ((T, J) rad -> (T, 3) m, the tool point the goals refer to).
+    """
     from bayeskino.planning import plan_task
     from bayeskino.robot import make_validity
-    from bayeskino.timing import time_plan
 
-    is_valid, check_motion, ee_position = make_validity(ctx.spec, scene, margin=ctx.margin, step=ctx.check_step)
+    is_valid, check_motion, ee_position = make_validity(spec, scene, margin=margin, step=check_step)
     if method.endpoint_only:
 
         def check_motion(q: np.ndarray) -> bool:  # the pseudo-code's IN_COLLISION(parent.q + Δq)
@@ -201,23 +234,43 @@ def _run_tree(ctx: EvalContext, method: MethodSpec, scene: Scene, seed: int) -> 
 
     def solve(spaces: Mapping[str, SampleSpace]) -> TaskPlan:
         return plan_task(
-            ctx.start_q,
-            ctx.goals,
+            start_q,
+            goals,
             spaces,
-            ctx.libraries,
+            libraries,
             is_valid=is_valid,
             check_motion=check_motion,
             ee_position=ee_position,
             config=method.planner,
             seed=seed,
-            tolerance=ctx.tolerance,
-            slices=ctx.slices,
-            q_min=ctx.spec.q_min,
-            q_max=ctx.spec.q_max,
+            tolerance=tolerance,
+            slices=slices,
+            q_min=spec.q_min,
+            q_max=spec.q_max,
             attempts=method.attempts,
             alternate=method.alternate,
             backtrack=method.backtrack,
         )
+
+    return solve, ee_position
+
+
+def _run_tree(ctx: EvalContext, method: MethodSpec, scene: Scene, seed: int) -> dict:
+    from bayeskino.timing import time_plan
+
+    solve, _ = task_solver(
+        method,
+        ctx.spec,
+        scene,
+        start_q=ctx.start_q,
+        goals=ctx.goals,
+        libraries=ctx.libraries,
+        tolerance=ctx.tolerance,
+        margin=ctx.margin,
+        check_step=ctx.check_step,
+        slices=ctx.slices,
+        seed=seed,
+    )
 
     t0 = time.perf_counter()
     task = solve_with_fallback(solve, ctx.spaces, ctx.fallback_spaces if method.planner.require_visits else None)

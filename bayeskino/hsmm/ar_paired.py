@@ -43,6 +43,7 @@ import jax.numpy as jnp
 from jax.scipy.special import gammaln
 
 from bayeskino.errors import ConfigError
+from bayeskino.hsmm import _linalg
 
 __all__ = [
     "paired_ar_emission_log_likelihoods",
@@ -128,7 +129,7 @@ def pooled_fit(x: Array, reg: Array, mask: Array) -> Array:
     syr = jnp.einsum("ntf,ntfp->fp", x * mask[..., None], _per_output(reg))
     scale = jnp.trace(srr, axis1=1, axis2=2)[:, None, None] / srr.shape[-1]
     eye = jnp.eye(srr.shape[-1], dtype=x.dtype)[None]
-    return jnp.linalg.solve(srr + 1e-6 * scale * eye, syr[..., None])[..., 0]
+    return _linalg.solve(srr + 1e-6 * scale * eye, syr[..., None])[..., 0]
 
 
 def frame_stats(x: Array, reg: Array, m_ref: Array) -> tuple[Array, Array, Array]:
@@ -175,10 +176,10 @@ def paired_posterior(
     p = srr.shape[-1]
     dt = srr.dtype
     k_n = lam * jnp.eye(p, dtype=dt) + _per_output_stat(srr)  # (L, F, P, P)
-    chol = jnp.linalg.cholesky(0.5 * (k_n + jnp.swapaxes(k_n, -1, -2)))
+    chol = _linalg.cholesky(0.5 * (k_n + jnp.swapaxes(k_n, -1, -2)))
     rhs = lam * m0[None] + syr  # (L, F, P)
-    half = jax.scipy.linalg.solve_triangular(chol, rhs[..., None], lower=True)  # R^{-1} rhs
-    m_n = jax.scipy.linalg.solve_triangular(chol, half, lower=True, trans=1)[..., 0]
+    half = _linalg.solve_triangular(chol, rhs[..., None], lower=True)  # R^{-1} rhs
+    m_n = _linalg.solve_triangular(chol, half, lower=True, trans=1)[..., 0]
     quad = jnp.sum(half[..., 0] ** 2, axis=-1)  # m_n^T K_n m_n
     b_n = b0 + 0.5 * (syy + lam * jnp.sum(m0 * m0, axis=-1)[None] - quad)
     return chol, m_n, jnp.maximum(b_n, 1e-3 * b0)
@@ -256,7 +257,7 @@ def paired_sample(
     var = b_n / jnp.exp(log_g)
     z = jax.random.normal(k_z, m_n.shape, m_n.dtype)
     # cov = s2 K_n^{-1} = s2 R^{-T} R^{-1}: B = m_n + sqrt(s2) R^{-T} z.
-    dev = jax.scipy.linalg.solve_triangular(chol, z[..., None], lower=True, trans=1)[..., 0]
+    dev = _linalg.solve_triangular(chol, z[..., None], lower=True, trans=1)[..., 0]
     return m_n + jnp.sqrt(var)[..., None] * dev, var
 
 

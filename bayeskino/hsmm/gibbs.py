@@ -55,7 +55,7 @@ from numpyro.infer.mcmc import MCMCKernel
 
 from bayeskino.containers.hsmm import HSMMConfig
 from bayeskino.errors import HSMMError
-from bayeskino.hsmm import ar_paired, segmental
+from bayeskino.hsmm import _linalg, ar_paired, segmental
 from bayeskino.hsmm._random import log_gamma_sample
 from bayeskino.hsmm.durations import AbstractDuration, duration_family, duration_tables
 from bayeskino.hsmm.messages import HSMMSample, hsmm_sample
@@ -218,9 +218,9 @@ def ar_emission_log_likelihoods(x: Array, reg: Array, coef: Array, cov: Array, o
         (N, T, L) log densities.
     """
     f = x.shape[-1]
-    chol = jnp.linalg.cholesky(cov)
+    chol = _linalg.cholesky(cov)
     eye = jnp.broadcast_to(jnp.eye(f, dtype=x.dtype), cov.shape)
-    inv = jax.scipy.linalg.solve_triangular(chol, eye, lower=True)
+    inv = _linalg.solve_triangular(chol, eye, lower=True)
     pred = jnp.einsum("ntp,lfp->ntlf", reg, coef)
     z = jnp.einsum("ntlf,lgf->ntlg", x[:, :, None, :] - pred, inv)
     logdet = 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol, axis1=1, axis2=2)), axis=1)
@@ -234,7 +234,7 @@ def _pooled_fit(x: Array, reg: Array, mask: Array) -> Array:
     srr = jnp.einsum("ntp,ntq->pq", reg * w, reg)
     syr = jnp.einsum("ntf,ntp->fp", x * w, reg)
     scale = jnp.trace(srr) / srr.shape[0]
-    sol = jnp.linalg.solve(srr + 1e-6 * scale * jnp.eye(srr.shape[0], dtype=x.dtype), syr.T)
+    sol = _linalg.solve(srr + 1e-6 * scale * jnp.eye(srr.shape[0], dtype=x.dtype), syr.T)
     return sol.T
 
 
@@ -289,7 +289,7 @@ def _iw_evidence(count: Array, nu0: float, psi_s: float, psi_n: Array) -> Array:
     """
     f = psi_n.shape[-1]
     nu_n = nu0 + count
-    logdet_n = 2.0 * jnp.sum(jnp.log(jnp.diagonal(jnp.linalg.cholesky(psi_n), axis1=1, axis2=2)), axis=1)
+    logdet_n = 2.0 * jnp.sum(jnp.log(jnp.diagonal(_linalg.cholesky(psi_n), axis1=1, axis2=2)), axis=1)
     i = jnp.arange(f, dtype=psi_n.dtype)
     mvlgamma = lambda v: jnp.sum(gammaln(0.5 * (v[:, None] - i[None, :])), axis=1)  # noqa: E731
     return (
@@ -598,10 +598,10 @@ class HSMMGibbs(MCMCKernel):
         lam = self.config.ar_prior_precision
         p, f, dt = self.num_regressors, self.num_features, self.dtype
         k_n = lam * jnp.eye(p, dtype=dt)[None] + srr
-        chol_k = jnp.linalg.cholesky(0.5 * (k_n + jnp.swapaxes(k_n, 1, 2)))
+        chol_k = _linalg.cholesky(0.5 * (k_n + jnp.swapaxes(k_n, 1, 2)))
         rhs = lam * jnp.swapaxes(self.m0, 0, 1)[None] + jnp.swapaxes(syr, 1, 2)  # (L, P, F): K0 M0^T + sum x r^T
-        half = jax.scipy.linalg.solve_triangular(chol_k, rhs, lower=True)  # R^{-1} rhs, K_n = R R^T
-        m_n = jnp.swapaxes(jax.scipy.linalg.solve_triangular(chol_k, half, lower=True, trans=1), 1, 2)
+        half = _linalg.solve_triangular(chol_k, rhs, lower=True)  # R^{-1} rhs, K_n = R R^T
+        m_n = jnp.swapaxes(_linalg.solve_triangular(chol_k, half, lower=True, trans=1), 1, 2)
         _, psi_s = self._ar_noise_prior()
         prior = psi_s * jnp.eye(f, dtype=dt) + lam * self.m0 @ self.m0.T
         psi_n = prior[None] + syy - jnp.swapaxes(half, 1, 2) @ half  # M_n K_n M_n^T = half^T half
@@ -627,7 +627,7 @@ class HSMMGibbs(MCMCKernel):
             xf = jnp.sqrt(var)[:, :, None] * jnp.eye(f, dtype=dt)[None]
         # K_n = R R^T: Z R^{-1} has row covariance K_n^{-1}.
         eye = jnp.broadcast_to(jnp.eye(p, dtype=dt), chol_k.shape)
-        r_inv = jax.scipy.linalg.solve_triangular(chol_k, eye, lower=True)
+        r_inv = _linalg.solve_triangular(chol_k, eye, lower=True)
         z = jax.random.normal(k_a, (num, f, p), dt)
         ar = self.m_ref[None] + m_n + xf @ z @ r_inv
         mean = sx / (cfg.niw_kappa0 + count)[:, None]

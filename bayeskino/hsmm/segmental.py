@@ -42,6 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from bayeskino.hsmm import _linalg
 from bayeskino.hsmm.messages import HSMMSample, _lse, _sample_choice
 
 __all__ = [
@@ -153,9 +154,9 @@ def segment_log_likelihoods(
     t_max, f = y_tilde.shape[1:]
     dt = y_tilde.dtype
     d_max = max_duration
-    chol = jnp.linalg.cholesky(cov)
+    chol = _linalg.cholesky(cov)
     eye = jnp.broadcast_to(jnp.eye(f, dtype=dt), cov.shape)
-    inv_l = jax.scipy.linalg.solve_triangular(chol, eye, lower=True)  # L^{-1}
+    inv_l = _linalg.solve_triangular(chol, eye, lower=True)  # L^{-1}
     prec = jnp.swapaxes(inv_l, 1, 2) @ inv_l  # Sigma^{-1}
     logdet = 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol, axis1=1, axis2=2)), axis=1)
     z = jnp.einsum("ntf,lgf->ntlg", y_tilde, inv_l)

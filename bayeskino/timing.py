@@ -1,12 +1,14 @@
 """Timing: HSMM durations → a timed joint trajectory at a control rate, with kinodynamic limits.
 
 :func:`time_plan` gives every primitive of a plan a duration from the posterior predictive of
-its state's duration distribution, lays the plan's waypoints (each primitive on its phase grid)
-on that time line and interpolates them with a clamped cubic spline (scipy ``CubicSpline``):
-positions, velocities and accelerations are continuous everywhere (C2), across primitive and
-slice joins included, and the arm starts and ends at rest. Near interior joins the waypoints
-within a short blend window (``blend_s``) are left out of the fit, so a velocity mismatch
-between two primitives is smoothed over the window instead of a single grid step.
+its state's duration distribution (by default given the reference segmentation, whose segments
+the primitives were learnt from; see :func:`duration_mean`), lays the plan's waypoints (each
+primitive on its phase grid) on that time line and interpolates them with a clamped cubic
+spline (scipy ``CubicSpline``): positions, velocities and accelerations are continuous
+everywhere (C2), across primitive and slice joins included, and the arm starts and ends at
+rest. Near interior joins the waypoints within a short blend window (``blend_s``) are left out
+of the fit, so a velocity mismatch between two primitives is smoothed over the window instead
+of a single grid step.
 
 The Gen3's joint velocity and acceleration limits (``RobotSpec.qd_max``/``qdd_max``) are then
 checked at every sample. A segment that exceeds them is slowed by the factor
@@ -47,18 +49,50 @@ def _family_mean(family: str, params: np.ndarray) -> np.ndarray:
     raise TimingError(f"unknown duration family {family!r}; expected poisson, negbin or geometric.")
 
 
-def duration_mean(posterior: HSMMPosterior, state: int) -> float:
-    """Posterior predictive mean duration of ``state``: E_draws[E[d | θ]] · dt, s.
+def _reference_rate(posterior: HSMMPosterior, state: int) -> tuple[float, float] | None:
+    """Gamma (shape, rate) posterior of the Poisson rate given the reference segments of ``state``.
+
+    The prior is the model's (``config.duration_shape``, ``config.duration_rate``); the data
+    are the durations d of the state's segments in the reference segmentation, as d - 1 counts.
+    A segment that ends its sequence is right-censored and left out. None when the family is
+    not Poisson or the state has no complete segment.
+    """
+    if posterior.duration_family != "poisson":
+        return None
+    ends = {n: s.size for n, s in enumerate(posterior.reference_states)}
+    d = np.array([g.stop - g.start for g in posterior.reference if g.state == state and g.stop < ends[g.demo]])
+    if d.size == 0:
+        return None
+    cfg = posterior.config
+    return cfg.duration_shape + float(np.sum(d - 1)), cfg.duration_rate + d.size
+
+
+def duration_mean(posterior: HSMMPosterior, state: int, *, given: str = "reference") -> float:
+    """Posterior predictive mean duration of ``state``, s.
 
     Args:
         posterior: the slice's HSMM posterior; ``duration_params`` (C, D, K, P).
         state: HSMM state label.
+        given: ``"reference"`` (default): for Poisson durations, the conjugate posterior given the
+            state's segments in the reference segmentation, the segments its primitive was learnt
+            from: ``1 + (a + sum(d - 1)) / (b + n)`` samples under the Gamma(a, b) prior (other
+            families, or a state without a complete reference segment: as ``"draws"``).
+            ``"draws"``: E_draws[E[d | θ]] over the sampler's draws. They differ when the draws
+            segment a state otherwise than the reference: on demos seed 2 the draws' state 9 is
+            often one 4.3 s shake and the reference splits it in two 2.2 s halves, so ``"draws"``
+            gave 2.99 s, played the 2.2 s shake primitive 1.4x slow and moved its 2.7 Hz peak
+            below 2 Hz.
 
     Returns:
         Mean duration in seconds.
     """
     if not 0 <= state < posterior.num_states:
         raise TimingError(f"state {state} is not a state of the {posterior.num_states}-state posterior.")
+    if given not in ("reference", "draws"):
+        raise ConfigError(f"given must be 'reference' or 'draws', got {given!r}.")
+    ref = _reference_rate(posterior, state) if given == "reference" else None
+    if ref is not None:
+        return (1.0 + ref[0] / ref[1]) * posterior.dt
     params = posterior.flat("duration_params")[:, state]
     m = float(np.mean(_family_mean(posterior.duration_family, params)))
     if not np.isfinite(m) or m <= 0:
@@ -66,8 +100,19 @@ def duration_mean(posterior: HSMMPosterior, state: int) -> float:
     return m * posterior.dt
 
 
-def duration_sample(posterior: HSMMPosterior, state: int, *, rng: np.random.Generator) -> float:
-    """One draw from the posterior predictive duration of ``state`` (a random draw θ, then d | θ), s."""
+def duration_sample(
+    posterior: HSMMPosterior, state: int, *, rng: np.random.Generator, given: str = "reference"
+) -> float:
+    """One draw from the posterior predictive duration of ``state`` (θ from the posterior, then d | θ), s.
+
+    ``given`` as in :func:`duration_mean`: θ from the reference-conditional Gamma posterior
+    (Poisson), else from a random sampler draw.
+    """
+    if given not in ("reference", "draws"):
+        raise ConfigError(f"given must be 'reference' or 'draws', got {given!r}.")
+    ref = _reference_rate(posterior, state) if given == "reference" else None
+    if ref is not None:
+        return float(1 + rng.poisson(rng.gamma(ref[0], 1.0 / ref[1]))) * posterior.dt
     params = posterior.flat("duration_params")[:, state]
     th = params[int(rng.integers(params.shape[0]))]
     fam = posterior.duration_family
@@ -217,6 +262,7 @@ def time_plan(
     durations: str = "mean",
     seed: int | None = None,
     blend_s: float = 0.1,
+    given: str = "reference",
 ) -> JointTrajectory:
     """Turn a plan (or a whole task plan) into a timed trajectory within the robot's limits.
 
@@ -232,6 +278,8 @@ def time_plan(
         durations: ``"mean"`` or ``"sample"``.
         seed: seed for ``durations="sample"``; ignored for ``"mean"``.
         blend_s: half-width of the join blend window, s.
+        given: which duration posterior, ``"reference"`` (given the reference segmentation the
+            primitives were learnt from) or ``"draws"``; see :func:`duration_mean`.
 
     Returns:
         :class:`JointTrajectory` sampled at ``rate_hz`` with t, q, qd, qdd, the per-segment
@@ -265,7 +313,7 @@ def time_plan(
             segs.append(p.q[b[m] : b[m + 1] + 1])
             states.append(int(s))
             if rng is None:
-                durs.append(duration_mean(post, int(s)))
+                durs.append(duration_mean(post, int(s), given=given))
             else:
-                durs.append(duration_sample(post, int(s), rng=rng))
+                durs.append(duration_sample(post, int(s), rng=rng, given=given))
     return time_segments(segs, np.asarray(durs), spec, states=np.asarray(states), rate_hz=rate_hz, blend_s=blend_s)

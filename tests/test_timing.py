@@ -8,7 +8,7 @@ from planning._toys import make_posterior, toy_spec
 
 from bayeskino.containers import Plan, PlanStatus, SearchTree, TaskPlan
 from bayeskino.errors import ConfigError, TimingError
-from bayeskino.timing import duration_mean, time_plan
+from bayeskino.timing import duration_mean, duration_sample, time_plan
 
 GEN3_QD = np.array([1.3963] * 4 + [1.2218] * 3)
 GEN3_QDD = np.array([4.94] * 4 + [9.5] * 3)
@@ -44,8 +44,24 @@ def _posterior(durations_samples, k=5):
 def test_duration_is_posterior_predictive_mean():
     post = _posterior([40.0, 80.0, 20.0, 50.0, 50.0])
     rate = post.flat("duration_params")[:, 1, 0]
-    assert duration_mean(post, 1) == pytest.approx((1 + rate.mean()) * post.dt)
-    assert duration_mean(post, 1) == pytest.approx(80 * 0.02, rel=0.03)
+    assert duration_mean(post, 1, given="draws") == pytest.approx((1 + rate.mean()) * post.dt)
+    assert duration_mean(post, 1, given="draws") == pytest.approx(80 * 0.02, rel=0.03)
+
+
+def test_reference_duration_is_the_conjugate_posterior_of_the_reference_segments():
+    """Poisson rate ~ Gamma(a, b): given the reference's complete segments, E[d] = 1 + (a + sum(d - 1)) / (b + n)."""
+    post = _posterior([40.0, 80.0, 20.0, 50.0, 50.0])  # the toy reference: states 0, 1, 2 of 3 samples each
+    a, b = post.config.duration_shape, post.config.duration_rate
+    assert [(g.state, g.stop - g.start) for g in post.reference] == [(0, 3), (1, 3), (2, 3)]
+    assert duration_mean(post, 1) == pytest.approx((1 + (a + 2) / (b + 1)) * post.dt)
+    # state 2's only segment ends its sequence (right-censored), state 3 has none: the draws decide
+    assert duration_mean(post, 2) == pytest.approx(duration_mean(post, 2, given="draws"))
+    assert duration_mean(post, 3) == pytest.approx(duration_mean(post, 3, given="draws"))
+    rng = np.random.default_rng(0)
+    draws = [duration_sample(post, 1, rng=rng) for _ in range(4000)]
+    assert np.mean(draws) == pytest.approx(duration_mean(post, 1), rel=0.05)
+    with pytest.raises(ConfigError, match="given"):
+        duration_mean(post, 1, given="posterior")
 
 
 @pytest.mark.parametrize("fast", [False, True])
@@ -56,7 +72,7 @@ def test_limits_hold_after_scaling_and_joins_are_c0_c1(rng, fast):
     spec = toy_spec(7)
     np.testing.assert_allclose(spec.qd_max, GEN3_QD)
     np.testing.assert_allclose(spec.qdd_max, GEN3_QDD)
-    traj = time_plan(_plan(segs, [0, 1, 2, 3]), post, spec)
+    traj = time_plan(_plan(segs, [0, 1, 2, 3]), post, spec, given="draws")
     dt = np.diff(traj.t)
     np.testing.assert_allclose(dt[:-1], 0.01, atol=1e-12)  # 100 Hz (the last step lands on the end)
     assert traj.limits_ok
@@ -84,8 +100,8 @@ def test_limits_hold_after_scaling_and_joins_are_c0_c1(rng, fast):
 def test_unscaled_duration_equals_posterior_sum(rng):
     segs = _linear_segments(rng, 7, scale=0.05)
     post = _posterior([100.0, 150.0, 100.0, 200.0, 50.0])
-    traj = time_plan(_plan(segs, [0, 1, 2, 3]), post, toy_spec(7))
-    expect = sum(duration_mean(post, s) for s in (0, 1, 2, 3))
+    traj = time_plan(_plan(segs, [0, 1, 2, 3]), post, toy_spec(7), given="draws")
+    expect = sum(duration_mean(post, s, given="draws") for s in (0, 1, 2, 3))
     assert traj.duration == pytest.approx(expect, abs=0.011)
 
 

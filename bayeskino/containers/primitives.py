@@ -80,6 +80,17 @@ class CNMPConfig:
         steps: optimisation steps per type.
         lr: Adam learning rate.
         num_phase: points of the common phase grid.
+        smooth_window: cubic Savitzky-Golay window, as a fraction of ``num_phase``, applied to each
+            variant's mean before it is stored (0, the default: off). The network's mean carries
+            sample-to-sample jitter that no demonstration has; its second difference put a shaking
+            variant of demos seed 2 at 1.45x the Gen3's acceleration limit, so the timing slowed
+            its shake from 2.7 to 1.9 Hz and 73 of 100 trials lost it. 0.075 (15 of 200 points)
+            kept that shake (0.0347 -> 0.0343 rad) and took the first 24 trials of seed 2 from
+            6 to 24 successes (seed 0: 23 -> 22). Not the default: a fixed fraction of the grid
+            also damps a long shake with few grid points per cycle (tests/primitives
+            test_the_shake_survives: 150 points over a 3-5 s shake kept 0.68 of the demonstrated
+            amplitude, below the test's 0.7); a window set from the demonstrated frequencies is the
+            next step.
         verification_fraction: share of instances held out as V_i (at least one when >= 3).
         min_instances: fewer instances than this is an error for a type.
         device: torch device.
@@ -119,6 +130,7 @@ class CNMPConfig:
     window_power: float = 4.0
     phase_features: int = 16
     patience: int = 1
+    smooth_window: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "encoder_widths", tuple(int(w) for w in self.encoder_widths))
@@ -132,6 +144,8 @@ class CNMPConfig:
             raise ConfigError("CNMPConfig.verification_fraction must be in [0, 1).")
         if not self.lr > 0:
             raise ConfigError("CNMPConfig.lr must be > 0.")
+        if not 0.0 <= self.smooth_window < 1.0:
+            raise ConfigError(f"CNMPConfig.smooth_window must be in [0, 1), got {self.smooth_window}.")
         if self.num_phase < 3:
             raise ConfigError(f"CNMPConfig.num_phase must be >= 3, got {self.num_phase}.")
         if self.min_instances < 2:

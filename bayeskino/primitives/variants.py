@@ -243,12 +243,34 @@ def score_rule(rule: str | AbstractScore, *, temperature: float | None = None) -
     return SoftmaxScore(temperature) if rule == "softmax" else _RULES[rule]()
 
 
+def smooth_paths(dq: np.ndarray, window: int) -> np.ndarray:
+    """Cubic Savitzky-Golay smoothing along the phase of (..., P, J) Δθ paths, ends kept exact.
+
+    The start and end errors of the filtered path are removed by a linear ramp, so dq[0] and
+    dq[-1] (the endpoint) are unchanged. ``window`` < 5 (or > P) returns the input.
+    """
+    from scipy.signal import savgol_filter
+
+    dq = np.asarray(dq, float)
+    p = dq.shape[-2]
+    w = min(window, p if p % 2 else p - 1)
+    if w < 5:
+        return dq
+    out = savgol_filter(dq, w | 1, 3, axis=-2)
+    ramp = np.linspace(0.0, 1.0, p)[:, None]
+    out = out - (1.0 - ramp) * (out[..., :1, :] - dq[..., :1, :]) - ramp * (out[..., -1:, :] - dq[..., -1:, :])
+    out[..., 0, :], out[..., -1, :] = dq[..., 0, :], dq[..., -1, :]  # exact, not merely to rounding
+    return out
+
+
 def make_variants(
     state: int,
     means: np.ndarray,
     stds: np.ndarray,
     endpoints: np.ndarray,
     rule: AbstractScore,
+    *,
+    smooth: int = 0,
 ) -> tuple[Variant, ...]:
     """Variants of one type from their conditioned predictions, with loss and normalised score.
 
@@ -258,10 +280,14 @@ def make_variants(
         stds: (n_e, P, J) their (calibrated) σ, rad.
         endpoints: (n_e, J) the sampled endpoints, rad.
         rule: the score rule; a softmax rule without a temperature uses τ = P·J.
+        smooth: Savitzky-Golay window (samples) applied to the means (:func:`smooth_paths`);
+            0 keeps them as predicted.
 
     Returns:
         n_e variants in index order; their scores sum to 1.
     """
+    if smooth:
+        means = smooth_paths(means, smooth)
     if isinstance(rule, SoftmaxScore) and rule.temperature is None:
         rule = SoftmaxScore(float(means.shape[1] * means.shape[2]))
     losses = np.array([variant_loss(s) for s in stds])

@@ -83,7 +83,7 @@ def test_every_placing_plan_shakes_at_2_to_4_hz(task):
             continue
         n_ok += 1
         assert SHAKE in p.states
-        traj = time_plan(p, post["place"], spec)
+        traj = time_plan(p, post["place"], spec, given="draws")  # the toy posterior sets its durations by draws
         assert traj.limits_ok
         m = int(np.flatnonzero(traj.segment_states == SHAKE)[0])
         assert traj.segment_scale[m] == pytest.approx(1.0, abs=0.01)  # the shake was not slowed

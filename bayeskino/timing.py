@@ -49,15 +49,19 @@ def _family_mean(family: str, params: np.ndarray) -> np.ndarray:
     raise TimingError(f"unknown duration family {family!r}; expected poisson, negbin or geometric.")
 
 
-def _reference_rate(posterior: HSMMPosterior, state: int) -> tuple[float, float] | None:
+def _reference_rate(posterior: HSMMPosterior, state: int, given: str) -> tuple[float, float] | None:
     """Gamma (shape, rate) posterior of the Poisson rate given the reference segments of ``state``.
+
+    ``given`` is checked here for both callers; ``"draws"`` returns None.
 
     The prior is the model's (``config.duration_shape``, ``config.duration_rate``); the data
     are the durations d of the state's segments in the reference segmentation, as d - 1 counts.
     A segment that ends its sequence is right-censored and left out. None when the family is
     not Poisson or the state has no complete segment.
     """
-    if posterior.duration_family != "poisson":
+    if given not in ("reference", "draws"):
+        raise ConfigError(f"given must be 'reference' or 'draws', got {given!r}.")
+    if given == "draws" or posterior.duration_family != "poisson":
         return None
     ends = {n: s.size for n, s in enumerate(posterior.reference_states)}
     d = np.array([g.stop - g.start for g in posterior.reference if g.state == state and g.stop < ends[g.demo]])
@@ -88,9 +92,7 @@ def duration_mean(posterior: HSMMPosterior, state: int, *, given: str = "referen
     """
     if not 0 <= state < posterior.num_states:
         raise TimingError(f"state {state} is not a state of the {posterior.num_states}-state posterior.")
-    if given not in ("reference", "draws"):
-        raise ConfigError(f"given must be 'reference' or 'draws', got {given!r}.")
-    ref = _reference_rate(posterior, state) if given == "reference" else None
+    ref = _reference_rate(posterior, state, given)
     if ref is not None:
         return (1.0 + ref[0] / ref[1]) * posterior.dt
     params = posterior.flat("duration_params")[:, state]
@@ -108,9 +110,7 @@ def duration_sample(
     ``given`` as in :func:`duration_mean`: θ from the reference-conditional Gamma posterior
     (Poisson), else from a random sampler draw.
     """
-    if given not in ("reference", "draws"):
-        raise ConfigError(f"given must be 'reference' or 'draws', got {given!r}.")
-    ref = _reference_rate(posterior, state) if given == "reference" else None
+    ref = _reference_rate(posterior, state, given)
     if ref is not None:
         return float(1 + rng.poisson(rng.gamma(ref[0], 1.0 / ref[1]))) * posterior.dt
     params = posterior.flat("duration_params")[:, state]

@@ -28,8 +28,16 @@ __all__ = ["cholesky", "solve", "solve_triangular"]
 Array = jax.Array
 
 
-def _flat(a: Array, batch: tuple[int, ...]) -> Array:
-    return jnp.broadcast_to(a, (*batch, *a.shape[-2:])).reshape(-1, *a.shape[-2:])
+def _per_pair(fn: object, a: Array, b: Array) -> Array:
+    """``fn(a_i, b_i)`` over the broadcast batch of (..., n, n) a and (..., n, k) b, one pair at a time."""
+    if a.ndim == 2 and b.ndim == 2:
+        return fn(a, b)
+    batch = jnp.broadcast_shapes(a.shape[:-2], b.shape[:-2])
+
+    def flat(x: Array) -> Array:
+        return jnp.broadcast_to(x, (*batch, *x.shape[-2:])).reshape(-1, *x.shape[-2:])
+
+    return jax.lax.map(lambda ab: fn(*ab), (flat(a), flat(b))).reshape(*batch, *b.shape[-2:])
 
 
 def cholesky(a: Array) -> Array:
@@ -44,21 +52,9 @@ def solve_triangular(a: Array, b: Array, *, lower: bool, trans: int = 0) -> Arra
 
     ``trans``: 0 solves with a, 1 with a^T (``jax.scipy.linalg.solve_triangular``'s meaning).
     """
-
-    def one(ab: tuple[Array, Array]) -> Array:
-        return jax.scipy.linalg.solve_triangular(ab[0], ab[1], lower=lower, trans=trans)
-
-    if a.ndim == 2 and b.ndim == 2:
-        return one((a, b))
-    batch = jnp.broadcast_shapes(a.shape[:-2], b.shape[:-2])
-    out = jax.lax.map(one, (_flat(a, batch), _flat(b, batch)))
-    return out.reshape(*batch, *b.shape[-2:])
+    return _per_pair(lambda x, y: jax.scipy.linalg.solve_triangular(x, y, lower=lower, trans=trans), a, b)
 
 
 def solve(a: Array, b: Array) -> Array:
     """``a^{-1} b`` for (..., n, n) a and (..., n, k) b (batch dims broadcast), LU per matrix."""
-    if a.ndim == 2 and b.ndim == 2:
-        return jnp.linalg.solve(a, b)
-    batch = jnp.broadcast_shapes(a.shape[:-2], b.shape[:-2])
-    out = jax.lax.map(lambda ab: jnp.linalg.solve(ab[0], ab[1]), (_flat(a, batch), _flat(b, batch)))
-    return out.reshape(*batch, *b.shape[-2:])
+    return _per_pair(jnp.linalg.solve, a, b)

@@ -154,9 +154,9 @@ def build_library_from_instances(
     index = np.repeat(np.arange(len(states)), num_variants)
     mean, std = predict_arrays(trained, index, [np.array([[1.0, *ei]]) for e in sampled for ei in e])
     variants = []
+    smooth = round(config.smooth_window * config.num_phase) | 1 if config.smooth_window > 0 else 0
     for m, s in enumerate(states):
         rows = slice(m * num_variants, (m + 1) * num_variants)
-        smooth = round(config.smooth_window * config.num_phase) | 1 if config.smooth_window > 0 else 0
         variants.extend(make_variants(s, mean[rows], std[rows], sampled[m], rule, smooth=smooth))
     weights = {f"{s}/{n}": w for s in states for n, w in trained.weights(s).items()}
     durations = [np.array([i.duration for i in groups[s]]) for s in states]

@@ -40,6 +40,15 @@ for s in lib.states:
     )
 
 # %% [markdown]
+# Smoothing: the network's mean carries sample-to-sample jitter that no demonstration has, and
+# jitter is large in acceleration. Each type's variants are smoothed by a cubic Savitzky-Golay
+# window as wide as its demonstrated frequency band allows: the slow movements get the widest
+# window, the shake (many cycles per segment) a narrow one.
+
+# %%
+{int(s): int(lib.calibration[f"{s}/smooth_window"]) for s in lib.states}
+
+# %% [markdown]
 # Calibration: held-out coverage of the central intervals before and after the post-hoc
 # variance scale fitted on the verification set V_i.
 

@@ -80,17 +80,19 @@ class CNMPConfig:
         steps: optimisation steps per type.
         lr: Adam learning rate.
         num_phase: points of the common phase grid.
-        smooth_window: cubic Savitzky-Golay window, as a fraction of ``num_phase``, applied to each
-            variant's mean before it is stored (0, the default: off). The network's mean carries
-            sample-to-sample jitter that no demonstration has; its second difference put a shaking
-            variant of demos seed 2 at 1.45x the Gen3's acceleration limit, so the timing slowed
-            its shake from 2.7 to 1.9 Hz and 73 of 100 trials lost it. 0.075 (15 of 200 points)
-            kept that shake (0.0347 -> 0.0343 rad) and took the first 24 trials of seed 2 from
-            6 to 24 successes (seed 0: 23 -> 22). Not the default: a fixed fraction of the grid
-            also damps a long shake with few grid points per cycle (tests/primitives
-            test_the_shake_survives: 150 points over a 3-5 s shake kept 0.68 of the demonstrated
-            amplitude, below the test's 0.7); a window set from the demonstrated frequencies is the
-            next step.
+        smooth_window: the widest cubic Savitzky-Golay window, as a fraction of ``num_phase``,
+            applied to each variant's mean before it is stored (0: off). The network's mean
+            carries sample-to-sample jitter that no demonstration has; its second difference put
+            a shaking variant of demos seed 2 at 1.45x the Gen3's acceleration limit, so the
+            timing slowed its shake from 2.7 to 1.9 Hz and 73 of 100 trials lost it. Each type
+            gets the widest window up to this one that keeps its demonstrated frequency band
+            (:func:`bayeskino.primitives.smoothing.smoothing_window`): a slow reach the whole
+            window, a shake with few grid points per cycle a narrow one or none. The default,
+            0.075 (15 of 200 points), took the first 24 trials of seed 2 to 24/24; on seed 0
+            it gave 96/100 against 98/100 without (two more timeouts, within the ±2.4 standard
+            error of the difference); 0.1 gave 22/24 on both.
+        smooth_tolerance: the largest amplitude loss the smoothing may cause inside a type's
+            demonstrated band, in (0, 1).
         verification_fraction: share of instances held out as V_i (at least one when >= 3).
         min_instances: fewer instances than this is an error for a type.
         device: torch device.
@@ -130,7 +132,8 @@ class CNMPConfig:
     window_power: float = 4.0
     phase_features: int = 16
     patience: int = 1
-    smooth_window: float = 0.0
+    smooth_window: float = 0.075
+    smooth_tolerance: float = 0.05
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "encoder_widths", tuple(int(w) for w in self.encoder_widths))
@@ -146,6 +149,8 @@ class CNMPConfig:
             raise ConfigError("CNMPConfig.lr must be > 0.")
         if not 0.0 <= self.smooth_window < 1.0:
             raise ConfigError(f"CNMPConfig.smooth_window must be in [0, 1), got {self.smooth_window}.")
+        if not 0.0 < self.smooth_tolerance < 1.0:
+            raise ConfigError(f"CNMPConfig.smooth_tolerance must be in (0, 1), got {self.smooth_tolerance}.")
         if self.num_phase < 3:
             raise ConfigError(f"CNMPConfig.num_phase must be >= 3, got {self.num_phase}.")
         if self.min_instances < 2:
@@ -215,7 +220,8 @@ class PrimitiveLibrary:
         score_rule: name of the score rule used.
         calibration: free scalar calibration report: ``"<state>/raw_cov90"``,
             ``"<state>/cal_cov90"`` ... (coverage of central intervals on V_i before and after
-            the variance scale), ``"<state>/n_train"``, ``"<state>/n_verify"``.
+            the variance scale), ``"<state>/n_train"``, ``"<state>/n_verify"``,
+            ``"<state>/smooth_window"`` (the Savitzky-Golay window its variants got, points; 0: none).
         mean_duration: (K_m,) mean demonstrated duration of each type, s.
         obs_scale: (K_m, J) per-joint scaling of the encoder's observed Δθ per type.
         duration_std: (K_m,) standard deviation of the demonstrated durations, s.

@@ -2,7 +2,8 @@
 
 :func:`build_library` runs the whole stage: extraction, DTW alignment, the Y_i / V_i split,
 batched CNMP training, calibration on V_i, the endpoint distributions, and ``n_e`` generated
-variants per type with loss and score. The library stores the network weights as numpy, so
+variants per type with loss and score, smoothed with a window that keeps the type's demonstrated
+frequency band (:mod:`bayeskino.primitives.smoothing`). The library stores the network weights as numpy, so
 :func:`load_network` rebuilds the trained networks from a saved library without training,
 and :func:`predict` gives identical predictions before and after a save/load round trip.
 """
@@ -20,6 +21,7 @@ from bayeskino.containers.hsmm import HSMMPosterior
 from bayeskino.containers.primitives import CNMPConfig, PrimitiveInstance, PrimitiveLibrary, PrimitivePrediction
 from bayeskino.errors import ConfigError, ValidationError
 from bayeskino.primitives.instances import align, by_state, check_instances, extract
+from bayeskino.primitives.smoothing import smoothing_window
 from bayeskino.primitives.train import (
     TrainedCNMP,
     calibrate,
@@ -154,10 +156,13 @@ def build_library_from_instances(
     index = np.repeat(np.arange(len(states)), num_variants)
     mean, std = predict_arrays(trained, index, [np.array([[1.0, *ei]]) for e in sampled for ei in e])
     variants = []
-    smooth = round(config.smooth_window * config.num_phase) | 1 if config.smooth_window > 0 else 0
+    widest = round(config.smooth_window * config.num_phase) | 1 if config.smooth_window > 0 else 0
     for m, s in enumerate(states):
         rows = slice(m * num_variants, (m + 1) * num_variants)
-        variants.extend(make_variants(s, mean[rows], std[rows], sampled[m], rule, smooth=smooth))
+        own = [i for i in instances if i.state == s]
+        window = smoothing_window(own, config.num_phase, max_window=widest, tolerance=config.smooth_tolerance)
+        report[f"{s}/smooth_window"] = float(window)
+        variants.extend(make_variants(s, mean[rows], std[rows], sampled[m], rule, smooth=window))
     weights = {f"{s}/{n}": w for s in states for n, w in trained.weights(s).items()}
     durations = [np.array([i.duration for i in groups[s]]) for s in states]
     return PrimitiveLibrary(
@@ -244,7 +249,9 @@ def predict(
         calibrated: use the calibrated σ.
 
     Returns:
-        The predictive mean and σ of Δθ, rad.
+        The predictive mean and σ of Δθ, rad: the network's own, so a stored variant is this mean
+        after :func:`~bayeskino.primitives.smoothing.smooth_paths` with the type's window
+        (``library.calibration["<state>/smooth_window"]``).
 
     Raises:
         ValidationError: unknown state, malformed context.

@@ -40,6 +40,7 @@ import numpy as np
 
 from bayeskino.containers.primitives import Variant
 from bayeskino.errors import ConfigError, InsufficientDataError, ScoreError, ValidationError
+from bayeskino.primitives.smoothing import smooth_paths
 
 __all__ = [
     "AbstractScore",
@@ -241,26 +242,6 @@ def score_rule(rule: str | AbstractScore, *, temperature: float | None = None) -
     if rule not in _RULES:
         raise ConfigError(f"unknown score rule {rule!r}; choose one of {sorted(_RULES)}.")
     return SoftmaxScore(temperature) if rule == "softmax" else _RULES[rule]()
-
-
-def smooth_paths(dq: np.ndarray, window: int) -> np.ndarray:
-    """Cubic Savitzky-Golay smoothing along the phase of (..., P, J) Δθ paths, ends kept exact.
-
-    The start and end errors of the filtered path are removed by a linear ramp, so dq[0] and
-    dq[-1] (the endpoint) are unchanged. ``window`` < 5 (or > P) returns the input.
-    """
-    from scipy.signal import savgol_filter
-
-    dq = np.asarray(dq, float)
-    p = dq.shape[-2]
-    w = min(window, p if p % 2 else p - 1)
-    if w < 5:
-        return dq
-    out = savgol_filter(dq, w | 1, 3, axis=-2)
-    ramp = np.linspace(0.0, 1.0, p)[:, None]
-    out = out - (1.0 - ramp) * (out[..., :1, :] - dq[..., :1, :]) - ramp * (out[..., -1:, :] - dq[..., -1:, :])
-    out[..., 0, :], out[..., -1, :] = dq[..., 0, :], dq[..., -1, :]  # exact, not merely to rounding
-    return out
 
 
 def make_variants(

@@ -11,6 +11,7 @@ from bayeskino.containers.primitives import CNMPConfig, PrimitiveLibrary
 from bayeskino.errors import ConfigError, ScoreError, ValidationError
 from bayeskino.io import load, save
 from bayeskino.primitives import build_library, extract, load_network, posterior_from_labels, predict
+from bayeskino.primitives.smoothing import smooth_paths
 from bayeskino.primitives.variants import score_rule
 
 LIB_CONFIG = CNMPConfig(
@@ -62,9 +63,10 @@ def test_saved_library_reloads_and_predicts_identically(place_library, tmp_path)
     b = predict(back, s, e)
     np.testing.assert_array_equal(a.mean, b.mean)
     np.testing.assert_array_equal(a.std, b.std)
-    # and the rebuilt network regenerates the stored variants exactly
+    # and the rebuilt network regenerates the stored variants exactly, smoothed with the type's window
     v = back.variants_of(s)[3]
-    np.testing.assert_array_equal(predict(back, s, v.endpoint).mean, v.dq)
+    window = int(back.calibration[f"{s}/smooth_window"])
+    np.testing.assert_array_equal(smooth_paths(predict(back, s, v.endpoint).mean, window), v.dq)
     net = load_network(back)
     assert net.keys == lib.states
     with pytest.raises(ValidationError, match="no primitive type 99"):
@@ -110,6 +112,22 @@ def test_the_shake_survives(place_library, bartender):
             peak, amp = _shake_metrics(v.dq, float(lib.mean_duration[k]), dt, joint)
             assert 2.0 <= peak <= 4.0, (joint, peak)
             assert amp >= 0.7 * demo_amp, (joint, amp, demo_amp)
+
+
+def test_smoothing_windows_follow_each_type_s_band(place_library, bartender):
+    """The shake (many cycles per segment) gets a narrower window than every slower type, and smoothing takes out
+    the network's grid jitter: the stored variants' largest second difference is below the raw mean's."""
+    lib = place_library
+    shake = bartender.phase_names.index("shake")
+    widest = round(lib.config.smooth_window * lib.config.num_phase) | 1
+    windows = {s: int(lib.calibration[f"{s}/smooth_window"]) for s in lib.states}
+    assert all(windows[s] > windows[shake] for s in lib.states if s != shake), windows
+    assert max(windows.values()) == widest
+    for s in lib.states:
+        if windows[s]:
+            for v in lib.variants_of(s)[:3]:
+                raw = predict(lib, s, v.endpoint).mean
+                assert np.abs(np.diff(v.dq, 2, axis=0)).max() < np.abs(np.diff(raw, 2, axis=0)).max()
 
 
 def test_score_rules_on_the_library(place_library):

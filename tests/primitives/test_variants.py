@@ -97,22 +97,3 @@ def test_make_variants_per_type_scores():
     np.testing.assert_allclose([v.score for v in vs], expected / expected.sum())
     with pytest.raises(ScoreError):
         make_variants(4, means, stds, ends, InverseScore())  # these losses are negative
-
-
-def test_smoothing_removes_grid_jitter_keeps_a_shake_and_the_ends() -> None:
-    """A 2.2 s segment on 200 phase points: a 4 Hz oscillation survives, sample-to-sample jitter does not."""
-    from bayeskino.primitives.variants import smooth_paths
-
-    rng = np.random.default_rng(0)
-    u = np.linspace(0.0, 1.0, 200)[:, None]
-    shake = 0.035 * np.sin(2 * np.pi * 4.0 * 2.2 * u) * np.sin(np.pi * u)  # 4 Hz over 2.2 s, zero at both ends
-    clean = 0.4 * u**2 + shake
-    noisy = clean + 0.001 * rng.standard_normal(clean.shape)
-    noisy[0], noisy[-1] = clean[0], clean[-1]
-    out = smooth_paths(noisy, 15)
-    np.testing.assert_allclose(out[[0, -1]], noisy[[0, -1]], atol=1e-12)  # start and endpoint exact
-    second = lambda x: np.abs(np.diff(x, 2, axis=0)).max()  # noqa: E731
-    assert second(noisy) > 2.5 * second(clean)  # the jitter dominates the raw second difference ...
-    assert second(out) < 1.2 * second(clean)  # ... and is gone after smoothing
-    assert np.abs(out - clean).max() < 0.1 * 0.035  # the 4 Hz shake kept to within 10 % of its amplitude
-    np.testing.assert_array_equal(smooth_paths(noisy, 3), noisy)  # too short a window: unchanged

@@ -44,13 +44,14 @@ def signal_band(dq: np.ndarray, *, rel: float = 1e-3, snr: float = 10.0) -> floa
         snr: the lowest power kept, as a multiple of the noise floor.
 
     Returns:
-        The band edge in cycles per segment (multiply by 1/duration for Hz); None when the
-        path is shorter than 8 samples, does not move, or is noise throughout.
+        The band edge in cycles per segment (multiply by 1/duration for Hz); for a path shorter
+        than 8 samples its Nyquist limit (T - 1) / 2; None when the path does not move or is
+        noise throughout.
     """
     dq = np.asarray(dq, float)
     n = dq.shape[0]
-    if n < 8:
-        return None
+    if n < 8:  # too short for a spectrum: the most its samples can carry
+        return (n - 1) / 2 if np.ptp(dq, axis=0).max() > 0 else None
     ramp = np.linspace(0.0, 1.0, n)[:, None]
     x = dq - dq[0] - ramp * (dq[-1] - dq[0])
     power = (np.abs(np.fft.rfft(x * np.hanning(n)[:, None], n=4 * n, axis=0)) ** 2).sum(axis=1)
@@ -93,8 +94,8 @@ def smoothing_window(
 
     A window passes when its gain is at least ``1 - tolerance`` at every frequency up to the
     widest :func:`signal_band` of the instances, mapped onto the ``num_phase`` grid
-    (band / (num_phase - 1) cycles per sample). Instances that give no band (too short, or
-    still) constrain nothing.
+    (band / (num_phase - 1) cycles per sample). Instances that give no band (still, or noise
+    only) constrain nothing.
 
     Args:
         instances: the raw (unaligned) instances of one primitive type.

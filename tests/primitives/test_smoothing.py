@@ -48,7 +48,8 @@ def test_signal_band_of_noise_short_and_still_paths() -> None:
     rng = np.random.default_rng(1)
     assert signal_band(1e-3 * rng.standard_normal((100, 3)), snr=1e6) is None  # nothing above the floor
     assert signal_band(np.zeros((50, 3))) is None  # does not move
-    assert signal_band(rng.standard_normal((7, 3))) is None  # too short to say
+    assert signal_band(rng.standard_normal((7, 3))) == 3.0  # too short for a spectrum: its Nyquist limit
+    assert signal_band(np.zeros((5, 2))) is None
     line = np.linspace(0, 1, 60)[:, None] * np.ones((1, 2))
     assert signal_band(line) is None  # a straight line has nothing beyond its net motion
 

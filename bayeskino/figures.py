@@ -8,7 +8,7 @@ kinematics, re-planning a trial with its own seed) and calls the matplotlib code
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -105,9 +105,9 @@ def figure_plans(
     tol = float(trials.config.get("tolerance", 0.05))
     margin = float(trials.config.get("margin", 0.01))
     check_step = float(trials.config.get("check_step", spec_m.planner.waypoint_step))
-    fallback = None
+    fallback, shake_states = None, ()
     if posteriors is not None and "place" in posteriors:
-        spaces, fallback, _, _ = shake_requirements(demos, posteriors, spaces, shake_route)
+        spaces, fallback, shake_states, _ = shake_requirements(demos, posteriors, spaces, shake_route)
     rows = trials.of(method)
     chosen = [r for r in rows if r.success][:num_panels] or list(rows[:num_panels])
     base = Scene((), bartender_table(), "bartender")
@@ -134,14 +134,17 @@ def figure_plans(
     written = _save(fig, Path(out_dir), "fig6_plans", dpi=dpi, pdf=pdf)
     good = [tp for tp in plans if tp.success]
     if trajectory_out is not None and posteriors is not None and good:
-        _save_fig7_trajectory(good[1] if len(good) > 1 else good[0], demos, posteriors, Path(trajectory_out))
+        _save_fig7_trajectory(good[1] if len(good) > 1 else good[0], posteriors, shake_states, Path(trajectory_out))
     return written
 
 
-def _save_fig7_trajectory(task: Any, demos: DemoSet, posteriors: Mapping[str, Any], path: Path) -> None:
-    """Time a successful task plan and save it with its six Fig. 7 snapshot times."""
+def _save_fig7_trajectory(task: Any, posteriors: Mapping[str, Any], shake_states: Sequence[int], path: Path) -> None:
+    """Time a successful task plan and save it with its six Fig. 7 snapshot times.
+
+    ``shake_states`` are the placing slice's shaking states (from ``shake_requirements``); the
+    three shaking snapshots fall in the plan's first segment of one of them.
+    """
     from bayeskino.chain import gen3_spec
-    from bayeskino.evaluation.run import find_shake_states
     from bayeskino.io import save
     from bayeskino.timing import time_plan
 
@@ -158,9 +161,8 @@ def _save_fig7_trajectory(task: Any, demos: DemoSet, posteriors: Mapping[str, An
 
     pick = slice_window("pick") if "pick" in names else (0.0, traj.duration)
     place_a, place_b = slice_window("place") if "place" in names else (pick[1], traj.duration)
-    shake_states, _ = find_shake_states(demos, posteriors["place"]) if "place" in posteriors else ((), 0.0)
     shake = (place_a, place_b)
-    if "place" in names and shake_states:
+    if "place" in names and len(shake_states):
         i = names.index("place")
         local = np.flatnonzero(np.isin(task.plans[i].states, shake_states))
         if local.size:

@@ -90,7 +90,7 @@ class CNMPConfig:
             window, a shake with few grid points per cycle a narrow one or none. The default,
             0.075 (15 of 200 points), took the first 24 trials of seed 2 to 24/24; on seed 0
             it gave 96/100 against 98/100 without (two more timeouts, within the ±2.4 standard
-            error of the difference); 0.1 gave 22/24 on both.
+            error of the difference); 0.1 gave 22/24 on the first 24 trials of both seeds.
         smooth_tolerance: the largest amplitude loss the smoothing may cause inside a type's
             demonstrated band, in (0, 1).
         verification_fraction: share of instances held out as V_i (at least one when >= 3).

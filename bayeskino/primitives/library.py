@@ -2,10 +2,11 @@
 
 :func:`build_library` runs the whole stage: extraction, DTW alignment, the Y_i / V_i split,
 batched CNMP training, calibration on V_i, the endpoint distributions, and ``n_e`` generated
-variants per type with loss and score, smoothed with a window that keeps the type's demonstrated
-frequency band (:mod:`bayeskino.primitives.smoothing`). The library stores the network weights as numpy, so
-:func:`load_network` rebuilds the trained networks from a saved library without training,
-and :func:`predict` gives identical predictions before and after a save/load round trip.
+variants per type with loss and score, smoothed with a window that keeps the type's
+demonstrated frequency band (:mod:`bayeskino.primitives.smoothing`). The library stores the
+network weights as numpy, so :func:`load_network` rebuilds the trained networks from a saved
+library without training, and :func:`predict` gives identical predictions before and after a
+save/load round trip.
 """
 
 from __future__ import annotations

@@ -55,16 +55,16 @@ def _reference_rate(posterior: HSMMPosterior, state: int, given: str) -> tuple[f
     ``given`` is checked here for both callers; ``"draws"`` returns None.
 
     The prior is the model's (``config.duration_shape``, ``config.duration_rate``); the data
-    are the durations d of the state's segments in the reference segmentation, as d - 1 counts.
-    A segment that ends its sequence is right-censored and left out. None when the family is
-    not Poisson or the state has no complete segment.
+    are the durations d of the state's complete reference segments
+    (:meth:`HSMMPosterior.complete_segments`: a right-censored segment that ends its sequence is
+    left out), as d - 1 counts. None when the family is not Poisson or the state has no complete
+    segment.
     """
     if given not in ("reference", "draws"):
         raise ConfigError(f"given must be 'reference' or 'draws', got {given!r}.")
     if given == "draws" or posterior.duration_family != "poisson":
         return None
-    ends = {n: s.size for n, s in enumerate(posterior.reference_states)}
-    d = np.array([g.stop - g.start for g in posterior.reference if g.state == state and g.stop < ends[g.demo]])
+    d = np.array([g.stop - g.start for g in posterior.complete_segments() if g.state == state])
     if d.size == 0:
         return None
     cfg = posterior.config

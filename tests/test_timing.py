@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from planning._toys import make_posterior, toy_spec
@@ -62,6 +64,10 @@ def test_reference_duration_is_the_conjugate_posterior_of_the_reference_segments
     assert np.mean(draws) == pytest.approx(duration_mean(post, 1), rel=0.05)
     with pytest.raises(ConfigError, match="given"):
         duration_mean(post, 1, given="posterior")
+    # a model fitted without censoring observed the last segment whole: it counts
+    uncensored = dataclasses.replace(post, config=dataclasses.replace(post.config, censored=False))
+    assert uncensored.complete_segments() == post.reference
+    assert duration_mean(uncensored, 2) == pytest.approx((1 + (a + 2) / (b + 1)) * post.dt)
 
 
 @pytest.mark.parametrize("fast", [False, True])

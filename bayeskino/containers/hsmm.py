@@ -325,6 +325,16 @@ class HSMMPosterior:
             return 1.0 + p[..., 0] * p[..., 1] / (1.0 - p[..., 1])
         return 1.0 / (1.0 - p[..., 0])
 
+    def complete_segments(self) -> tuple[Segment, ...]:
+        """Reference segments whose whole duration is observed.
+
+        With ``config.censored`` (the default) the segment that ends each sequence is cut off by
+        the end of the recording and is left out; otherwise every reference segment.
+        """
+        if not self.config.censored:
+            return self.reference
+        return tuple(g for g in self.reference if g.stop < self.reference_states[g.demo].size)
+
     def start_states(self) -> np.ndarray:
         """(S,) states that begin some sequence in the reference segmentation (valid start set π)."""
         return np.unique([int(r[0]) for r in self.reference_states])

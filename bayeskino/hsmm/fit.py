@@ -507,9 +507,7 @@ def _build_posterior(
 def _warn_duration_pileup(post: HSMMPosterior) -> None:
     """Warn when reference segments (not cut off by the end) reach D_max, or mean durations near it."""
     d_max = post.config.max_duration
-    lengths = {n: post.reference_states[n].size for n in range(post.num_sequences)}
-    full = [s for s in post.reference if s.stop < lengths[s.demo] or not post.config.censored]
-    at_max = sum(1 for s in full if s.stop - s.start >= d_max)
+    at_max = sum(1 for s in post.complete_segments() if s.stop - s.start >= d_max)
     mean_dur = post.duration_mean()[:, :, post.used_states].mean(axis=(0, 1))
     if at_max > 0 or np.any(mean_dur > 0.8 * d_max):
         warnings.warn(

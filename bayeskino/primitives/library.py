@@ -158,10 +158,10 @@ def build_library_from_instances(
     mean, std = predict_arrays(trained, index, [np.array([[1.0, *ei]]) for e in sampled for ei in e])
     variants = []
     widest = round(config.smooth_window * config.num_phase) | 1 if config.smooth_window > 0 else 0
+    raw = by_state(instances)  # the band is measured at each instance's own uniform rate, before alignment
     for m, s in enumerate(states):
         rows = slice(m * num_variants, (m + 1) * num_variants)
-        own = [i for i in instances if i.state == s]
-        window = smoothing_window(own, config.num_phase, max_window=widest, tolerance=config.smooth_tolerance)
+        window = smoothing_window(raw[s], config.num_phase, max_window=widest, tolerance=config.smooth_tolerance)
         report[f"{s}/smooth_window"] = float(window)
         variants.extend(make_variants(s, mean[rows], std[rows], sampled[m], rule, smooth=window))
     weights = {f"{s}/{n}": w for s in states for n, w in trained.weights(s).items()}

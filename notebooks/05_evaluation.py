@@ -14,7 +14,7 @@ import os
 SMOKE = os.environ.get("BAYESKINO_SMOKE") == "1"
 OUT = os.environ.get("BAYESKINO_NOTEBOOK_OUT", "runs/notebooks")
 # stage artifacts shared by every smoke run (the tests, the notebooks and the figure scripts)
-CACHE = os.environ.get("BAYESKINO_SMOKE_CACHE", "runs/smoke") + "/quick/stages" if SMOKE else None
+CACHE = os.environ.get("BAYESKINO_SMOKE_CACHE", "runs/ci-smoke") + "/quick/stages" if SMOKE else None
 
 # %%
 from bayeskino.pipeline import PipelineConfig, run

@@ -10,6 +10,14 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
+# XLA's compiles dominate the JAX tests' time on a 2-core CI machine: one persistent compilation
+# cache for every test process and the notebook kernels they start (they inherit the environment).
+# (LLVM's --xla_backend_optimization_level=0 halves the compiles but gives NaN gradients in the
+# NumPyro HSMM marginal on jax 0.10 / CPU: not used.)
+os.environ.setdefault(
+    "JAX_COMPILATION_CACHE_DIR", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".pytest_cache", "jax")
+)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
 # MuJoCo picks its OpenGL backend when it is first imported: use EGL (Mesa's software
 # renderer, headless) where libEGL exists, so every test process renders the same way.
 import ctypes.util

@@ -10,7 +10,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted([*(ROOT / "paper_figures").glob("fig*.py"), *(ROOT / "paper_figures").glob("table_*.py")])
 #: Scripts that draw from the quick pipeline run share its stages with tests/test_pipeline.py.
-PIPELINE_SCRIPTS = ("fig6_plans", "table_success_rate")
+PIPELINE_SCRIPTS = ("fig2_state_sequences", "fig6_plans", "table_success_rate")
 PARAMS = [
     pytest.param(p, id=p.stem, marks=[pytest.mark.xdist_group("pipeline")] if p.stem in PIPELINE_SCRIPTS else [])
     for p in SCRIPTS

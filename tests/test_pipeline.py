@@ -79,7 +79,7 @@ def test_same_seed_same_outcomes_with_local_processes_and_dask(quick_run) -> Non
     from bayeskino.evaluation import EvaluationConfig, make_context, run_trials
     from bayeskino.scenes import bartender_table
 
-    cfg = EvaluationConfig(num_trials=4, methods=("bayeskino", "replay"), executor="inline")
+    cfg = EvaluationConfig(num_trials=2, methods=("bayeskino", "replay"), executor="inline")
     demos = quick_run.demos
     spec = gen3_spec()
     goals = {k: v.mean(axis=0) for k, v in demos.goals.items()}

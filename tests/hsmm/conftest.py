@@ -2,18 +2,8 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
-
-
-def pytest_configure(config: pytest.Config) -> None:
-    """Persistent XLA compilation cache for the HSMM tests (compiles dominate their run time)."""
-    import jax
-
-    jax.config.update("jax_compilation_cache_dir", str(Path(config.rootpath) / ".pytest_cache" / "jax"))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
 def tiny_model(rng: np.random.Generator, t: int, num_states: int, d_max: int, *, zero_diag: bool = True):

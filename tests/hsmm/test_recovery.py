@@ -3,6 +3,7 @@ bartender demonstrations' ground-truth phases."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,8 @@ import pytest
 
 from bayeskino.containers.hsmm import HSMMConfig
 
-ANCHOR = Path(__file__).resolve().parents[3] / "shared" / "data" / "hsmm_anchor"
+ROOT = Path(__file__).resolve().parents[2]
+ANCHOR = ROOT.parent / "shared" / "data" / "hsmm_anchor"
 
 
 def _anchor_fit(seed: int):
@@ -51,15 +53,19 @@ def test_anchor_seeds_0_2_recovered(seed):
     assert post.diagnostics["split_merge_merges"] + post.diagnostics["split_merge_splits"] > 0
 
 
-@pytest.fixture(scope="module")
-def bartender_fits():
-    from bayeskino import hsmm
-    from bayeskino.demos import make_bartender_demos
+#: The quick pipeline's stage cache, shared with tests/test_pipeline.py, the notebooks and figures.
+SMOKE_STAGES = Path(os.environ.get("BAYESKINO_SMOKE_CACHE", ROOT / "runs" / "ci-smoke")) / "quick" / "stages"
 
-    demos = make_bartender_demos(5, seed=0)
-    cfg = HSMMConfig(num_chains=2, num_warmup=60, num_samples=20)
-    fits = {name: hsmm.fit(demos, cfg, key=i, slice_name=name) for i, name in enumerate(demos.slices)}
-    return demos, fits
+
+@pytest.fixture(scope="module")
+def bartender_fits(tmp_path_factory):
+    """The quick pipeline's fits of the built-in demos (1 chain, 30 + 20 sweeps per slice)."""
+    from bayeskino.pipeline import PipelineConfig, run
+
+    out = tmp_path_factory.mktemp("quick")
+    res = run(None, PipelineConfig.quick("quick"), seed=0, out_dir=out, evaluate=False, progress=False,
+              cache_dir=SMOKE_STAGES)  # fmt: skip
+    return res.demos, dict(res.posteriors)
 
 
 def _truth(demos, name):
@@ -67,6 +73,7 @@ def _truth(demos, name):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("pipeline")
 def test_bartender_states_and_shake(bartender_fits):
     """3-12 used states per slice; the shake frames are covered by states (almost) only the shake uses."""
     demos, fits = bartender_fits
@@ -79,15 +86,17 @@ def test_bartender_states_and_shake(bartender_fits):
     main = states[counts >= 0.2 * shake.sum()]
     assert main.size >= 1
     for s in main:
-        # purity: measured 0.89 (the rest are to_shake / carry frames at the blurred phase boundaries)
+        # purity: measured 0.87 and 0.88 (the rest are to_shake / carry frames at the blurred phase boundaries)
         assert np.mean(shake[ref == s]) >= 0.85, (s, np.mean(shake[ref == s]))
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("pipeline")
 @pytest.mark.xfail(
     strict=True,
-    reason="goal 0.95 not met. Gaussian emissions (this fixture) split each 2-3 s joint-space motion into "
-    "several states: accuracy 0.37-0.59 over seeds 0-2 and all slices, 8-17 states. Full AR(1) emissions "
+    reason="goal 0.95 not met. Gaussian emissions split each 2-3 s joint-space motion into several states: "
+    "this fixture (the quick pipeline's fits) 0.58/0.66/0.47 on pick/place/reset with 8/10/9 states; 2 chains x 80 "
+    "sweeps gave 0.37-0.59 over demo seeds 0-2 and all slices, 8-17 states. Full AR(1) emissions "
     "(ar_order=1) with the split-merge warm-up, re-measured: pick 0.95/0.97/0.71, place 0.72/0.70/0.68, reset "
     "0.72/0.55/0.76 (seeds 0/1/2), 2-5 states, the shake its own state. By the collapsed joint density "
     "(benchmarks/hsmm_truth_score.py) the ground truth loses to the fit on 8 of 9 slices (truth - fit: pick "

@@ -38,17 +38,6 @@ from bayeskino.errors import ConfigError, TimingError
 __all__ = ["duration_mean", "duration_sample", "limit_ratio", "time_plan", "time_segments"]
 
 
-def _family_mean(family: str, params: np.ndarray) -> np.ndarray:
-    if family == "poisson":
-        return 1.0 + params[..., 0]
-    if family == "negbin":
-        r, p = params[..., 0], params[..., 1]
-        return 1.0 + r * (1.0 - p) / p
-    if family == "geometric":
-        return 1.0 / (1.0 - params[..., 0])
-    raise TimingError(f"unknown duration family {family!r}; expected poisson, negbin or geometric.")
-
-
 def _reference_rate(posterior: HSMMPosterior, state: int, given: str) -> tuple[float, float] | None:
     """Gamma (shape, rate) posterior of the Poisson rate given the reference segments of ``state``.
 
@@ -95,8 +84,7 @@ def duration_mean(posterior: HSMMPosterior, state: int, *, given: str = "referen
     ref = _reference_rate(posterior, state, given)
     if ref is not None:
         return (1.0 + ref[0] / ref[1]) * posterior.dt
-    params = posterior.flat("duration_params")[:, state]
-    m = float(np.mean(_family_mean(posterior.duration_family, params)))
+    m = float(np.mean(posterior.duration_mean()[..., state]))
     if not np.isfinite(m) or m <= 0:
         raise TimingError(f"state {state}: the duration posterior has no finite positive mean ({m}).")
     return m * posterior.dt
@@ -119,7 +107,8 @@ def duration_sample(
     if fam == "poisson":
         d = 1 + rng.poisson(th[0])
     elif fam == "negbin":
-        d = 1 + rng.negative_binomial(th[0], th[1])
+        # the model's d - 1 ~ NegBin(r, p) has mean r p / (1 - p): numpy's success probability is 1 - p
+        d = 1 + rng.negative_binomial(th[0], 1.0 - th[1])
     elif fam == "geometric":
         d = rng.geometric(1.0 - th[0])
     else:

@@ -70,6 +70,32 @@ def test_reference_duration_is_the_conjugate_posterior_of_the_reference_segments
     assert duration_mean(uncensored, 2) == pytest.approx((1 + (a + 2) / (b + 1)) * post.dt)
 
 
+def test_negbin_durations_follow_the_model_parameterisation():
+    """The HSMM's d - 1 ~ NegBin(r, p) has pmf ∝ p^k (1 - p)^r: timing's mean and draws must use it.
+
+    Reference: the mean of that pmf summed over k (no library parameterisation involved); the
+    draws' mean within 4 standard errors of it (4000 draws, seed 0).
+    """
+    from scipy.special import gammaln
+
+    post = _posterior([40.0, 80.0, 20.0, 50.0, 50.0])
+    c, d, k, _ = post.duration_params.shape
+    r = np.full((c, d, k, 1), 3.0)
+    p = np.linspace(0.80, 0.90, c * d * k).reshape(c, d, k, 1)
+    post = dataclasses.replace(post, duration_family="negbin", duration_params=np.concatenate([r, p], axis=-1))
+    kk = np.arange(4000.0)
+
+    def pmf_mean(rr: float, pp: float) -> float:
+        logp = gammaln(kk + rr) - gammaln(rr) - gammaln(kk + 1.0) + kk * np.log(pp) + rr * np.log1p(-pp)
+        return 1.0 + float(np.sum(kk * np.exp(logp)))
+
+    exact = np.mean([pmf_mean(3.0, pp) for pp in p[:, :, 1, 0].ravel()])
+    assert duration_mean(post, 1, given="draws") == pytest.approx(exact * post.dt, rel=1e-6)
+    rng = np.random.default_rng(0)
+    draws = np.array([duration_sample(post, 1, rng=rng, given="draws") for _ in range(4000)]) / post.dt
+    assert abs(draws.mean() - exact) < 4.0 * draws.std() / np.sqrt(draws.size), (draws.mean(), exact)
+
+
 @pytest.mark.parametrize("fast", [False, True])
 def test_limits_hold_after_scaling_and_joins_are_c0_c1(rng, fast):
     segs = _linear_segments(rng, 7)

@@ -11,6 +11,9 @@ import pytest
 from bayeskino.containers.hsmm import HSMMConfig, HSMMPosterior
 from bayeskino.errors import ConfigError, HSMMDurationWarning, InsufficientDataError, ValidationError
 
+#: one worker: the module-scoped small_fit fixture is then computed once, not once per xdist worker
+pytestmark = pytest.mark.xdist_group("hsmm_fit")
+
 SMALL = HSMMConfig(
     max_states=4, max_duration=12, num_chains=2, num_warmup=15, num_samples=10, emission="diag", duration_rate=0.2
 )

@@ -15,6 +15,9 @@ from bayeskino.containers.primitives import CNMPConfig
 from bayeskino.primitives import cross_validate, extract, posterior_from_labels
 from bayeskino.primitives.train import coverage
 
+#: one worker: the module-scoped slice_cv fixture is then computed once, not once per xdist worker
+pytestmark = pytest.mark.xdist_group("heldout")
+
 CV_CONFIG = CNMPConfig(
     encoder_widths=(32, 32),
     decoder_widths=(32, 32),

@@ -14,14 +14,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from smoke_cache import SMOKE_DIR
 
 from bayeskino.containers import Demonstration, DemoSet
 from bayeskino.errors import ArtifactError, ValidationError
 from bayeskino.io import load
 
-ROOT = Path(__file__).resolve().parents[1]
-#: Shared with the notebooks and figure scripts in smoke mode, so CI computes the stages once.
-SMOKE_DIR = Path(os.environ.get("BAYESKINO_SMOKE_CACHE", ROOT / "runs" / "ci-smoke")) / "quick"
 NUM_TRIALS = 3
 pytestmark = pytest.mark.xdist_group("pipeline")  # one worker computes the quick stages, the others reuse them
 

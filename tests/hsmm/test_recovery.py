@@ -3,16 +3,15 @@ bartender demonstrations' ground-truth phases."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from smoke_cache import SMOKE_DIR
 
 from bayeskino.containers.hsmm import HSMMConfig
 
-ROOT = Path(__file__).resolve().parents[2]
-ANCHOR = ROOT.parent / "shared" / "data" / "hsmm_anchor"
+ANCHOR = Path(__file__).resolve().parents[3] / "shared" / "data" / "hsmm_anchor"
 
 
 def _anchor_fit(seed: int):
@@ -53,10 +52,6 @@ def test_anchor_seeds_0_2_recovered(seed):
     assert post.diagnostics["split_merge_merges"] + post.diagnostics["split_merge_splits"] > 0
 
 
-#: The quick pipeline's stage cache, shared with tests/test_pipeline.py, the notebooks and figures.
-SMOKE_STAGES = Path(os.environ.get("BAYESKINO_SMOKE_CACHE", ROOT / "runs" / "ci-smoke")) / "quick" / "stages"
-
-
 @pytest.fixture(scope="module")
 def bartender_fits(tmp_path_factory):
     """The quick pipeline's fits of the built-in demos (1 chain, 30 + 20 sweeps per slice)."""
@@ -64,7 +59,7 @@ def bartender_fits(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("quick")
     res = run(None, PipelineConfig.quick("quick"), seed=0, out_dir=out, evaluate=False, progress=False,
-              cache_dir=SMOKE_STAGES)  # fmt: skip
+              cache_dir=SMOKE_DIR / "stages")  # fmt: skip
     return res.demos, dict(res.posteriors)
 
 

@@ -100,20 +100,11 @@ def duration_sample(
     """
     ref = _reference_rate(posterior, state, given)
     if ref is not None:
-        return float(1 + rng.poisson(rng.gamma(ref[0], 1.0 / ref[1]))) * posterior.dt
-    params = posterior.flat("duration_params")[:, state]
-    th = params[int(rng.integers(params.shape[0]))]
-    fam = posterior.duration_family
-    if fam == "poisson":
-        d = 1 + rng.poisson(th[0])
-    elif fam == "negbin":
-        # the model's d - 1 ~ NegBin(r, p) has mean r p / (1 - p): numpy's success probability is 1 - p
-        d = 1 + rng.negative_binomial(th[0], 1.0 - th[1])
-    elif fam == "geometric":
-        d = rng.geometric(1.0 - th[0])
+        th = np.array([rng.gamma(ref[0], 1.0 / ref[1])])  # a Poisson rate
     else:
-        raise TimingError(f"unknown duration family {fam!r}.")
-    return float(d) * posterior.dt
+        params = posterior.flat("duration_params")[:, state]
+        th = params[int(rng.integers(params.shape[0]))]
+    return float(posterior.sample_duration(th, rng)) * posterior.dt
 
 
 def limit_ratio(qd: np.ndarray, qdd: np.ndarray, qd_max: np.ndarray, qdd_max: np.ndarray) -> float:

@@ -96,6 +96,24 @@ def test_negbin_durations_follow_the_model_parameterisation():
     assert abs(draws.mean() - exact) < 4.0 * draws.std() / np.sqrt(draws.size), (draws.mean(), exact)
 
 
+
+def test_geometric_durations_follow_the_model_parameterisation():
+    """Geometric durations P(d) = (1 - s) s^(d - 1), d >= 1, with self-transition s: mean 1 / (1 - s).
+
+    The draws' frequencies of d = 1, 2, 3 within 4 standard errors of the pmf (4000 draws, seed 0).
+    """
+    post = _posterior([40.0, 80.0, 20.0, 50.0, 50.0])
+    c, d, k, _ = post.duration_params.shape
+    s = np.full((c, d, k, 1), 0.7)
+    post = dataclasses.replace(post, duration_family="geometric", duration_params=s)
+    assert duration_mean(post, 1, given="draws") == pytest.approx(post.dt / 0.3, rel=1e-12)
+    rng = np.random.default_rng(0)
+    draws = np.rint(np.array([duration_sample(post, 1, rng=rng, given="draws") for _ in range(4000)]) / post.dt)
+    assert draws.min() >= 1
+    for n in (1, 2, 3):
+        pmf = 0.3 * 0.7 ** (n - 1)
+        assert abs(np.mean(draws == n) - pmf) < 4.0 * np.sqrt(pmf * (1 - pmf) / draws.size), n
+
 @pytest.mark.parametrize("fast", [False, True])
 def test_limits_hold_after_scaling_and_joins_are_c0_c1(rng, fast):
     segs = _linear_segments(rng, 7)

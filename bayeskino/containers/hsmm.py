@@ -325,6 +325,25 @@ class HSMMPosterior:
             return 1.0 + p[..., 0] * p[..., 1] / (1.0 - p[..., 1])
         return 1.0 / (1.0 - p[..., 0])
 
+    def sample_duration(self, params: np.ndarray, rng: np.random.Generator) -> int:
+        """One segment duration in samples (>= 1, untruncated) given one state's duration parameters.
+
+        The numpy twin of the model's duration families (:mod:`bayeskino.hsmm.durations`):
+        Poisson ``d - 1 ~ Poisson(lam)``; negative binomial ``d - 1 ~ NegBin(r, p)`` with pmf
+        proportional to ``p^k (1 - p)^r`` and mean ``r p / (1 - p)`` (numpy's success probability is
+        ``1 - p``); geometric ``P(d) = (1 - s) s^(d - 1)`` with self-transition ``s``.
+
+        Args:
+            params: (P,) one state's ``duration_params`` (one draw), as in :attr:`duration_params`.
+            rng: numpy generator.
+        """
+        th = np.asarray(params, float)
+        if self.duration_family == "poisson":
+            return int(1 + rng.poisson(th[0]))
+        if self.duration_family == "negbin":
+            return int(1 + rng.negative_binomial(th[0], 1.0 - th[1]))
+        return int(rng.geometric(1.0 - th[0]))
+
     def complete_segments(self) -> tuple[Segment, ...]:
         """Reference segments whose whole duration is observed.
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from bayeskino.containers.evaluation import TrialResults
 
-__all__ = ["method_summary", "trial_table_markdown", "write_report"]
+__all__ = ["method_summary", "obstacle_summary", "obstacle_table_markdown", "trial_table_markdown", "write_report"]
 
 
 def _config_json(obj: Any) -> Any:
@@ -98,6 +98,59 @@ def trial_table_markdown(trials: TrialResults) -> str:
     return "\n".join(lines)
 
 
+def obstacle_summary(trials: TrialResults) -> list[dict[str, Any]]:
+    """Per candidate obstacle: where it is and how each method fared in the trials that used it.
+
+    Every trial draws two candidates, so a candidate's success rate is marginal over its partners.
+    A candidate on which the replayed demonstrations collide blocks the demonstrated motion;
+    one on which the planner too fails mostly marks where the learnt motions run out of detours.
+
+    Returns:
+        One dict per candidate, in index order: ``index``, ``centre`` (3,) m, ``radius`` m,
+        ``trials`` (how many used it), and per method ``{"successes": k, "rate": k / trials}``
+        under ``methods`` (rate NaN for an unused candidate).
+    """
+    out: list[dict[str, Any]] = []
+    for i, sphere in enumerate(np.asarray(trials.candidate_obstacles, float)):
+        used = {m: [r for r in trials.of(m) if i in r.obstacles] for m in trials.methods}
+        n = len(used[trials.methods[0]]) if trials.methods else 0
+        methods = {}
+        for m, rs in used.items():
+            k = sum(r.success for r in rs)
+            methods[m] = {"successes": k, "rate": k / len(rs) if rs else float("nan")}
+        out.append(
+            {"index": i, "centre": sphere[:3].tolist(), "radius": float(sphere[3]), "trials": n, "methods": methods}
+        )
+    return out
+
+
+def obstacle_table_markdown(trials: TrialResults, methods: tuple[str, ...] | None = None) -> str:
+    """Success by candidate obstacle, one row per candidate, as Markdown.
+
+    Args:
+        trials: the evaluation's results.
+        methods: the methods to show; default the first method and ``replay`` (when run).
+    """
+    if methods is None:
+        methods = tuple(dict.fromkeys(m for m in (trials.methods[0], "replay") if m in trials.methods))
+    lines = [
+        "| candidate | centre (m) | radius (m) | trials | " + " | ".join(f"{m} success" for m in methods) + " |",
+        "|---|---|---|---|" + "---|" * len(methods),
+    ]
+    for row in obstacle_summary(trials):
+        cells = []
+        for m in methods:
+            k, rate = row["methods"][m]["successes"], row["methods"][m]["rate"]
+            cells.append("—" if not row["trials"] else f"{k}/{row['trials']} ({100 * rate:.0f} %)")
+        x, y, z = row["centre"]
+        lines.append(
+            f"| {row['index']} | ({x:.2f}, {y:.2f}, {z:.2f}) | {row['radius']:.3f} | {row['trials']} | "
+            + " | ".join(cells)
+            + " |"
+        )
+    return "\n".join(lines)
+
+
 def _json_default(o: Any) -> Any:
     if isinstance(o, np.ndarray):
         return o.tolist()
@@ -161,6 +214,7 @@ def write_report(result: Any, config: Any, *, seed: int, figures: bool = True) -
             "seed": result.trials.seed,
             "methods": summary,
             "candidate_obstacles": result.trials.candidate_obstacles.tolist(),
+            "obstacles": obstacle_summary(result.trials),
             "per_trial": [
                 {
                     "trial": r.trial,
@@ -185,6 +239,13 @@ def write_report(result: Any, config: Any, *, seed: int, figures: bool = True) -
             "(protocol: docs/evaluation.md).",
             "",
             trial_table_markdown(result.trials),
+            "",
+            "## Obstacles",
+            "",
+            "Success in the trials that used each candidate (each trial uses two, so a rate is marginal over "
+            "the partner). Where the replay fails, the candidate blocks the demonstrated motion.",
+            "",
+            obstacle_table_markdown(result.trials),
             "",
         ]
     md += ["## Stages", "", "| stage | time (s) |", "|---|---|"]

@@ -4,11 +4,63 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from bayeskino.cli._app import app
-from bayeskino.errors import BayeskinoError
+from bayeskino.errors import BayeskinoError, ConfigError
+
+if TYPE_CHECKING:
+    from bayeskino.pipeline import PipelineConfig
+
+
+def run_config(
+    *,
+    name: str = "default",
+    quick: bool = False,
+    trials: int | None = None,
+    executor: str = "local",
+    methods: str | None = None,
+    iterations: int | None = None,
+    figures: bool = True,
+) -> PipelineConfig:
+    """The :class:`~bayeskino.pipeline.PipelineConfig` that ``bayeskino run``'s options describe.
+
+    Args:
+        name: run name (``quick`` profile: ``"quick"`` unless named).
+        quick: the small profile of :meth:`PipelineConfig.quick`.
+        trials: evaluation trials, or None for the profile's.
+        executor: trial executor (``local``, ``local:N``, ``inline``, ``dask://HOST:PORT``).
+        methods: comma-separated method names (``bayeskino,replay``), or None for all.
+        iterations: N_max per slice of the tree planners (``bayeskino`` spends it in its
+            restarts), or None for the profile's.
+        figures: draw the figures.
+
+    Raises:
+        ConfigError: an empty method list, an unknown method, ``iterations < 1``.
+    """
+    from bayeskino import pipeline
+    from bayeskino.evaluation import default_methods
+
+    config = pipeline.PipelineConfig.quick(name if name != "default" else "quick") if quick else None
+    config = config or pipeline.PipelineConfig(name=name)
+    evaluation = dataclasses.replace(config.evaluation, executor=executor)
+    if trials is not None:
+        evaluation = dataclasses.replace(evaluation, num_trials=trials)
+    if methods is not None:
+        names = tuple(m.strip() for m in methods.split(",") if m.strip())
+        if not names:
+            raise ConfigError("--methods names no method; give e.g. 'bayeskino,replay' or leave it out for all.")
+        known = [m.name for m in default_methods(config.planner)]
+        unknown = [m for m in names if m not in known]
+        if unknown:
+            raise ConfigError(f"--methods: unknown method(s) {unknown}; choose from {known}.")
+        evaluation = dataclasses.replace(evaluation, methods=names)
+    planner = config.planner
+    if iterations is not None:
+        planner = dataclasses.replace(planner, max_iterations=iterations)  # PlannerConfig refuses < 1
+    return dataclasses.replace(config, evaluation=evaluation, planner=planner, figures=figures)
 
 
 @app.command("run")
@@ -21,6 +73,12 @@ def run_command(
     force: bool = typer.Option(False, "--force", help="Recompute every stage."),
     trials: int | None = typer.Option(None, "--trials", help="Number of evaluation trials (default 100)."),
     executor: str = typer.Option("local", "--executor", help="local, local:N, inline or dask://HOST:PORT."),
+    methods: str | None = typer.Option(
+        None, "--methods", help="Comma-separated methods to evaluate, e.g. bayeskino,replay (default: all)."
+    ),
+    iterations: int | None = typer.Option(
+        None, "--iterations", help="N_max per slice of the tree planners (default 2000; bayeskino: 8 restarts)."
+    ),
     no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figures."),
 ) -> None:
     """Demonstrations → HSMM per slice → CNMP libraries → sample spaces → trials → report."""
@@ -28,12 +86,10 @@ def run_command(
     from bayeskino.containers.demos import DemoSet
 
     try:
-        config = pipeline.PipelineConfig.quick(name if name != "default" else "quick") if quick else None
-        config = config or pipeline.PipelineConfig(name=name)
-        evaluation = dataclasses.replace(config.evaluation, executor=executor)
-        if trials is not None:
-            evaluation = dataclasses.replace(evaluation, num_trials=trials)
-        config = dataclasses.replace(config, evaluation=evaluation, figures=not no_figures)
+        config = run_config(
+            name=name, quick=quick, trials=trials, executor=executor, methods=methods, iterations=iterations,
+            figures=not no_figures,
+        )  # fmt: skip
         demo_set = DemoSet.load(str(demos)) if demos is not None else None
         result = pipeline.run(demo_set, config, seed=seed, out_dir=out, force=force)
     except BayeskinoError as exc:

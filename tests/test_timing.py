@@ -96,7 +96,6 @@ def test_negbin_durations_follow_the_model_parameterisation():
     assert abs(draws.mean() - exact) < 4.0 * draws.std() / np.sqrt(draws.size), (draws.mean(), exact)
 
 
-
 def test_geometric_durations_follow_the_model_parameterisation():
     """Geometric durations P(d) = (1 - s) s^(d - 1), d >= 1, with self-transition s: mean 1 / (1 - s).
 
@@ -113,6 +112,7 @@ def test_geometric_durations_follow_the_model_parameterisation():
     for n in (1, 2, 3):
         pmf = 0.3 * 0.7 ** (n - 1)
         assert abs(np.mean(draws == n) - pmf) < 4.0 * np.sqrt(pmf * (1 - pmf) / draws.size), n
+
 
 @pytest.mark.parametrize("fast", [False, True])
 def test_limits_hold_after_scaling_and_joins_are_c0_c1(rng, fast):

@@ -41,7 +41,6 @@ def run_config(
         ConfigError: an empty method list, an unknown method, ``iterations < 1``.
     """
     from bayeskino import pipeline
-    from bayeskino.evaluation import default_methods
 
     config = pipeline.PipelineConfig.quick(name if name != "default" else "quick") if quick else None
     config = config or pipeline.PipelineConfig(name=name)
@@ -52,11 +51,7 @@ def run_config(
         names = tuple(m.strip() for m in methods.split(",") if m.strip())
         if not names:
             raise ConfigError("--methods names no method; give e.g. 'bayeskino,replay' or leave it out for all.")
-        known = [m.name for m in default_methods(config.planner)]
-        unknown = [m for m in names if m not in known]
-        if unknown:
-            raise ConfigError(f"--methods: unknown method(s) {unknown}; choose from {known}.")
-        evaluation = dataclasses.replace(evaluation, methods=names)
+        evaluation = dataclasses.replace(evaluation, methods=names)  # EvaluationConfig refuses unknown names
     planner = config.planner
     if iterations is not None:
         planner = dataclasses.replace(planner, max_iterations=iterations)  # PlannerConfig refuses < 1

@@ -133,6 +133,10 @@ class EvaluationConfig:
             raise ConfigError("EvaluationConfig.num_trials must be >= 1.")
         if not self.tolerance > 0:
             raise ConfigError("EvaluationConfig.tolerance must be > 0.")
+        known = [m.name for m in default_methods(PlannerConfig())]  # the names do not depend on the planner
+        unknown = sorted(set(self.methods) - set(known))
+        if unknown:
+            raise ConfigError(f"EvaluationConfig.methods: unknown method(s) {unknown}; choose from {known}.")
 
 
 def find_shake_states(demos: DemoSet, posterior: HSMMPosterior) -> tuple[tuple[int, ...], float]:
@@ -238,10 +242,7 @@ def make_context(
     candidates = make_candidate_obstacles(demos, spec, config.protocol, seed=seed)
     first, fallback, shake_states, amp = shake_requirements(demos, posteriors, spaces, config.shake_route)
     methods = default_methods(planner)
-    if config.methods:
-        unknown = set(config.methods) - {m.name for m in methods}
-        if unknown:
-            raise ConfigError(f"unknown evaluation methods {sorted(unknown)}; known: {[m.name for m in methods]}.")
+    if config.methods:  # names checked by EvaluationConfig
         methods = tuple(m for m in methods if m.name in config.methods)
     return EvalContext(
         spec=spec,

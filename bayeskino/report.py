@@ -111,8 +111,9 @@ def obstacle_summary(trials: TrialResults) -> list[dict[str, Any]]:
         under ``methods`` (rate NaN for an unused candidate).
     """
     out: list[dict[str, Any]] = []
+    by_method = {m: trials.of(m) for m in trials.methods}
     for i, sphere in enumerate(np.asarray(trials.candidate_obstacles, float)):
-        used = {m: [r for r in trials.of(m) if i in r.obstacles] for m in trials.methods}
+        used = {m: [r for r in rs if i in r.obstacles] for m, rs in by_method.items()}
         n = len(used[trials.methods[0]]) if trials.methods else 0
         methods = {}
         for m, rs in used.items():

@@ -225,8 +225,9 @@ class CNMP(nn.Module):
         """
         r = self.encode(obs, mask)
         if grid is None:
-            # One affine map of [r, φ(t)], as the weights are stored: predictions of a
-            # conditioning set do not depend on what else is in the batch (bit for bit).
+            # One affine map of [r, φ(t)], as the weights are stored: a conditioning set's
+            # prediction does not depend on what else is in the batch, up to float32 rounding
+            # (torch picks its kernels by batch shape, so the last bits may differ).
             q = phase_encoding(query, self.phase_features)
             r = r.unsqueeze(-2).expand(*q.shape[:-1], r.shape[-1])
             out = self.decoder(torch.cat([r, q], dim=-1))

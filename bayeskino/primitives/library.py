@@ -7,6 +7,13 @@ demonstrated frequency band (:mod:`bayeskino.primitives.smoothing`). The library
 network weights as numpy, so :func:`load_network` rebuilds the trained networks from a saved
 library without training, and :func:`predict` gives identical predictions before and after a
 save/load round trip.
+
+What the library promises about regeneration: :func:`regenerate_variants` recomputes the stored
+variants from the saved weights **to float32 rounding**, within :data:`REGENERATION_ATOL` rad
+plus :data:`REGENERATION_RTOL` relative, not bit for bit. The variants were predicted in one
+batch of every type; a regeneration predicts in batches of other shapes, and torch's CPU kernels
+pick their blocking (and so the order of float32 sums) by shape and by the machine's vector
+width, so the last bits differ between batch layouts and between machines (measured: 4e-9 rad).
 """
 
 from __future__ import annotations
@@ -22,7 +29,7 @@ from bayeskino.containers.hsmm import HSMMPosterior
 from bayeskino.containers.primitives import CNMPConfig, PrimitiveInstance, PrimitiveLibrary, PrimitivePrediction
 from bayeskino.errors import ConfigError, ValidationError
 from bayeskino.primitives.instances import align, by_state, check_instances, extract
-from bayeskino.primitives.smoothing import smoothing_window
+from bayeskino.primitives.smoothing import smooth_paths, smoothing_window
 from bayeskino.primitives.train import (
     TrainedCNMP,
     calibrate,
@@ -39,7 +46,22 @@ from bayeskino.primitives.variants import (
     score_rule,
 )
 
-__all__ = ["build_library", "build_library_from_instances", "load_network", "predict"]
+__all__ = [
+    "REGENERATION_ATOL",
+    "REGENERATION_RTOL",
+    "build_library",
+    "build_library_from_instances",
+    "load_network",
+    "predict",
+    "regenerate_variants",
+]
+
+#: Absolute tolerance (rad) within which :func:`regenerate_variants` reproduces stored variants:
+#: about ten float32 ulps of a 1 rad path, far below any physical effect (1e-6 rad at the tool
+#: of a 1 m arm is a micrometre).
+REGENERATION_ATOL = 1e-6
+#: Relative tolerance of the same promise (float32 epsilon is 1.2e-7).
+REGENERATION_RTOL = 1e-5
 
 
 def build_library(
@@ -269,3 +291,30 @@ def predict(
     mean, std = predict_arrays(net, [m], [c], query=phase, calibrated=calibrated)
     q = library.phase if phase is None else np.asarray(phase, float).reshape(-1)
     return PrimitivePrediction(state=int(state), phase=q, mean=mean[0], std=std[0])
+
+
+def regenerate_variants(library: PrimitiveLibrary, state: int) -> np.ndarray:
+    """Recompute the stored variants of one type from the library's weights (no training).
+
+    Each variant is predicted from its endpoint alone (one batch of this type's variants) and
+    smoothed with the type's window, as :func:`build_library` made it.
+
+    Args:
+        library: the library (e.g. loaded with :func:`bayeskino.io.load`).
+        state: primitive type.
+
+    Returns:
+        (n_e, P, J) Δθ, rad, equal to the stored ``variants_of(state)[j].dq`` within
+        :data:`REGENERATION_ATOL` + :data:`REGENERATION_RTOL` × |dq| (float32 rounding; see the
+        module docstring for why not bit for bit).
+
+    Raises:
+        ValidationError: the library has no such type.
+    """
+    m = library.state_index(state)
+    variants = library.variants_of(state)
+    net = _network(library)
+    contexts = [np.concatenate([[1.0], v.endpoint])[None, :] for v in variants]
+    mean, _ = predict_arrays(net, [m] * len(variants), contexts)
+    window = int(library.calibration.get(f"{state}/smooth_window", 0))
+    return smooth_paths(mean, window) if window else mean

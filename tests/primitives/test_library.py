@@ -11,6 +11,7 @@ from bayeskino.containers.primitives import CNMPConfig, PrimitiveLibrary
 from bayeskino.errors import ConfigError, ScoreError, ValidationError
 from bayeskino.io import load, save
 from bayeskino.primitives import build_library, extract, load_network, posterior_from_labels, predict
+from bayeskino.primitives.library import REGENERATION_ATOL, REGENERATION_RTOL, regenerate_variants
 from bayeskino.primitives.smoothing import smooth_paths
 from bayeskino.primitives.variants import score_rule
 
@@ -63,16 +64,34 @@ def test_saved_library_reloads_and_predicts_identically(place_library, tmp_path)
     b = predict(back, s, e)
     np.testing.assert_array_equal(a.mean, b.mean)
     np.testing.assert_array_equal(a.std, b.std)
-    # and the rebuilt network regenerates the stored variants exactly, smoothed with the type's window
+    # and the rebuilt network regenerates the stored variants to float32 rounding (the promise of
+    # regenerate_variants), smoothed with the type's window
     v = back.variants_of(s)[3]
     window = int(back.calibration[f"{s}/smooth_window"])
-    np.testing.assert_array_equal(smooth_paths(predict(back, s, v.endpoint).mean, window), v.dq)
+    np.testing.assert_allclose(
+        smooth_paths(predict(back, s, v.endpoint).mean, window), v.dq, rtol=REGENERATION_RTOL, atol=REGENERATION_ATOL
+    )
     net = load_network(back)
     assert net.keys == lib.states
     with pytest.raises(ValidationError, match="no primitive type 99"):
         predict(back, 99, e)
     with pytest.raises(ValidationError, match="shape \\(7,\\)"):
         predict(back, s, e[:3])
+
+
+def test_regenerated_variants_match_the_stored_ones_to_float32_rounding(place_library, tmp_path):
+    back = load(save(place_library, tmp_path / "lib.npz"), PrimitiveLibrary)
+    for s in back.states:
+        stored = np.stack([v.dq for v in back.variants_of(s)])
+        again = regenerate_variants(back, s)
+        np.testing.assert_allclose(again, stored, rtol=REGENERATION_RTOL, atol=REGENERATION_ATOL, err_msg=f"type {s}")
+        # the tolerance is far below the variants' own spread: a wrong endpoint or window fails it
+        spread = np.abs(stored - stored.mean(0)).max()
+        assert spread > 1e3 * REGENERATION_ATOL
+        wrong = regenerate_variants(back, back.states[(back.states.index(s) + 1) % len(back.states)])
+        assert np.abs(wrong - stored).max() > 1e3 * REGENERATION_ATOL
+    with pytest.raises(ValidationError, match="no primitive type 99"):
+        regenerate_variants(back, 99)
 
 
 def test_predict_with_extra_observations(place_library):

@@ -101,6 +101,10 @@ class HSMMDurationWarning(UserWarning):
     """Posterior segment durations pile up at ``max_duration`` (the truncation cuts real segments)."""
 
 
+class HSMMConvergenceWarning(UserWarning):
+    """The HSMM's chains disagree (split R-hat above the threshold): unmixed chains or several modes."""
+
+
 class RobotError(ValidationError):
     """A robot description (URDF, spec) is invalid or inconsistent."""
 

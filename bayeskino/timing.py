@@ -70,11 +70,11 @@ def duration_mean(posterior: HSMMPosterior, state: int, *, given: str = "referen
             state's segments in the reference segmentation, the segments its primitive was learnt
             from: ``1 + (a + sum(d - 1)) / (b + n)`` samples under the Gamma(a, b) prior (other
             families, or a state without a complete reference segment: as ``"draws"``).
-            ``"draws"``: E_draws[E[d | θ]] over the sampler's draws. They differ when the draws
-            segment a state otherwise than the reference: on demos seed 2 the draws' state 9 is
-            often one 4.3 s shake and the reference splits it in two 2.2 s halves, so ``"draws"``
-            gave 2.99 s, played the 2.2 s shake primitive 1.4x slow and moved its 2.7 Hz peak
-            below 2 Hz.
+            ``"draws"``: E_draws[E[d | θ]] over the sampler's draws in which the state labels
+            frames. They differ when the draws segment a state otherwise than the reference: on
+            demos seed 2 the draws' state 9 is often one 4.3 s shake and the reference splits it
+            in two 2.2 s halves, so ``"draws"`` gave 2.99 s, played the 2.2 s shake primitive 1.4x
+            slow and moved its 2.7 Hz peak below 2 Hz.
 
     Returns:
         Mean duration in seconds.
@@ -84,7 +84,10 @@ def duration_mean(posterior: HSMMPosterior, state: int, *, given: str = "referen
     ref = _reference_rate(posterior, state, given)
     if ref is not None:
         return (1.0 + ref[0] / ref[1]) * posterior.dt
-    m = float(np.mean(posterior.duration_mean()[..., state]))
+    occupied = posterior.occupied()[..., state]
+    if not occupied.any():
+        raise TimingError(f"state {state} labels no frame in any posterior draw; it has no duration posterior.")
+    m = float(np.mean(posterior.duration_mean()[..., state][occupied]))
     if not np.isfinite(m) or m <= 0:
         raise TimingError(f"state {state}: the duration posterior has no finite positive mean ({m}).")
     return m * posterior.dt
@@ -102,7 +105,12 @@ def duration_sample(
     if ref is not None:
         th = np.array([rng.gamma(ref[0], 1.0 / ref[1])])  # a Poisson rate
     else:
-        params = posterior.flat("duration_params")[:, state]
+        # draws in which the state is empty hold prior-drawn durations: skip them
+        params = posterior.flat("duration_params")[:, state][
+            posterior.occupied().reshape(-1, posterior.num_states)[:, state]
+        ]
+        if params.shape[0] == 0:
+            raise TimingError(f"state {state} labels no frame in any posterior draw; it has no duration posterior.")
         th = params[int(rng.integers(params.shape[0]))]
     return float(posterior.sample_duration(th, rng)) * posterior.dt
 

@@ -77,6 +77,15 @@ class HSMMConfig:
             state (Normal-inverse-gamma, the ``niw_*`` prior) instead of their AR, so that a state
             is a movement (or a hold) at a place. Both need ``ar_order >= 1``, the Gibbs sampler and
             ``emission="diag"``.
+        alpha_prior, gamma_prior: Gamma(shape, rate) hyperpriors of alpha (with ``kappa > 0``: of
+            alpha + kappa, Fox et al. 2011) and gamma; given, the concentrations are resampled every sweep
+            (:mod:`bayeskino.hsmm.concentrations`) starting from ``alpha`` / ``gamma``; ``None`` keeps them fixed.
+        kappa_prior: Beta(a, b) hyperprior of rho = kappa / (alpha + kappa) (sticky HMM, ``kappa > 0``).
+        coarsening: exponent ζ of the coarsened (power) likelihood, ``p(x_t | z_t, theta)^zeta`` per frame
+            (Miller & Dunson 2019; :mod:`bayeskino.hsmm.coarsening`): 1 is the ordinary posterior;
+            ``"auto"`` sets ζ = min(1, 1 / tau) from the residual autocorrelation time tau of the
+            unlabelled features (:func:`bayeskino.hsmm.coarsening.coarsening_exponent`); the fitted
+            posterior's config holds the number used.
         ar_noise_scale: prior mean of the innovation covariance ``Sigma_k`` is ``ar_noise_scale * I``
             (standardised units squared; nu0 = F + niw_nu0_extra as for the Gaussian emissions).
     """
@@ -114,6 +123,10 @@ class HSMMConfig:
     ar_noise_scale: float = 0.01
     ar_structure: Literal["full", "paired", "located"] = "full"
     init_changepoints: int = 0
+    coarsening: float | Literal["auto"] = 1.0
+    alpha_prior: tuple[float, float] | None = None
+    gamma_prior: tuple[float, float] | None = None
+    kappa_prior: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.max_states < 2:
@@ -150,6 +163,21 @@ class HSMMConfig:
                 f"scores cancel in float32); got ar_order={self.ar_order}, sampler={self.sampler!r}, "
                 f"float64={self.float64}."
             )
+        if self.coarsening != "auto" and not (
+            isinstance(self.coarsening, int | float) and 0 < float(self.coarsening) <= 1
+        ):
+            raise ConfigError(
+                f"HSMMConfig.coarsening must be 'auto' or a number in (0, 1] (the power of the likelihood), "
+                f"got {self.coarsening!r}."
+            )
+        for n in ("alpha_prior", "gamma_prior", "kappa_prior"):
+            v = getattr(self, n)
+            if v is not None and not (isinstance(v, tuple) and len(v) == 2 and all(float(x) > 0 for x in v)):
+                raise ConfigError(
+                    f"HSMMConfig.{n} must be None or a (shape, rate) pair of positive numbers, got {v!r}."
+                )
+        if self.kappa_prior is not None and self.kappa <= 0:
+            raise ConfigError("HSMMConfig.kappa_prior needs kappa > 0 (the sticky HMM: duration='geometric').")
         if self.features not in ("q", "qd", "q+qd"):
             raise ConfigError(f"HSMMConfig.features must be q, qd or q+qd, got {self.features!r}.")
         if self.sampler not in ("gibbs", "nuts"):
@@ -236,6 +264,8 @@ class HSMMPosterior:
         sampler_state: the Gibbs sampler's last state per chain (arrays with a leading C axis),
             so that ``hsmm.fit_arrays(..., resume=posterior)`` continues the chains; empty for NUTS.
         relabelled: draws were permuted to the reference labels.
+        concentration: (C, D, 3) the concentrations ``(alpha, gamma, kappa)`` of every draw (constant
+            when the config fixes them); None for fits without them (NUTS, older artifacts).
     """
 
     slice_name: str
@@ -260,6 +290,7 @@ class HSMMPosterior:
     num_segments: np.ndarray | None = None
     sampler_state: Mapping[str, np.ndarray] = field(default_factory=dict)
     relabelled: bool = True
+    concentration: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         tr = frozen_array(self, "transition", self.transition, ndim=4)
@@ -300,6 +331,8 @@ class HSMMPosterior:
         if self.num_segments is not None:
             frozen_array(self, "num_segments", self.num_segments, shape=(c, d, n), dtype=np.int64)
         frozen_mapping(self, "sampler_state", self.sampler_state)
+        if self.concentration is not None:
+            frozen_array(self, "concentration", self.concentration, shape=(c, d, 3))
 
     @property
     def num_states(self) -> int:
@@ -315,6 +348,26 @@ class HSMMPosterior:
         """Field ``name`` with chain and draw merged: (C*D, ...)."""
         arr = getattr(self, name)
         return arr.reshape((-1, *arr.shape[2:]))
+
+    def occupied(self) -> np.ndarray:
+        """(C, D, K) bool: the state labels at least one frame in that draw (after relabelling).
+
+        A state that is empty in a draw has its transition row, durations and emissions drawn
+        from the prior in that draw: they are not posterior information about the state and
+        must not be read as such (the sample space, the timing and the arviz summaries skip them).
+        """
+        return self.state_frames() > 0
+
+    def state_frames(self) -> np.ndarray:
+        """(C, D, K) frames labelled by each state in each draw (all sequences)."""
+        c, d, k = self.initial.shape
+        counts = np.zeros(c * d * k, np.int64)
+        rows = np.arange(c * d)[:, None] * k
+        for s in self.state_draws:
+            lab = np.asarray(s, np.int64).reshape(c * d, -1)
+            ok = lab >= 0
+            counts += np.bincount((rows + np.where(ok, lab, 0))[ok], minlength=c * d * k)
+        return counts.reshape(c, d, k)
 
     def duration_mean(self) -> np.ndarray:
         """(C, D, K) mean segment duration in samples (untruncated; multiply by ``dt`` for seconds)."""

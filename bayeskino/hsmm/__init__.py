@@ -6,6 +6,8 @@ Which function when:
   :func:`fit_slices` fits every slice; :func:`fit_arrays` fits any list of (T_n, F) arrays.
   ``config.sampler`` picks the blocked Gibbs sampler (default) or NUTS on the marginal
   likelihood (small data, cross-checks).
+* :func:`segmentation_scores` scores a segmentation against labels (accuracy after one-to-one
+  matching, purity, NMI, boundary F1); :func:`frame_accuracy` is its first number alone.
 * :func:`to_inference_data` turns a posterior into an arviz object (imports arviz lazily).
 * :mod:`bayeskino.hsmm.messages` holds the pure-JAX message passing
   (:func:`hsmm_filter`, :func:`hsmm_backward`, :func:`hsmm_sample`, :func:`hsmm_viterbi`).
@@ -27,11 +29,14 @@ from bayeskino.hsmm.messages import hsmm_log_likelihood as hsmm_log_likelihood
 from bayeskino.hsmm.messages import hsmm_sample as hsmm_sample
 from bayeskino.hsmm.messages import hsmm_viterbi as hsmm_viterbi
 from bayeskino.hsmm.relabel import frame_accuracy as frame_accuracy
+from bayeskino.hsmm.scores import SegmentationScores as SegmentationScores
+from bayeskino.hsmm.scores import segmentation_scores as segmentation_scores
 
 __all__ = [
     "HSMMConfig",
     "HSMMPosterior",
     "Segment",
+    "SegmentationScores",
     "fit",
     "fit_arrays",
     "fit_slices",
@@ -41,6 +46,7 @@ __all__ = [
     "hsmm_log_likelihood",
     "hsmm_sample",
     "hsmm_viterbi",
+    "segmentation_scores",
     "summary",
     "to_inference_data",
 ]

@@ -8,7 +8,9 @@ version is checked here, once.
 Variables (all ``(chain, draw, ...)``): label-invariant ``log_likelihood`` (summed over
 sequences), ``num_segments`` (summed), ``num_used_states`` (states occupied in the draw) and,
 relabelled to the reference, ``duration_mean (state)``, ``transition (state, next)`` and
-``occupancy (state)`` of the used states.
+``occupancy (state)`` of the used states. In a draw where a state labels no frame its duration
+and transition row are prior draws: they are NaN there (so R-hat and ESS of that state read
+NaN instead of mixing prior draws into a posterior summary).
 """
 
 from __future__ import annotations
@@ -29,19 +31,16 @@ ARVIZ_MAJOR = int(az.__version__.split(".")[0])
 def posterior_variables(posterior: HSMMPosterior) -> tuple[dict[str, np.ndarray], dict[str, list[str]], dict]:
     """The diagnostic variables as numpy arrays, with their dims and coords."""
     used = posterior.used_states
-    k = posterior.num_states
-    occupancy = np.zeros((*posterior.log_likelihood.shape[:2], k))
-    frames = 0
-    for s in posterior.state_draws:
-        for j in range(k):
-            occupancy[..., j] += np.sum(s == j, axis=-1)
-        frames += s.shape[-1]
-    occupancy /= frames
+    counts = posterior.state_frames()
+    occupancy = counts / sum(s.shape[-1] for s in posterior.state_draws)
+    # A state empty in a draw has prior-drawn parameters there: NaN, not posterior draws.
+    empty = (counts == 0)[:, :, used]
+    transition = posterior.transition[:, :, used][:, :, :, used]
     variables = {
         "log_likelihood": posterior.log_likelihood.sum(-1),
-        "num_used_states": (occupancy > 0).sum(-1).astype(float),
-        "duration_mean": posterior.duration_mean()[:, :, used],
-        "transition": posterior.transition[:, :, used][:, :, :, used],
+        "num_used_states": (counts > 0).sum(-1).astype(float),
+        "duration_mean": np.where(empty, np.nan, posterior.duration_mean()[:, :, used]),
+        "transition": np.where(empty[..., None], np.nan, transition),
         "occupancy": occupancy[:, :, used],
     }
     if posterior.num_segments is not None:

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
 import warnings
 from collections.abc import Iterator, Sequence
@@ -17,7 +18,13 @@ import numpy as np
 
 from bayeskino.containers.demos import DemoSet
 from bayeskino.containers.hsmm import HSMMConfig, HSMMPosterior, Segment
-from bayeskino.errors import ConfigError, HSMMDurationWarning, InsufficientDataError, ValidationError
+from bayeskino.errors import (
+    ConfigError,
+    HSMMConvergenceWarning,
+    HSMMDurationWarning,
+    InsufficientDataError,
+    ValidationError,
+)
 from bayeskino.hsmm.moves import changepoint_labels, kmeans_labels
 from bayeskino.hsmm.relabel import reference_order, relabel_draws
 
@@ -130,6 +137,10 @@ def _split_rhat_ess(x: np.ndarray) -> tuple[float, float]:
     x = np.asarray(x, np.float64)
     if x.shape[1] < 4 or not np.all(np.isfinite(x)):
         return float("nan"), float("nan")
+    if np.all(x == x[:, :1]):
+        # every chain constant: agreeing chains have converged (R-hat 1), disagreeing ones have not (inf)
+        same = bool(np.all(x == x[0, 0]))
+        return (1.0, float(x.size)) if same else (float("inf"), float(x.shape[0]))
     with warnings.catch_warnings():  # constant draws have zero variance: NaN diagnostics, not errors
         warnings.simplefilter("ignore", RuntimeWarning)
         return float(split_gelman_rubin(x)), float(effective_sample_size(x))
@@ -235,6 +246,7 @@ def fit_arrays(
     xpad = np.zeros((n, t_max, f))
     for i, s in enumerate(seqs):
         xpad[i, : s.shape[0]] = (s - mu) / sd
+    config, coarse = _resolve_coarsening(config, [xpad[i, : lengths[i]] for i in range(n)])
     jkey = _as_key(key)
     start = time.perf_counter()
     with _precision(config):
@@ -250,7 +262,21 @@ def fit_arrays(
                 xpad, lengths, config, jkey, num_samples, progress_bar, resume, dtype, split_merge
             )
     elapsed = time.perf_counter() - start
-    return _build_posterior(draws, last_state, config, lengths, mu, sd, slice_name, dt, offsets, elapsed)
+    post = _build_posterior(draws, last_state, config, lengths, mu, sd, slice_name, dt, offsets, elapsed)
+    if coarse is not None:
+        diag = dict(post.diagnostics, coarsening_tau=coarse.tau)
+        post = dataclasses.replace(post, diagnostics=diag)
+    return post
+
+
+def _resolve_coarsening(config: HSMMConfig, sequences: list[np.ndarray]) -> tuple[HSMMConfig, object]:
+    """Replace ``coarsening="auto"`` by the exponent of the data's rule; returns it with its estimate."""
+    if config.coarsening != "auto":
+        return config, None
+    from bayeskino.hsmm.coarsening import coarsening_exponent
+
+    est = coarsening_exponent(sequences, max(2, config.max_states // 2), seed=0)
+    return dataclasses.replace(config, coarsening=est.zeta), est
 
 
 def _run_gibbs(
@@ -499,9 +525,33 @@ def _build_posterior(
         num_segments=nseg,
         sampler_state=last_state,
         relabelled=True,
+        concentration=None if draws.get("hyper") is None else draws["hyper"].astype(np.float64),
     )
     _warn_duration_pileup(post)
+    _warn_unconverged(post)
     return post
+
+
+#: Split R-hat above which a fit is reported as unconverged (Gelman et al.'s classic 1.1).
+RHAT_THRESHOLD = 1.1
+
+
+def _warn_unconverged(post: HSMMPosterior) -> None:
+    """Warn when the chains disagree on the log-likelihood or the number of segments."""
+    d = post.diagnostics
+    # NaN (too few draws to tell) compares False; inf (constant chains that differ) is reported
+    bad = {n: d[f"rhat_{n}"] for n in ("log_likelihood", "num_segments") if d.get(f"rhat_{n}", 0.0) > RHAT_THRESHOLD}
+    if not bad:
+        return
+    what = ", ".join(f"{k} {v:.2f}" for k, v in bad.items())
+    warnings.warn(
+        f"HSMM fit of {post.slice_name!r}: the chains disagree (split R-hat {what} > {RHAT_THRESHOLD}); the "
+        "posterior is multimodal or the chains have not mixed. The reference segmentation is the draw of highest "
+        f"joint density (chain {int(d.get('reference_chain', 0))}); run more warm-up sweeps or chains "
+        "(docs/segmenting.md) before trusting posterior spreads.",
+        HSMMConvergenceWarning,
+        stacklevel=3,
+    )
 
 
 def _warn_duration_pileup(post: HSMMPosterior) -> None:

@@ -55,7 +55,7 @@ from numpyro.infer.mcmc import MCMCKernel
 
 from bayeskino.containers.hsmm import HSMMConfig
 from bayeskino.errors import HSMMError
-from bayeskino.hsmm import _linalg, ar_paired, segmental
+from bayeskino.hsmm import _linalg, ar_paired, concentrations, segmental
 from bayeskino.hsmm._random import log_gamma_sample
 from bayeskino.hsmm.durations import AbstractDuration, duration_family, duration_tables
 from bayeskino.hsmm.messages import HSMMSample, hsmm_sample
@@ -90,6 +90,8 @@ class GibbsParams(NamedTuple):
         cov: (L, F, F) emission covariances (AR emissions: innovation covariances Sigma_k).
         ar: (L, F, P) AR coefficients A_k on ``[y_{t-1}; ...; y_{t-p}; 1]``; P = 0 for Gaussian
             emissions.
+        hyper: (3,) the concentrations ``(alpha, gamma, kappa)`` (resampled under their hyperpriors
+            when the config gives them, :mod:`.concentrations`; else the config's values).
     """
 
     log_beta: Array
@@ -99,6 +101,7 @@ class GibbsParams(NamedTuple):
     mean: Array
     cov: Array
     ar: Array | None = None
+    hyper: Array | None = None
 
 
 class GibbsDraw(NamedTuple):
@@ -120,6 +123,7 @@ class GibbsDraw(NamedTuple):
     log_joint: Array
     num_segments: Array
     ar: Array | None = None
+    hyper: Array | None = None
 
 
 class SegmentalStats(NamedTuple):
@@ -343,6 +347,8 @@ class HSMMGibbs(MCMCKernel):
         self.num_features = f
         mask = (jnp.arange(t)[None, :] < self.lengths[:, None]).astype(self.dtype)
         self.mask = mask
+        # Coarsened (power) likelihood: every frame's emission density enters as p(x_t | theta)^zeta.
+        self.zeta = float(config.coarsening)
         self.xx = jnp.einsum("ntf,ntg->ntfg", self.x, self.x).reshape(n, t, f * f)
         self.label_dtype = jnp.int8 if config.max_states < 127 else jnp.int16
         self.ar_order = int(config.ar_order)
@@ -448,11 +454,17 @@ class HSMMGibbs(MCMCKernel):
             self.config.max_duration,
         )
 
-    def _prior_params(self, key: Array) -> GibbsParams:
+    def _prior_params(self, key: Array, hyper: Array | None = None) -> GibbsParams:
+        """A draw of every parameter from the prior.
+
+        ``hyper``: the concentrations (alpha, gamma, kappa) to draw under; default the config's values.
+        """
         cfg, num, f, dt = self.config, self.config.max_states, self.num_features, self.dtype
         kb, kr, ki, kd, ke = jax.random.split(key, 5)
-        log_beta = _log_dirichlet(kb, jnp.full((num,), cfg.gamma / num, dt))
-        conc = cfg.alpha * jnp.exp(log_beta)[None, :] + cfg.kappa * jnp.eye(num, dtype=dt)
+        hyper = jnp.asarray([cfg.alpha, cfg.gamma, cfg.kappa] if hyper is None else hyper, dt)
+        alpha, gamma, kappa = hyper[0], hyper[1], hyper[2]
+        log_beta = _log_dirichlet(kb, jnp.full((num,), 1.0, dt) * gamma / num)
+        conc = alpha * jnp.exp(log_beta)[None, :] + kappa * jnp.eye(num, dtype=dt)
         log_rows = _log_dirichlet(kr, conc)
         log_initial = _log_dirichlet(ki, jnp.full((num,), cfg.init_concentration / num, dt))
         duration = self.family.sample_prior(kd, num, cfg, dt)
@@ -469,7 +481,7 @@ class HSMMGibbs(MCMCKernel):
             p = self.num_regressors
             zero_stats += (zero_n, jnp.zeros((num, p, p), dt), jnp.zeros((num, f, p), dt), jnp.zeros((num, f, f), dt))
         mean, cov, ar = self._sample_emissions(ke, *zero_stats)
-        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar)
+        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper)
 
     def _empty_draw(self, params: GibbsParams) -> GibbsDraw:
         n, t, _ = self.x.shape
@@ -486,6 +498,7 @@ class HSMMGibbs(MCMCKernel):
             jnp.zeros((), self.dtype),
             jnp.zeros((n,), jnp.int32),
             params.ar,
+            params.hyper,
         )
 
     def _sample_emissions(self, key: Array, *stats: Array) -> tuple[Array, Array, Array]:
@@ -641,7 +654,7 @@ class HSMMGibbs(MCMCKernel):
         """
         num, f = self.config.max_states, self.num_features
         onehot = jax.nn.one_hot(labels, num, dtype=self.dtype)
-        w = onehot * self.mask[..., None]  # (N, T, L)
+        w = onehot * (self.zeta * self.mask)[..., None]  # (N, T, L), zeta-weighted (coarsened) frames
         count = jnp.sum(w, axis=(0, 1))
         sx = jnp.einsum("ntl,ntf->lf", w, self.x)
         sxx = jnp.einsum("ntl,ntk->lk", w, self.xx).reshape(num, f, f)
@@ -655,7 +668,7 @@ class HSMMGibbs(MCMCKernel):
             return SegmentalStats(count, sx, sxx, count, srr, syr, syy)
         if self.ar_order == 0:
             return count, sx, sxx
-        wa = onehot * self.mask_ar[..., None]
+        wa = onehot * (self.zeta * self.mask_ar)[..., None]
         if self.paired:
             return count, sx, sxx, *ar_paired.paired_stats(wa, self.rr, self.yr, self.ryy, self.x, self.num_joints)
         p = self.num_regressors
@@ -671,6 +684,7 @@ class HSMMGibbs(MCMCKernel):
         cfg, num, dt = self.config, self.config.max_states, self.dtype
         geometric = cfg.duration == "geometric"
         k_em, k_imp, k_dur, k_aux, k_crt, k_ovr, k_beta, k_rows, k_mh, k_init = jax.random.split(key, 10)
+        k_hyp = jax.random.fold_in(k_crt, 1)
         stats = self._emission_stats(labels) if stats is None else stats
         mean, cov, ar = self._sample_emissions(k_em, *stats)
 
@@ -701,23 +715,58 @@ class HSMMGibbs(MCMCKernel):
             self_counts = jnp.where(n_exit > 0, jax.random.poisson(k2, lam).astype(dt), 0.0)
 
         full_counts = counts + jnp.diag(self_counts)
-        # Table counts and the global weights.
+        # Table counts, the concentrations (when resampled) and the global weights.
+        alpha, gamma, kappa = params.hyper[0], params.hyper[1], params.hyper[2]
         beta = jnp.exp(params.log_beta)
-        conc = cfg.alpha * beta[None, :] + cfg.kappa * jnp.eye(num, dtype=dt)
+        conc = alpha * beta[None, :] + kappa * jnp.eye(num, dtype=dt)
         m = _crt(k_crt, full_counts.astype(jnp.int32), conc)
-        if cfg.kappa > 0:
-            rho = cfg.kappa / (cfg.alpha + cfg.kappa)
-            md = jnp.diagonal(m)
-            w = jax.random.binomial(k_ovr, md, rho / (rho + beta * (1.0 - rho))).astype(dt)
-            m = m - jnp.diag(jnp.minimum(w, md))
-        log_beta = _log_dirichlet(k_beta, cfg.gamma / num + jnp.sum(m, axis=0))
+        alpha, gamma, kappa, m = self._update_concentrations(k_hyp, alpha, gamma, kappa, beta, m, full_counts, k_ovr)
+        log_beta = _log_dirichlet(k_beta, gamma / num + jnp.sum(m, axis=0))
         beta = jnp.exp(log_beta)
-        conc = cfg.alpha * beta[None, :] + cfg.kappa * jnp.eye(num, dtype=dt)
+        conc = alpha * beta[None, :] + kappa * jnp.eye(num, dtype=dt)
         log_rows = _log_dirichlet(k_rows, conc + full_counts)
         if geometric:
             log_rows, duration = self._geometric_mh(k_mh, params.log_rows, log_rows, segs, onehot, is_last)
         log_initial = _log_dirichlet(k_init, cfg.init_concentration / num + init_counts)
-        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar)
+        hyper = jnp.stack([alpha, gamma, kappa]).astype(dt)
+        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper)
+
+    def _update_concentrations(
+        self,
+        key: Array,
+        alpha: Array,
+        gamma: Array,
+        kappa: Array,
+        beta: Array,
+        m: Array,
+        full_counts: Array,
+        k_ovr: Array,
+    ) -> tuple[Array, Array, Array, Array]:
+        """Sticky override of the table counts and the concentrations under their hyperpriors.
+
+        Returns ``(alpha, gamma, kappa, m_bar)``, ``m_bar`` the table counts after the override
+        (what ``beta`` sees). Concentrations without a hyperprior in the config stay as they are.
+        """
+        cfg = self.config
+        k_a, k_r, k_g = jax.random.split(key, 3)
+        total = jnp.sum(m)
+        row_counts = jnp.sum(full_counts, axis=1)
+        if cfg.kappa > 0:
+            rho = kappa / (alpha + kappa)
+            md = jnp.diagonal(m)
+            w = jnp.minimum(jax.random.binomial(k_ovr, md, rho / (rho + beta * (1.0 - rho))).astype(m.dtype), md)
+            m = m - jnp.diag(w)
+            both = alpha + kappa
+            if cfg.alpha_prior is not None:
+                both = concentrations.sample_alpha(k_a, both, row_counts, total, *cfg.alpha_prior)
+            if cfg.kappa_prior is not None:
+                rho = concentrations.sample_rho(k_r, jnp.sum(w), total, *cfg.kappa_prior)
+            alpha, kappa = (1.0 - rho) * both, rho * both
+        elif cfg.alpha_prior is not None:
+            alpha = concentrations.sample_alpha(k_a, alpha, row_counts, total, *cfg.alpha_prior)
+        if cfg.gamma_prior is not None:
+            gamma = concentrations.sample_gamma(k_g, gamma, jnp.sum(m, axis=0), *cfg.gamma_prior)
+        return alpha, gamma, kappa, m
 
     def _geometric_mh(
         self, key: Array, old_rows: Array, new_rows: Array, segs: HSMMSample, onehot: Array, is_last: Array
@@ -901,7 +950,7 @@ class HSMMGibbs(MCMCKernel):
                 log_tr,
                 tables[0],
                 tables[1],
-                self.segment_log_likelihoods(params),
+                self.zeta * self.segment_log_likelihoods(params),
                 self.lengths,
                 censored=cfg.censored,
             )
@@ -912,7 +961,7 @@ class HSMMGibbs(MCMCKernel):
                 log_tr,
                 tables[0],
                 tables[1],
-                self.emission_log_likelihoods(params),
+                self.zeta * self.emission_log_likelihoods(params),
                 length=self.lengths,
                 censored=cfg.censored,
             )
@@ -931,6 +980,7 @@ class HSMMGibbs(MCMCKernel):
             log_joint,
             smp.num_segments,
             params.ar,
+            params.hyper,
         )
         new_params = self._update_params(k_upd, params, labels, smp, stats)
         if self.on_sweep is not None:

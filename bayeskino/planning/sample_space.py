@@ -98,8 +98,9 @@ def build_sample_space(
         library: primitive library of the same slice; n_e variants per type.
         p_min: pruning threshold; entries ≤ p_min are zeroed and the row renormalised.
             ``None`` uses :func:`default_p_min`; ``0.0`` prunes only exact zeros.
-        num_draws: R, posterior draws kept (drawn without replacement from the C·D draws);
-            ``None`` keeps them all.
+        num_draws: R, posterior draws kept (drawn without replacement from the C·D draws in which
+            every library type labels at least one frame: in the others a type's row is a prior
+            draw, not posterior); ``None`` keeps all of those.
         seed: seed of the draw selection.
 
     Returns:
@@ -127,12 +128,19 @@ def build_sample_space(
 
     tr = posterior.flat("transition")  # (C*D, K, K)
     rng = np.random.default_rng(seed)
-    if num_draws is None or num_draws >= tr.shape[0]:
-        idx = np.arange(tr.shape[0])
+    if num_draws is not None and num_draws < 1:
+        raise SampleSpaceError(f"num_draws must be >= 1 or None, got {num_draws}.")
+    # A type empty in a draw has a prior-drawn row there: keep only draws that occupy every type.
+    complete = np.flatnonzero(posterior.occupied().reshape(tr.shape[0], -1)[:, states].all(axis=1))
+    if complete.size == 0:
+        raise SampleSpaceError(
+            f"no posterior draw labels frames with every primitive type {states.tolist()}; the types' transition "
+            "rows would all be prior draws. Fit longer (more sweeps) or drop the rare types from the library."
+        )
+    if num_draws is None or num_draws >= complete.size:
+        idx = complete
     else:
-        if num_draws < 1:
-            raise SampleSpaceError(f"num_draws must be >= 1 or None, got {num_draws}.")
-        idx = np.sort(rng.choice(tr.shape[0], size=num_draws, replace=False))
+        idx = np.sort(rng.choice(complete, size=num_draws, replace=False))
     t = tr[idx][:, states][:, :, states]  # (R, n_m, n_m)
     mass = t.sum(-1)
     dead = np.all(mass <= 0, axis=0)

@@ -83,3 +83,82 @@ def test_sbc_ranks_uniform():
         stat = ((counts - expected) ** 2 / expected).sum()
         p = chi2.sf(stat, DRAWS)
         assert p > 1e-3, (s, counts, p)
+
+
+def _ordered_stats(params):
+    """Label-invariant scalars of an L-state draw, states ordered by their emission means.
+
+    beta of every state, the transition entries T[o_i, o_{i+1 mod L}] (each row of an L = 3 HSMM
+    has two free entries, so these three fix T), the concentrations alpha and gamma.
+    """
+    import jax.numpy as jnp
+
+    from bayeskino.hsmm.gibbs import _hsmm_transition
+
+    order = jnp.argsort(params.mean[:, 0])
+    beta = jnp.exp(params.log_beta)[order]
+    tr = jnp.exp(_hsmm_transition(params.log_rows, False))[order][:, order]
+    ring = jnp.stack([tr[i, (i + 1) % order.size] for i in range(order.size)])
+    return jnp.concatenate([beta, ring, params.hyper[:2]])
+
+
+@pytest.mark.statistical
+@pytest.mark.slow
+def test_sbc_three_states_beta_transitions_and_concentrations():
+    """L = 3, concentrations resampled under their hyperpriors, zeta = 1: ranks of the ordered beta,
+    of T's entries and of alpha and gamma are uniform."""
+    import jax
+    import jax.numpy as jnp
+
+    from bayeskino.containers.hsmm import HSMMConfig
+    from bayeskino.hsmm.durations import duration_tables
+    from bayeskino.hsmm.gibbs import HSMMGibbs, _hsmm_transition
+    from bayeskino.hsmm.model import _simulate
+
+    reps, burn, draws, thin, n_seq, t = 200, 120, 10, 12, 3, 30
+    config = HSMMConfig(
+        max_states=3,
+        max_duration=8,
+        emission="diag",
+        duration_shape=6.0,
+        duration_rate=1.5,
+        init_concentration=3.0,
+        alpha_prior=(4.0, 1.0),
+        gamma_prior=(4.0, 1.0),
+        niw_scale=0.05,
+    )
+    lengths = jnp.full((n_seq,), t)
+
+    def one(key):
+        k_hyp, k_true, k_sim, k_init = jax.random.split(key, 4)
+        prior_kernel = HSMMGibbs(jnp.zeros((n_seq, t, 1)), lengths, config)
+        ag = jax.random.gamma(k_hyp, jnp.array([4.0, 4.0]))  # Gamma(4, 1) hyperpriors
+        truth = prior_kernel._prior_params(k_true, jnp.array([ag[0], ag[1], 0.0]))
+        tables = duration_tables(prior_kernel.family, truth.duration, config.max_duration)
+        p = {
+            "log_initial": truth.log_initial,
+            "log_transition": _hsmm_transition(truth.log_rows, False),
+            "mean": truth.mean,
+            "cov": truth.cov,
+        }
+        _, x = _simulate(k_sim, p, tables[0], n_seq, t)
+        kernel = HSMMGibbs(x, lengths, config)
+        state = kernel._init_impl(k_init, None)
+
+        def sweep(s, _):
+            s = kernel._sweep_impl(s)
+            return s, _ordered_stats(s.params)
+
+        # the stats of the parameters the sweep leaves (a consistent posterior draw), thinned
+        state, _ = jax.lax.scan(sweep, state, None, length=burn)
+        _, traj = jax.lax.scan(sweep, state, None, length=draws * thin)
+        kept = traj[thin - 1 :: thin]
+        return jnp.sum(kept < _ordered_stats(truth)[None], axis=0)
+
+    ranks = np.asarray(jax.jit(jax.vmap(one))(jax.random.split(jax.random.key(7), reps)))
+    names = ["beta_0", "beta_1", "beta_2", "T_01", "T_12", "T_20", "alpha", "gamma"]
+    for s, name in enumerate(names):
+        counts = np.bincount(ranks[:, s], minlength=draws + 1)
+        expected = reps / (draws + 1)
+        p = chi2.sf(((counts - expected) ** 2 / expected).sum(), draws)
+        assert p > 1e-3, (name, counts, p)

@@ -9,10 +9,20 @@ import numpy as np
 import pytest
 
 from bayeskino.containers.hsmm import HSMMConfig, HSMMPosterior
-from bayeskino.errors import ConfigError, HSMMDurationWarning, InsufficientDataError, ValidationError
+from bayeskino.errors import (
+    ConfigError,
+    HSMMDurationWarning,
+    InsufficientDataError,
+    ValidationError,
+)
 
+# The small fit is misspecified on purpose (segments longer than D_max) and short: its chains may
+# disagree, which the fit reports with an HSMMConvergenceWarning that these tests do not check.
 #: one worker: the module-scoped small_fit fixture is then computed once, not once per xdist worker
-pytestmark = pytest.mark.xdist_group("hsmm_fit")
+pytestmark = [
+    pytest.mark.xdist_group("hsmm_fit"),
+    pytest.mark.filterwarnings("ignore::bayeskino.errors.HSMMConvergenceWarning"),
+]
 
 SMALL = HSMMConfig(
     max_states=4, max_duration=12, num_chains=2, num_warmup=15, num_samples=10, emission="diag", duration_rate=0.2

@@ -1,0 +1,142 @@
+"""The coarsened (power) likelihood of the HSMM and the rule that sets its exponent from the data.
+
+Why: the HSMM's emission models treat the frames of a state as independent given the state,
+but a recorded motion at 50-100 Hz is smooth, so neighbouring frames repeat nearly the same
+information. Every frame nevertheless adds a full emission log density, so the data term
+outweighs the prior on the number of states by about the autocorrelation length and the
+sampler buys a better fit with more states: every smooth movement is cut into pieces. The
+coarsened posterior of Miller & Dunson (2019, "Robust Bayesian inference via coarsening",
+JASA 114(527)) raises the likelihood to a power ζ in (0, 1],
+
+    p_ζ(z, θ | x) ∝ p(z, θ) ∏_t p(x_t | z_t, θ)^ζ,
+
+which for exponential-family emissions is exact conjugate inference with every frame's
+sufficient statistics weighted by ζ (the sampler's messages use ζ × log density). With
+ζ = n_eff / n, n_eff the number of effectively independent frames, the emission evidence
+counts each independent piece of information once.
+
+The rule (:func:`coarsening_exponent`, from the unlabelled features only): cluster all frames
+with k-means (k = L / 2, the clustering that also starts the sampler's chains); the residuals of
+the frames about their cluster means are what a state's i.i.d. emission model has to explain.
+Their integrated autocorrelation time τ (Geyer's initial monotone sequence estimator, per
+feature, pooled over the sequences; the median over the features) says how many consecutive
+frames carry one independent residual; ζ = min(1, 1 / τ). Data that are independent given their
+state (the anchor data drawn from the model itself) get τ ≈ 1-2 and keep nearly the full
+likelihood; smooth demonstrations get τ ≈ 10-40.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from bayeskino.errors import ValidationError
+
+__all__ = ["CoarseningEstimate", "coarsening_exponent", "integrated_autocorrelation_time"]
+
+
+@dataclass(frozen=True, slots=True)
+class CoarseningEstimate:
+    """The exponent of the coarsened likelihood and what it was computed from.
+
+    Attributes:
+        zeta: ζ = min(1, 1 / tau).
+        tau: pooled integrated autocorrelation time of the residuals, frames (median over features).
+        feature_tau: (F,) per-feature integrated autocorrelation times (NaN for constant features).
+        num_clusters: k of the k-means clustering the residuals are taken about.
+    """
+
+    zeta: float
+    tau: float
+    feature_tau: np.ndarray
+    num_clusters: int
+
+
+def integrated_autocorrelation_time(sequences: Sequence[np.ndarray]) -> float:
+    """Integrated autocorrelation time of one scalar signal recorded as several sequences.
+
+    ``tau = 1 + 2 sum_k rho_k`` with Geyer's initial monotone sequence estimator (pairs of
+    autocorrelations summed while positive and made non-increasing), each sequence's
+    autocorrelation from its own mean-removed autocovariance, pooled as
+    ``sum_n T_n / sum_n (T_n / tau_n)`` (the frames over the effectively independent frames).
+
+    Args:
+        sequences: N arrays (T_n,).
+
+    Returns:
+        tau > 0 (about 1 for white noise, larger for smooth signals); NaN when every sequence
+        is constant.
+    """
+    frames, effective = 0.0, 0.0
+    for s in sequences:
+        x = np.asarray(s, np.float64).ravel()
+        t = x.size
+        if t < 4:
+            continue
+        x = x - x.mean()
+        var = float(np.dot(x, x)) / t
+        if not var > 1e-24:
+            continue
+        size = 1 << int(2 * t - 1).bit_length()
+        f = np.fft.rfft(x, size)
+        acov = np.fft.irfft(f * np.conj(f), size)[:t] / t
+        rho = acov / acov[0]
+        m = (t // 2) * 2
+        pairs = rho[0:m:2] + rho[1:m:2]  # Gamma_k = rho_2k + rho_2k+1
+        # initial positive sequence, then the monotone bound
+        stop = np.flatnonzero(pairs <= 0)
+        pairs = pairs[: stop[0]] if stop.size else pairs
+        pairs = np.minimum.accumulate(pairs) if pairs.size else pairs
+        tau = max(-1.0 + 2.0 * float(pairs.sum()), 1.0 / t)
+        frames += t
+        effective += t / tau
+    return frames / effective if effective > 0 else float("nan")
+
+
+def coarsening_exponent(
+    sequences: Sequence[np.ndarray], num_clusters: int, *, seed: int = 0, whiten: bool = False
+) -> CoarseningEstimate:
+    """ζ of the coarsened likelihood from the residual autocorrelation of k-means clusters.
+
+    Args:
+        sequences: N arrays (T_n, F) of standardised features.
+        num_clusters: k of the k-means clustering (the fit uses L / 2).
+        seed: k-means seed.
+        whiten: decorrelate each cluster's residuals by its covariance first (the score of a
+            Gaussian mean, Sigma^-1 (x - mu)). Measured as an alternative: it gives tau 4-10 on the
+            bartender slices (zeta 0.1-0.25) and 4-10 states with accuracy 0.65-0.86, against 3-5
+            states and 0.81-0.94 for the default (docs/segmenting.md).
+
+    Returns:
+        :class:`CoarseningEstimate`.
+
+    Raises:
+        ValidationError: no sequences, or sequences of different feature counts.
+    """
+    from bayeskino.hsmm.moves import kmeans_labels
+
+    seqs = [np.asarray(s, np.float64) for s in sequences]
+    if not seqs or any(s.ndim != 2 or s.shape[1] != seqs[0].shape[1] for s in seqs):
+        raise ValidationError("coarsening_exponent: give one or more (T_n, F) arrays with the same F.")
+    flat = np.concatenate(seqs)
+    k = int(max(1, min(num_clusters, flat.shape[0])))
+    labels = kmeans_labels(flat, k, seed=seed)
+    f = flat.shape[1]
+    resid = np.zeros_like(flat)
+    for j in range(k):
+        sel = labels == j
+        if not np.any(sel):
+            continue
+        r = flat[sel] - flat[sel].mean(0)
+        if whiten and sel.sum() > f:
+            # the score of a Gaussian state's mean is Sigma^-1 (x - mu): decorrelate the residuals
+            cov = np.cov(r.T) + 1e-6 * np.eye(f)
+            r = np.linalg.solve(np.linalg.cholesky(cov), r.T).T
+        resid[sel] = r
+    parts = np.split(resid, np.cumsum([s.shape[0] for s in seqs])[:-1])
+    feature_tau = np.array([integrated_autocorrelation_time([p[:, f] for p in parts]) for f in range(flat.shape[1])])
+    finite = feature_tau[np.isfinite(feature_tau)]
+    tau = float(np.median(finite)) if finite.size else 1.0
+    return CoarseningEstimate(zeta=float(min(1.0, 1.0 / tau)), tau=tau, feature_tau=feature_tau, num_clusters=k)

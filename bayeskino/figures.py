@@ -17,7 +17,7 @@ import numpy as np
 from bayeskino.containers.demos import SLICE_GOALS, DemoSet
 from bayeskino.containers.evaluation import TrialResults
 
-__all__ = ["figure_demos", "figure_plans", "figure_success", "write_run_figures"]
+__all__ = ["figure_demos", "figure_plans", "figure_success", "plans_caption", "write_run_figures"]
 
 
 def _save(fig: Any, out_dir: Path, stem: str, *, dpi: int, pdf: bool) -> list[Path]:
@@ -66,6 +66,10 @@ def figure_plans(
     shake_route: str = "strongest_then_any",
 ) -> list[Path]:
     """Fig. 6: the first successful trials, re-planned with their own seeds, beside the demonstrations.
+
+    The figure's title names the method that drew the paths; its caption says which trials were
+    drawn and which failed trials before them were skipped (when no trial succeeded, the first
+    ones are drawn and marked failed).
 
     Args:
         demos: the demonstrations (green paths).
@@ -128,14 +132,45 @@ def figure_plans(
                 spheres=trials.candidate_obstacles[r.obstacles],
                 goals=crosses,
                 title=f"({'abcdefgh'[k]}) trial {r.trial}" + ("" if tp.success else " (failed)"),
+                plan_label=f"generated ({method})",
             )
         )
-    fig = plot_plan_grid(panels)
+    title = f"Tool paths planned by the {method!r} method (blue), demonstrations (green), obstacles (red)"
+    fig = plot_plan_grid(panels, title=title, caption=plans_caption(rows, [r.trial for r in chosen], method))
     written = _save(fig, Path(out_dir), "fig6_plans", dpi=dpi, pdf=pdf)
     good = [tp for tp in plans if tp.success]
     if trajectory_out is not None and posteriors is not None and good:
         _save_fig7_trajectory(good[1] if len(good) > 1 else good[0], posteriors, shake_states, Path(trajectory_out))
     return written
+
+
+def plans_caption(rows: Sequence[Any], drawn: Sequence[int], method: str) -> str:
+    """Fig. 6's caption: which trials the panels show and which failed trials were skipped.
+
+    Args:
+        rows: the method's :class:`~bayeskino.containers.TrialResult` rows, in trial order.
+        drawn: the trial indices drawn, in panel order.
+        method: the method's name.
+
+    Returns:
+        e.g. ``"Panels: trials 0, 1, 3, 4 of 100 (the first successful ones), re-planned with each
+        trial's seed. Skipped: failed trial 2; 3 of 100 'bayeskino' trials failed in all."``
+    """
+    failed = [r.trial for r in rows if not r.success]
+    shown = ", ".join(str(t) for t in drawn)
+    if not drawn:
+        return f"No {method!r} trial to draw."
+    last = max(drawn)
+    all_failed = all(t in failed for t in drawn)
+    which = "the first ones; no trial succeeded" if all_failed else "the first successful ones"
+    plural = "s" if len(drawn) > 1 else ""
+    text = f"Panels: trial{plural} {shown} of {len(rows)} ({which}), re-planned with each trial's seed."
+    skipped = [t for t in failed if t < last and t not in drawn]
+    if skipped:
+        listed = ", ".join(str(t) for t in skipped[:12]) + (", ..." if len(skipped) > 12 else "")
+        text += f" Skipped: failed trial{'s' if len(skipped) > 1 else ''} {listed}."
+    text += f" {len(failed)} of {len(rows)} {method!r} trials failed in all."
+    return text
 
 
 def _save_fig7_trajectory(task: Any, posteriors: Mapping[str, Any], shake_states: Sequence[int], path: Path) -> None:
@@ -185,22 +220,14 @@ def _save_fig7_trajectory(task: Any, posteriors: Mapping[str, Any], shake_states
 
 
 def figure_success(trials: TrialResults, out_dir: str | os.PathLike[str], *, dpi: int = 150) -> list[Path]:
-    """The success table as a bar chart: success rate per method with its 95 % Wilson interval."""
-    import matplotlib.pyplot as plt
+    """The success rates as a bar chart (``fig_success_rate.png``): per method, with its 95 % Wilson interval."""
+    from bayeskino.viz.success import plot_success_rates
 
     rates = [trials.success_rate(m) for m in trials.methods]
-    fig, ax = plt.subplots(figsize=(1.4 * len(rates) + 2, 3.2))
-    x = np.arange(len(rates))
-    r = np.array([v[0] for v in rates])
-    err = np.clip(np.array([[v[0] - v[1] for v in rates], [v[2] - v[0] for v in rates]]), 0.0, None)
-    ax.bar(x, 100 * r, color=["tab:blue"] + ["tab:gray"] * (len(r) - 1), yerr=100 * err, capsize=4)
-    ax.axhline(91, color="tab:red", ls="--", lw=1, label="paper: 91 %")
-    ax.set_xticks(x, trials.methods, rotation=20, ha="right")
-    ax.set_ylabel("success over trials (%)")
-    ax.set_ylim(0, 105)
-    ax.set_title(f"{trials.num_trials} trials, two random obstacles each (95 % Wilson intervals)")
-    ax.legend(loc="lower left")
-    return _save(fig, Path(out_dir), "table_success_rate", dpi=dpi, pdf=False)
+    fig = plot_success_rates(
+        trials.methods, [v[0] for v in rates], [(v[1], v[2]) for v in rates], num_trials=trials.num_trials
+    )
+    return _save(fig, Path(out_dir), "fig_success_rate", dpi=dpi, pdf=False)
 
 
 def write_run_figures(result: Any, out_dir: str | os.PathLike[str], *, seed: int) -> list[Path]:

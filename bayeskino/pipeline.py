@@ -15,10 +15,11 @@ import hashlib
 import json
 import os
 import time
+from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TextIO, TypeVar
 
 import numpy as np
 
@@ -155,13 +156,70 @@ def _check_writable(run_dir: Path) -> None:
         raise ArtifactError(f"run folder {run_dir} is not writable ({exc}); choose another with --out DIR.") from exc
 
 
-def _progress(enabled: bool) -> Any:
+class _PlainProgress:
+    """The part of ``rich.progress.Progress`` the pipeline uses, as plain lines for output that is no terminal.
+
+    A log file or a cluster job's output gets ``trials 20/100, 312 s (failed so far: bayeskino 3)``:
+    a line when a task has advanced by a tenth of its total since the last line, when ``interval_s``
+    have passed since it (checked as work finishes), and when it completes.
+    """
+
+    def __init__(
+        self, stream: TextIO, *, interval_s: float = 60.0, clock: Callable[[], float] = time.monotonic
+    ) -> None:
+        self.stream = stream
+        self.interval_s = interval_s
+        self.clock = clock
+        self.tasks: list[dict[str, Any]] = []
+
+    def __enter__(self) -> _PlainProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def add_task(self, description: str, *, total: int, **fields: Any) -> int:
+        now = self.clock()
+        self.tasks.append({"description": description, "total": total, "completed": 0, "start": now,
+                           "printed": 0, "printed_at": now, "detail": fields.get("detail", "")})  # fmt: skip
+        return len(self.tasks) - 1
+
+    def advance(self, task: int, advance: int = 1) -> None:
+        self.update(task, completed=self.tasks[task]["completed"] + advance)
+
+    def update(self, task: int, *, completed: int | None = None, **fields: Any) -> None:
+        t = self.tasks[task]
+        t.update({k: v for k, v in fields.items() if k in ("description", "detail")})
+        if completed is not None:
+            t["completed"] = completed
+        now, n, total = self.clock(), t["completed"], t["total"]
+        step = max(1, total // 10)
+        due = n >= total or n - t["printed"] >= step or now - t["printed_at"] >= self.interval_s
+        if n == t["printed"] or not due:
+            return
+        t["printed"], t["printed_at"] = n, now
+        detail = f" ({t['detail']})" if t["detail"] else ""
+        print(f"{t['description']} {n}/{total}, {now - t['start']:.0f} s{detail}", file=self.stream, flush=True)
+
+
+def _progress(enabled: bool, stream: TextIO | None = None) -> Any:
+    """Progress bars (rich) on a terminal or in Jupyter; plain lines otherwise; nothing unless ``enabled``."""
+    from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+    console = Console(file=stream) if stream is not None else Console()
+    if enabled and not (console.is_terminal or console.is_jupyter):
+        return _PlainProgress(console.file)
     return Progress(
         TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-        TimeElapsedColumn(), disable=not enabled, transient=False,
+        TimeElapsedColumn(), TextColumn("{task.fields[detail]}"), console=console, disable=not enabled,
+        transient=False,
     )  # fmt: skip
+
+
+def _failures(failed: Counter[str]) -> str:
+    """``failed so far: bayeskino 3, replay 20`` (methods in order of their first failure), or ''."""
+    return "failed so far: " + ", ".join(f"{m} {k}" for m, k in failed.items()) if failed else ""
 
 
 def run(
@@ -199,8 +257,10 @@ def run(
     """
     from bayeskino import demos as demos_stage
     from bayeskino.chain import gen3_spec
-    from bayeskino.errors import ValidationError
 
+    spec = gen3_spec()
+    if demos is not None:  # refuse unusable demonstrations before any folder is made
+        _check_demos(demos, config, spec)
     run_dir = Path(out_dir) if out_dir is not None else Path("runs") / config.name
     _check_writable(run_dir)
     stage_dir = Path(cache_dir) if cache_dir is not None else run_dir / "stages"
@@ -216,24 +276,13 @@ def run(
             lambda: demos_stage.make_bartender_demos(config.num_demos, seed=int(seeds[0])),
             DemoSet,
         )
-    spec = gen3_spec()
-    if demos.num_joints != spec.num_joints:
-        raise ValidationError(
-            f"the demonstrations have {demos.num_joints} joints but the {spec.name} has {spec.num_joints}; "
-            "record all joints of the arm (joint_1 ... joint_7)."
-        )
-    missing = [s for s in config.slices if s not in demos.slices]
-    if missing:
-        raise ValidationError(
-            f"the demonstrations have no slice(s) {missing}; they have {sorted(demos.slices)}. "
-            "Give each recording its pick/place/reset ranges or choose PipelineConfig.slices."
-        )
+        _check_demos(demos, config, spec)
     demos_hash = content_hash(demos)
     posteriors: dict[str, HSMMPosterior] = {}
     libraries: dict[str, PrimitiveLibrary] = {}
     spaces: dict[str, SampleSpace] = {}
     with _progress(progress) as bar:
-        task = bar.add_task("HSMM per slice", total=len(config.slices))
+        task = bar.add_task("HSMM per slice", total=len(config.slices), detail="")
         for i, s in enumerate(config.slices):
             posteriors[s] = stages.get(
                 f"hsmm-{s}",
@@ -242,7 +291,7 @@ def run(
                 HSMMPosterior,
             )
             bar.advance(task)
-        task = bar.add_task("CNMP libraries", total=len(config.slices))
+        task = bar.add_task("CNMP libraries", total=len(config.slices), detail="")
         for i, s in enumerate(config.slices):
             post_hash = content_hash(posteriors[s])
             libraries[s] = stages.get(
@@ -254,7 +303,7 @@ def run(
                 PrimitiveLibrary,
             )
             bar.advance(task)
-        task = bar.add_task("sample spaces", total=len(config.slices))
+        task = bar.add_task("sample spaces", total=len(config.slices), detail="")
         for i, s in enumerate(config.slices):
             spaces[s] = _build_space(posteriors[s], libraries[s], config, int(seeds[3]) + i)
             bar.advance(task)
@@ -278,16 +327,19 @@ def run(
                    config.planner, dataclasses.replace(config.evaluation, executor="any"), int(seeds[5]),
                    config.p_min, config.num_draws, default_methods(config.planner))  # fmt: skip
         # The method table is part of the key: a changed planner option recomputes the trials.
+        failed: Counter[str] = Counter()
         with _progress(progress) as bar:
-            task = bar.add_task(f"{config.evaluation.num_trials} trials", total=config.evaluation.num_trials)
+            task = bar.add_task("trials", total=config.evaluation.num_trials, detail="")
             trials = stages.get(
                 "trials",
                 key,
                 lambda: run_trials(
-                    ctx, config.evaluation, seed=int(seeds[5]), progress=lambda n: bar.update(task, completed=n)
+                    ctx, config.evaluation, seed=int(seeds[5]),
+                    progress=lambda n: bar.update(task, completed=n, detail=_failures(failed)),
+                    on_trial=lambda rows: failed.update(r.method for r in rows if not r.success),
                 ),
                 TrialResults,
-            )
+            )  # fmt: skip
         timings["trials"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     result = PipelineResult(
@@ -306,6 +358,25 @@ def run(
 
         write_report(result, config, seed=seed, figures=config.figures)
     return result
+
+
+def _check_demos(demos: DemoSet, config: PipelineConfig, spec: Any) -> None:
+    """Raise :class:`ValidationError` unless ``demos`` fit the arm and have the configured slices."""
+    from bayeskino.errors import ValidationError
+
+    if demos.num_joints != spec.num_joints:
+        raise ValidationError(
+            f"the demonstrations have {demos.num_joints} joints but the {spec.name} has {spec.num_joints}; "
+            "record all joints of the arm (joint_1 ... joint_7)."
+        )
+    missing = [s for s in config.slices if s not in demos.slices]
+    if missing:
+        raise ValidationError(
+            f"the demonstrations have no slice(s) {missing}; they have {sorted(demos.slices)}. Cut them into "
+            "pick/place/reset at the bottle and tray points with bayeskino.demos.slice_by_goals (command "
+            "line: `bayeskino demos --from REC.csv --slice-by-goals --out demos.npz`, or --bottle/--tray X,Y,Z "
+            "for other goal points), give each recording its slice ranges, or choose PipelineConfig.slices."
+        )
 
 
 def _fit_hsmm(demos: DemoSet, config: HSMMConfig, slice_name: str, seed: int) -> HSMMPosterior:

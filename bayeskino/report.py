@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import enum
 import json
+import math
 import os
 import platform
 from collections import Counter
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -14,10 +17,23 @@ import numpy as np
 
 from bayeskino.containers.evaluation import TrialResults
 
-__all__ = ["method_summary", "obstacle_summary", "obstacle_table_markdown", "trial_table_markdown", "write_report"]
+__all__ = [
+    "convergence_table_markdown",
+    "convergence_warnings",
+    "hsmm_convergence",
+    "method_summary",
+    "obstacle_summary",
+    "obstacle_table_markdown",
+    "rhat_threshold",
+    "strict_json",
+    "trial_table_markdown",
+    "write_report",
+]
 
 
 def _config_json(obj: Any) -> Any:
+    # The pipeline hashes this form into its stage keys (non-finite floats as "inf"/"nan" strings);
+    # changing it would recompute every cached stage. report.json is written with strict_json.
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return {f.name: _config_json(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
     if isinstance(obj, tuple | list):
@@ -25,6 +41,142 @@ def _config_json(obj: Any) -> Any:
     if isinstance(obj, float) and not np.isfinite(obj):
         return repr(obj)
     return obj
+
+
+def strict_json(obj: Any) -> Any:
+    """``obj`` as plain JSON values: nested dicts and lists, non-finite floats as None.
+
+    Dataclasses become dicts of their fields, mappings dicts with str keys, tuples, lists and
+    numpy arrays lists, numpy scalars Python scalars, enums their values, paths strings; NaN and
+    ±inf become None (JSON has no such numbers). Other objects are written as ``str(obj)``.
+
+    Args:
+        obj: a report value (configs, containers' diagnostics mappings, summaries).
+
+    Returns:
+        A value that ``json.dumps(..., allow_nan=False)`` accepts.
+    """
+    if obj is None or isinstance(obj, bool | str):
+        return obj
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, enum.Enum):
+        return strict_json(obj.value)
+    if isinstance(obj, Path):
+        return str(obj)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: strict_json(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, Mapping):
+        return {str(k): strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return strict_json(obj.tolist())
+    if isinstance(obj, tuple | list):
+        return [strict_json(v) for v in obj]
+    if hasattr(obj, "__array__"):  # e.g. a framework array that slipped through
+        return strict_json(np.asarray(obj).tolist())
+    return str(obj)
+
+
+def rhat_threshold() -> float:
+    """Split R-hat above which an HSMM fit counts as unconverged (:data:`bayeskino.hsmm.fit.RHAT_THRESHOLD`)."""
+    from bayeskino.hsmm.fit import RHAT_THRESHOLD  # the fit warns at the same number
+
+    return float(RHAT_THRESHOLD)
+
+
+def _verdict(rhats: list[float], threshold: float) -> str:
+    if any(r > threshold for r in rhats):  # inf (constant chains that differ) included
+        return "chains disagree"
+    if all(math.isfinite(r) for r in rhats):
+        return "converged"
+    return "too few draws to tell"
+
+
+def hsmm_convergence(posteriors: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Per slice, the HSMM fit's convergence diagnostics and a verdict against :func:`rhat_threshold`.
+
+    Args:
+        posteriors: slice name -> :class:`~bayeskino.containers.HSMMPosterior`.
+
+    Returns:
+        Per slice: ``num_used_states``, ``num_chains``, ``num_warmup``, ``num_samples`` (per chain),
+        ``rhat_log_likelihood``, ``rhat_num_segments`` (split R-hat; NaN: too few draws, inf:
+        constant chains that differ), ``ess_log_likelihood``, ``ess_num_segments`` (bulk ESS, draws),
+        ``coarsening`` (ζ, the likelihood exponent used; 1 = the ordinary posterior),
+        ``coarsening_tau`` (when ζ was set from the data's autocorrelation time, else None) and
+        ``verdict``: ``"converged"``, ``"chains disagree"`` (an R-hat above the threshold) or
+        ``"too few draws to tell"``.
+    """
+    threshold = rhat_threshold()
+    out: dict[str, dict[str, Any]] = {}
+    for s, post in posteriors.items():
+        d, cfg = post.diagnostics, post.config
+        nan = float("nan")
+        rhats = [float(d.get("rhat_log_likelihood", nan)), float(d.get("rhat_num_segments", nan))]
+        out[s] = {
+            "num_used_states": len(post.used_states),
+            "num_chains": int(cfg.num_chains),
+            "num_warmup": int(cfg.num_warmup),
+            "num_samples": int(cfg.num_samples),
+            "rhat_log_likelihood": rhats[0],
+            "rhat_num_segments": rhats[1],
+            "ess_log_likelihood": float(d.get("ess_log_likelihood", nan)),
+            "ess_num_segments": float(d.get("ess_num_segments", nan)),
+            "coarsening": cfg.coarsening if isinstance(cfg.coarsening, str) else float(cfg.coarsening),
+            "coarsening_tau": float(d["coarsening_tau"]) if "coarsening_tau" in d else None,
+            "verdict": _verdict(rhats, threshold),
+        }
+    return out
+
+
+def _rhat(x: float) -> str:
+    return "∞" if x == math.inf else _fmt(x, ".2f")
+
+
+def convergence_table_markdown(posteriors: Mapping[str, Any]) -> str:
+    """The HSMM convergence table (one row per slice) as Markdown; see :func:`hsmm_convergence`."""
+    lines = [
+        "| slice | states used | chains × (warm-up + kept) | R-hat log-lik | R-hat #segments "
+        "| ESS log-lik / #segments | ζ | verdict |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for s, c in hsmm_convergence(posteriors).items():
+        zeta = c["coarsening"] if isinstance(c["coarsening"], str) else f"{c['coarsening']:.3g}"
+        lines.append(
+            f"| {s} | {c['num_used_states']} | {c['num_chains']} × ({c['num_warmup']} + {c['num_samples']}) "
+            f"| {_rhat(c['rhat_log_likelihood'])} | {_rhat(c['rhat_num_segments'])} "
+            f"| {_fmt(c['ess_log_likelihood'], '.0f')} / {_fmt(c['ess_num_segments'], '.0f')} | {zeta} "
+            f"| {'**' + c['verdict'] + '**' if c['verdict'] == 'chains disagree' else c['verdict']} |"
+        )
+    return "\n".join(lines)
+
+
+def convergence_warnings(posteriors: Mapping[str, Any]) -> list[str]:
+    """One line per slice whose HSMM chains disagree (split R-hat above :func:`rhat_threshold`).
+
+    Args:
+        posteriors: slice name -> :class:`~bayeskino.containers.HSMMPosterior`.
+
+    Returns:
+        The warning lines (empty when every fit converged or cannot be judged).
+    """
+    threshold = rhat_threshold()
+    lines = []
+    for s, c in hsmm_convergence(posteriors).items():
+        if c["verdict"] != "chains disagree":
+            continue
+        lines.append(
+            f"the HSMM fit of slice {s!r} has not converged: split R-hat {_rhat(c['rhat_log_likelihood'])} "
+            f"(log-likelihood), {_rhat(c['rhat_num_segments'])} (number of segments) > {threshold:g}, "
+            f"ESS {_fmt(c['ess_log_likelihood'], '.0f')} draws; its chains disagree, and the downstream stages "
+            "use the draw of highest joint density. Run more chains or warm-up sweeps "
+            "(docs/getting-started.md, 'HSMM convergence')."
+        )
+    return lines
 
 
 def versions() -> dict[str, str]:
@@ -152,16 +304,6 @@ def obstacle_table_markdown(trials: TrialResults, methods: tuple[str, ...] | Non
     return "\n".join(lines)
 
 
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, Path):
-        return str(o)
-    return str(o)
-
-
 def _atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(text)
@@ -192,14 +334,16 @@ def write_report(result: Any, config: Any, *, seed: int, figures: bool = True) -
             "hsmm_diagnostics": dict(post.diagnostics),
             "calibration": dict(lib.calibration),
         }
+    convergence = hsmm_convergence(result.posteriors)
     report: dict[str, Any] = {
         "name": config.name,
         "seed": seed,
-        "config": _config_json(config),
+        "config": config,
         "versions": versions(),
         "timings_s": dict(result.timings),
         "reused_stages": list(result.reused),
         "slices": slices,
+        "hsmm_convergence": {"rhat_threshold": rhat_threshold(), "slices": convergence},
     }
     fig_paths: list[str] = []
     if figures:
@@ -208,6 +352,13 @@ def write_report(result: Any, config: Any, *, seed: int, figures: bool = True) -
         fig_paths = [str(p.relative_to(run_dir)) for p in write_run_figures(result, run_dir / "figures", seed=seed)]
     report["figures"] = fig_paths
     md = [f"# bayeskino run `{config.name}`", ""]
+    unconverged = [s for s, c in convergence.items() if c["verdict"] == "chains disagree"]
+    if unconverged:
+        md += [
+            f"**Warning: the HSMM fit of {', '.join(unconverged)} has not converged** (split R-hat above "
+            f"{rhat_threshold():g}; *HSMM convergence* below).",
+            "",
+        ]
     if result.trials is not None:
         summary = method_summary(result.trials)
         report["trials"] = {
@@ -249,6 +400,18 @@ def write_report(result: Any, config: Any, *, seed: int, figures: bool = True) -
             obstacle_table_markdown(result.trials),
             "",
         ]
+    md += [
+        "## HSMM convergence",
+        "",
+        f"Split R-hat over the chains (above {rhat_threshold():g} the chains disagree: they have not mixed, or "
+        "the posterior has several modes; ∞: constant chains that differ) and bulk ESS of the log-likelihood "
+        "and of the number of segments; ζ is the likelihood exponent (1: the ordinary posterior). The stages "
+        "downstream use the draw of highest joint density. What to do about a disagreement: "
+        "docs/getting-started.md, *HSMM convergence*.",
+        "",
+        convergence_table_markdown(result.posteriors),
+        "",
+    ]
     md += ["## Stages", "", "| stage | time (s) |", "|---|---|"]
     md += [f"| {k} | {v:.1f} |" for k, v in result.timings.items()]
     md += ["", "## Slices", "", "| slice | used HSMM states | primitive types | variants |", "|---|---|---|---|"]
@@ -258,6 +421,7 @@ def write_report(result: Any, config: Any, *, seed: int, figures: bool = True) -
     if fig_paths:
         md += ["", "## Figures", ""] + [f"![{p}]({p})" for p in fig_paths]
     md += ["", f"Reused stages: {', '.join(result.reused) or 'none'}.", ""]
-    _atomic_write(run_dir / "report.json", json.dumps(report, indent=2, default=_json_default))
+    report = strict_json(report)
+    _atomic_write(run_dir / "report.json", json.dumps(report, indent=2, allow_nan=False))
     _atomic_write(run_dir / "report.md", "\n".join(md))
     return report

@@ -2,8 +2,8 @@
 
 Usage: ``python paper_figures/table_success_rate.py --out DIR [--quick]``. Writes
 ``table_success_rate.md`` (every method in the same trials: success with its 95 % Wilson
-interval, planning times, the shake and DTW metrics, failures) and a bar chart
-``table_success_rate.png``. Full size runs the default 100-trial evaluation.
+interval, planning times, the shake and DTW metrics, failures) and the same success rates as a
+bar chart, ``fig_success_rate.png``. Full size runs the default 100-trial evaluation.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from _common import pipeline_result
 
 
 def main(out_dir: str | os.PathLike[str], *, smoke: bool) -> list[Path]:
-    """Write the table and its chart into ``out_dir``."""
+    """Write the table (``table_success_rate.md``) and its chart (``fig_success_rate.png``) into ``out_dir``."""
     from bayeskino.figures import figure_success
     from bayeskino.report import trial_table_markdown
 

@@ -260,6 +260,6 @@ def test_cli_converts_between_formats_and_refuses_untimed_plans(traj, tmp_path):
     )
     plan_path = save(plan, tmp_path / "plan.npz")
     result = _cli("--plan", str(plan_path), "--out", str(tmp_path / "p.json"))
-    assert result.exit_code == 1 and "--posterior" in result.output
+    assert result.exit_code == 2 and "--posterior" in result.output
     result = _cli("--plan", str(plan_path), "--format", "xml", "--out", str(tmp_path / "p.xml"))
     assert result.exit_code != 0 and "unknown format" in result.output

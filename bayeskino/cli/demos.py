@@ -8,6 +8,10 @@ from typing import Any
 import typer
 
 from bayeskino.cli._app import app
+from bayeskino.cli._usage import usage_error
+
+#: Library argument names -> the ``bayeskino demos`` options that set them (for error messages).
+DEMOS_OPTIONS = {"rate_hz": "--rate-hz", "angle_unit": "--angle-unit", "capture_radius": "--capture-radius"}
 
 
 @app.command("demos")
@@ -64,8 +68,7 @@ def demos_command(
             demos = _slice(demos, bottle, tray, capture_radius, console, nominal=slice_by_goals)
         save_demos(demos, out)
     except BayeskinoError as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(code=1) from None
+        raise usage_error(exc, DEMOS_OPTIONS) from None
     table = Table(title=f"{out} ({len(demos)} demonstrations, {demos.rate_hz:g} Hz)")
     for col in ("demo", "samples", "duration (s)", *demos.slices, "shake (Hz)"):
         table.add_column(col, justify="right")

@@ -8,6 +8,7 @@ from typing import Annotated, Any
 import typer
 
 from bayeskino.cli._app import app
+from bayeskino.cli._usage import usage_error
 from bayeskino.errors import ArtifactError, BayeskinoError, ValidationError
 
 __all__ = ["export_command", "load_timed"]
@@ -84,6 +85,5 @@ def export_command(
         traj = load_timed(plan, posterior, rate_hz=rate_hz)
         written = save_trajectory(traj, out, format)  # type: ignore[arg-type]
     except BayeskinoError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(1) from exc
+        raise usage_error(exc, {"rate_hz": "--rate-hz"}) from None
     typer.echo(f"wrote {written}: {traj.t.size} points, {traj.q.shape[1]} joints, {traj.duration:.2f} s ({format})")

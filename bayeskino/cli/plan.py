@@ -7,6 +7,16 @@ from pathlib import Path
 import typer
 
 from bayeskino.cli._app import app
+from bayeskino.cli._usage import FAILED, usage_error
+
+#: Configuration fields -> the ``bayeskino plan`` options that set them (for error messages).
+PLAN_OPTIONS = {
+    "max_iterations": "--max-iterations",
+    "time_limit_s": "--time-limit",
+    "tolerance": "--tolerance",
+    "p_min": "--p-min",
+    "start_q": "--start-q",
+}
 
 
 def _vector(text: str, n: int | None, what: str) -> list[float]:
@@ -110,8 +120,7 @@ def plan_command(
             traj = time_plan(result, posts, spec)
             save(traj, str(out.with_suffix(".traj.npz")))
     except BayeskinoError as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(code=1) from None
+        raise usage_error(exc, PLAN_OPTIONS) from None
     table = Table(title=f"{out}: task {'succeeded' if result.success else 'failed'}")
     for col in ("slice", "status", "primitives", "iterations", "tree", "checks", "time (s)", "goal dist (m)"):
         table.add_column(col, justify="right")
@@ -124,5 +133,5 @@ def plan_command(
             f"timed: {traj.duration:.2f} s at {traj.rate_hz:g} Hz, limits ok: {traj.limits_ok}, "
             f"slowed by {traj.time_scale:.2f}x (worst segment {traj.segment_scale.max():.2f}x)"
         )
-    if not result.success:
-        raise typer.Exit(code=2)
+    if not result.success:  # the planner ran and found no plan: not a usage error
+        raise typer.Exit(code=FAILED)

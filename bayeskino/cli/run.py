@@ -9,10 +9,19 @@ from typing import TYPE_CHECKING
 import typer
 
 from bayeskino.cli._app import app
+from bayeskino.cli._usage import load_demo_set, usage_error
 from bayeskino.errors import BayeskinoError, ConfigError
 
 if TYPE_CHECKING:
     from bayeskino.pipeline import PipelineConfig
+
+#: Configuration fields -> the ``bayeskino run`` options that set them (for error messages).
+RUN_OPTIONS = {
+    "max_iterations": "--iterations",
+    "num_trials": "--trials",
+    "methods": "--methods",
+    "executor": "--executor",
+}
 
 
 def run_config(
@@ -60,7 +69,12 @@ def run_config(
 
 @app.command("run")
 def run_command(
-    demos: Path | None = typer.Option(None, "--demos", help="DemoSet file (.npz); default: built-in demos."),
+    demos: Path | None = typer.Option(
+        None,
+        "--demos",
+        help="Saved DemoSet (.npz written by `bayeskino demos`; convert recordings with `bayeskino demos --from`); "
+        "default: the built-in demos.",
+    ),
     out: Path | None = typer.Option(None, "--out", help="Run folder (default runs/<name>)."),
     name: str = typer.Option("default", "--name", help="Run name."),
     seed: int = typer.Option(0, "--seed", help="Seed of the whole run."),
@@ -78,18 +92,17 @@ def run_command(
 ) -> None:
     """Demonstrations → HSMM per slice → CNMP libraries → sample spaces → trials → report."""
     from bayeskino import pipeline
-    from bayeskino.containers.demos import DemoSet
+    from bayeskino.report import convergence_warnings
 
     try:
         config = run_config(
             name=name, quick=quick, trials=trials, executor=executor, methods=methods, iterations=iterations,
             figures=not no_figures,
         )  # fmt: skip
-        demo_set = DemoSet.load(str(demos)) if demos is not None else None
+        demo_set = load_demo_set(demos, command="run") if demos is not None else None
         result = pipeline.run(demo_set, config, seed=seed, out_dir=out, force=force)
     except BayeskinoError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(2) from exc
+        raise usage_error(exc, RUN_OPTIONS) from None
     if result.trials is not None:
         head = result.trials.methods[0]
         rate, lo, hi = result.trials.success_rate(head)
@@ -97,4 +110,6 @@ def run_command(
             f"{head}: success {100 * rate:.1f} % over {result.trials.num_trials} trials "
             f"(95 % Wilson {100 * lo:.1f}-{100 * hi:.1f} %)"
         )
+    for line in convergence_warnings(result.posteriors):
+        typer.echo(f"warning: {line}")
     typer.echo(f"report: {result.run_dir / 'report.md'}  (total {result.timings.get('total', float('nan')):.0f} s)")

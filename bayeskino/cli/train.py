@@ -8,6 +8,10 @@ from pathlib import Path
 import typer
 
 from bayeskino.cli._app import app
+from bayeskino.cli._usage import load_demo_set, usage_error
+
+#: Configuration fields -> the ``bayeskino train`` options that set them (for error messages).
+TRAIN_OPTIONS = {"num_variants": "--num-variants", "steps": "--steps", "num_phase": "--num-phase", "score": "--score"}
 
 
 @app.command("train")
@@ -29,7 +33,7 @@ def train_command(
     from rich.console import Console
     from rich.table import Table
 
-    from bayeskino.containers import CNMPConfig, DemoSet, HSMMPosterior
+    from bayeskino.containers import CNMPConfig, HSMMPosterior
     from bayeskino.errors import BayeskinoError
     from bayeskino.io import load, save
     from bayeskino.primitives import build_library
@@ -38,7 +42,7 @@ def train_command(
     console = Console(stderr=True)
     try:
         post = load(posterior, HSMMPosterior)
-        demo_set = load(demos, DemoSet)
+        demo_set = load_demo_set(demos, command="train")
         cfg = CNMPConfig()
         if steps is not None:
             cfg = replace(cfg, steps=steps)
@@ -56,8 +60,7 @@ def train_command(
         )
         save(lib, out)
     except BayeskinoError as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(code=1) from None
+        raise usage_error(exc, TRAIN_OPTIONS) from None
     table = Table(title=f"{out}: slice {lib.slice_name!r}, {len(lib.states)} primitive types, n_e = {num_variants}")
     for col in ("state", "name", "instances", "duration (s)", "cal. cov 90 %", "cal. cov 95 %", "var. scale"):
         table.add_column(col, justify="right")

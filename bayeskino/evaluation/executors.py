@@ -90,6 +90,7 @@ def map_tasks(
     *,
     executor: str = "local",
     progress: Callable[[int], None] | None = None,
+    on_result: Callable[[R], None] | None = None,
 ) -> list[R]:
     """Run ``fn(context, task)`` for every task and return the results in task order.
 
@@ -99,12 +100,16 @@ def map_tasks(
         tasks: the task descriptions (picklable).
         executor: see :func:`parse_executor`.
         progress: called with the number of finished tasks after each one.
+        on_result: called with each task's result as it finishes (in completion order), before
+            ``progress``.
     """
     kind, arg = parse_executor(executor)
     results: list[Any] = [None] * len(tasks)
     if kind == "inline" or len(tasks) <= 1:
         for i, task in enumerate(tasks):
             results[i] = fn(context, task)
+            if on_result:
+                on_result(results[i])
             if progress:
                 progress(i + 1)
         return results
@@ -119,6 +124,8 @@ def map_tasks(
 
             for done, fut in enumerate(as_completed(futures), start=1):
                 results[futures[fut]] = fut.result()
+                if on_result:
+                    on_result(results[futures[fut]])
                 if progress:
                     progress(done)
         return results
@@ -131,6 +138,8 @@ def map_tasks(
         index = {f.key: i for i, f in enumerate(futures)}
         for done, (fut, value) in enumerate(dask_completed(futures, with_results=True), start=1):
             results[index[fut.key]] = value
+            if on_result:
+                on_result(value)
             if progress:
                 progress(done)
     return results

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from bayeskino.containers.demos import SLICE_GOALS, DemoSet
-from bayeskino.containers.evaluation import TrialResults
+from bayeskino.containers.evaluation import TrialResult, TrialResults
 from bayeskino.containers.hsmm import HSMMPosterior
 from bayeskino.containers.planning import PlannerConfig, SampleSpace
 from bayeskino.containers.primitives import PrimitiveLibrary
@@ -275,6 +275,7 @@ def run_trials(
     seed: int,
     executor: str | None = None,
     progress: Callable[[int], None] | None = None,
+    on_trial: Callable[[list[TrialResult]], None] | None = None,
 ) -> TrialResults:
     """Run ``config.num_trials`` trials of every method, in parallel through an executor.
 
@@ -284,6 +285,7 @@ def run_trials(
         seed: evaluation seed (obstacle pairs and planner seeds per trial).
         executor: overrides ``config.executor``.
         progress: called with the number of finished trials.
+        on_trial: called with each finished trial's results (one per method), before ``progress``.
 
     Returns:
         :class:`TrialResults` (identical for the same seed whatever the executor, except the
@@ -291,7 +293,9 @@ def run_trials(
     """
     draws = trial_draws(len(ctx.candidates), config.num_trials, seed=seed)
     tasks = [(i, idx, s) for i, (idx, s) in enumerate(draws)]
-    per_trial = map_tasks(run_trial, ctx, tasks, executor=executor or config.executor, progress=progress)
+    per_trial = map_tasks(
+        run_trial, ctx, tasks, executor=executor or config.executor, progress=progress, on_result=on_trial
+    )
     results = tuple(r for rs in per_trial for r in rs)
     return TrialResults(
         results=results,

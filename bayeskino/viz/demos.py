@@ -14,11 +14,12 @@ from matplotlib.axes import Axes
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.transforms import offset_copy
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 from bayeskino.containers.demos import DemoSet
 
-__all__ = ["phase_colors", "plot_demos_figure", "plot_joint_phases", "plot_tool_paths"]
+__all__ = ["phase_colors", "plot_demos_figure", "plot_joint_phases", "plot_tool_paths", "spread_labels"]
 
 _GOAL_STYLE = {"bottle": ("tab:red", "o"), "tray": ("tab:green", "s"), "rest": ("black", "^")}
 
@@ -43,6 +44,7 @@ def plot_joint_phases(
     colors: np.ndarray | None = None,
     joint_names: Sequence[str] | None = None,
     linewidth: float = 1.4,
+    label_size: float = 6.0,
 ) -> None:
     """Draw every joint angle over time, each segment coloured by its phase label.
 
@@ -52,8 +54,10 @@ def plot_joint_phases(
         q: (T, J) joint angles, rad.
         phase: (T,) int phase labels, or None (all grey).
         colors: (P, 4) colour per phase label (default :func:`phase_colors`).
-        joint_names: (J,) labels written at the right end of each line.
+        joint_names: (J,) labels written at the right end of each line (``joint_3`` as ``J3``), spread
+            apart vertically where lines end close together (:func:`spread_labels`).
         linewidth: line width, points.
+        label_size: font size of the joint labels, points.
     """
     lab = np.zeros(t.size, int) if phase is None else np.asarray(phase)
     cols = phase_colors(int(lab.max()) + 1) if colors is None else colors
@@ -61,18 +65,60 @@ def plot_joint_phases(
     for j in range(q.shape[1]):
         pts = np.column_stack([t, q[:, j]])
         ax.add_collection(LineCollection(_segments(pts), colors=seg_col, linewidths=linewidth))
-        if joint_names is not None:
+    ax.set_xlim(t[0], t[-1])
+    pad = 0.05 * (q.max() - q.min() + 1e-9)
+    lo, hi = q.min() - pad, q.max() + pad
+    ax.set_ylim(lo, hi)
+    if joint_names is not None:
+        # one label height in data units, so that labels of joints ending close together do not overprint
+        fig = ax.get_figure()
+        height_pt = ax.get_position().height * fig.get_figheight() * 72.0 if fig is not None else 100.0
+        gap = label_size * 1.15 / max(height_pt, 1.0) * (hi - lo)
+        text_y = spread_labels(q[-1], gap)
+        shift = offset_copy(ax.transData, fig=fig, x=3.0, y=0.0, units="points")
+        for j in range(q.shape[1]):
             ax.annotate(
                 joint_names[j].replace("joint_", "J"),
                 (t[-1], q[-1, j]),
-                xytext=(3, 0),
-                textcoords="offset points",
-                fontsize=6,
+                xytext=(t[-1], text_y[j]),
+                textcoords=shift,
+                fontsize=label_size,
                 va="center",
+                annotation_clip=False,
             )
-    ax.set_xlim(t[0], t[-1])
-    pad = 0.05 * (q.max() - q.min() + 1e-9)
-    ax.set_ylim(q.min() - pad, q.max() + pad)
+
+
+def spread_labels(y: np.ndarray, min_gap: float) -> np.ndarray:
+    """Label positions near ``y`` with neighbours at least ``min_gap`` apart, moved as little as possible.
+
+    The least-squares positions under the gap constraints (isotonic regression of ``y - i * gap``
+    in sorted order, by pool-adjacent-violators): labels that are already far enough apart stay
+    where they are, and a cluster of close ones is spread evenly about its mean.
+
+    Args:
+        y: (N,) wanted positions (e.g. joint angles at the end of a line, rad).
+        min_gap: smallest allowed distance between neighbouring labels, same units (>= 0).
+
+    Returns:
+        (N,) positions, in the order of ``y``; their sorted order is that of ``y``.
+    """
+    y = np.asarray(y, float)
+    order = np.argsort(y, kind="stable")
+    u = y[order] - min_gap * np.arange(y.size)
+    # pool adjacent violators: blocks of (sum, count) with non-decreasing means
+    sums: list[float] = []
+    counts: list[int] = []
+    for v in u:
+        sums.append(float(v))
+        counts.append(1)
+        while len(sums) > 1 and sums[-2] / counts[-2] > sums[-1] / counts[-1]:
+            s_last, c_last = sums.pop(), counts.pop()
+            sums[-1] += s_last
+            counts[-1] += c_last
+    fitted = np.repeat([s / c for s, c in zip(sums, counts, strict=True)], counts)
+    out = np.empty_like(y)
+    out[order] = fitted + min_gap * np.arange(y.size)
+    return out
 
 
 def plot_tool_paths(

@@ -33,6 +33,7 @@ class PlanPanel:
         spheres: (S, 4) obstacle spheres as (x, y, z, radius), m.
         goals: (G, 3) goal points, m (pick, shake, place, reset...).
         title: panel title.
+        plan_label: legend label of the generated paths (e.g. ``"generated (bayeskino)"``).
     """
 
     plan_paths: Sequence[np.ndarray]
@@ -40,6 +41,7 @@ class PlanPanel:
     spheres: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     goals: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     title: str = ""
+    plan_label: str = "generated"
 
 
 def _check_path(p: np.ndarray, what: str) -> np.ndarray:
@@ -74,7 +76,7 @@ def plot_plans(ax: Axes, panel: PlanPanel) -> Axes:
         )
     for i, p in enumerate(panel.plan_paths):
         a = _check_path(p, f"plan_paths[{i}]")
-        ax.plot(a[:, 0], a[:, 1], a[:, 2], color=PLAN_COLOR, lw=1.6, label="generated" if i == 0 else None)
+        ax.plot(a[:, 0], a[:, 1], a[:, 2], color=PLAN_COLOR, lw=1.6, label=panel.plan_label if i == 0 else None)
     spheres = np.asarray(panel.spheres, float).reshape(-1, 4)
     for s in spheres:
         _sphere(ax, s[:3], float(s[3]))
@@ -98,13 +100,17 @@ def plot_plans(ax: Axes, panel: PlanPanel) -> Axes:
     return ax
 
 
-def plot_plan_grid(panels: Sequence[PlanPanel], *, ncols: int = 2, panel_size: float = 4.0) -> Figure:
+def plot_plan_grid(
+    panels: Sequence[PlanPanel], *, ncols: int = 2, panel_size: float = 4.0, title: str = "", caption: str = ""
+) -> Figure:
     """Fig. 6: a grid of 3-D panels (four scenes with two obstacles each in the paper).
 
     Args:
         panels: one :class:`PlanPanel` per scene.
         ncols: panels per row.
         panel_size: inches per panel.
+        title: figure title above the panels (e.g. which method drew the paths).
+        caption: a note below the panels (e.g. which trials were left out, and why).
 
     Returns:
         The matplotlib figure (the first panel carries the legend).
@@ -118,5 +124,11 @@ def plot_plan_grid(panels: Sequence[PlanPanel], *, ncols: int = 2, panel_size: f
         plot_plans(ax, panel)
         if i == 0:
             ax.legend(loc="upper left", fontsize=8)
-    fig.tight_layout()
+    top = 1.0 - (0.35 if title else 0.0) / fig.get_figheight()
+    bottom = (0.1 + 0.18 * (caption.count("\n") + 1)) / fig.get_figheight() if caption else 0.0
+    fig.tight_layout(rect=(0.0, bottom, 1.0, top))
+    if title:
+        fig.suptitle(title, fontsize=10, y=1.0 - 0.05 / fig.get_figheight(), va="top")
+    if caption:
+        fig.text(0.01, 0.05 / fig.get_figheight(), caption, fontsize=8, ha="left", va="bottom", wrap=True)
     return fig

@@ -47,8 +47,8 @@ def test_bad_input_is_a_clean_error(tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("t,a\n0,1\n")
     res = runner.invoke(app, ["demos", "--out", str(tmp_path / "x.npz"), "--from", str(bad)])
-    assert res.exit_code == 1
+    assert res.exit_code == 2
     assert "wrong joint count" in res.output and "Traceback" not in res.output
     res = runner.invoke(app, ["demos", "--out", str(tmp_path / "x.npz"), "--rate-hz", "3"])
-    assert res.exit_code == 1 and "rate_hz" in res.output
+    assert res.exit_code == 2 and "--rate-hz" in res.output
     assert not (tmp_path / "x.npz").exists()

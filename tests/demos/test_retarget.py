@@ -230,4 +230,4 @@ def test_cli_demos_from_bvh(tmp_path) -> None:
     # Default tie-break: the bartender rest posture, so the recording comes back on REST_Q's branch.
     np.testing.assert_allclose(demos.demos[0].q, q, atol=0.01)
     bad = CliRunner().invoke(app, ["demos", "--from-bvh", str(tmp_path / "missing.bvh"), "--out", str(out)])
-    assert bad.exit_code == 1 and "cannot read" in bad.output
+    assert bad.exit_code == 2 and "cannot read" in bad.output

@@ -224,7 +224,7 @@ def test_cli_slices_converted_recordings(tmp_path, truth: DemoSet, bvh: tuple[De
     res = runner.invoke(app, [*args, "--bottle", "1,2", "--tray", tray])
     assert res.exit_code != 0 and "X,Y,Z" in res.output
     res = runner.invoke(app, [*args, "--bottle", point, "--tray", "-0.4,0,0.3"])
-    assert res.exit_code == 1 and "never comes within" in res.output
+    assert res.exit_code == 2 and "never comes within" in res.output
     # A BVH recording with the nominal task geometry.
     b_out = tmp_path / "bvh.npz"
     res = runner.invoke(

@@ -87,5 +87,5 @@ def test_plan_command_names_bad_input(artifacts, scene, posterior, match):
             str(d / "x.npz"),
         ]
     )
-    assert res.exit_code == 1
+    assert res.exit_code == 2
     assert match in " ".join(res.output.split())

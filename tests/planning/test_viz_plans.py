@@ -45,3 +45,15 @@ def test_bad_paths_are_rejected():
         plot_plan_grid([PlanPanel([np.zeros((5, 2))])])
     with pytest.raises(ValidationError, match="at least one panel"):
         plot_plan_grid([])
+
+
+def test_the_grid_names_the_method_and_notes_skipped_trials():
+    t = np.linspace(0, 1, 20)[:, None]
+    path = np.hstack([t, t, t])
+    panel = PlanPanel([path], [path + 0.1], plan_label="generated (bayeskino)")
+    fig = plot_plan_grid([panel], title="planned by 'bayeskino'", caption="Skipped: failed trial 2.")
+    assert fig._suptitle is not None and fig._suptitle.get_text() == "planned by 'bayeskino'"
+    assert "Skipped: failed trial 2." in [x.get_text() for x in fig.texts]
+    labels = [h.get_label() for h in fig.axes[0].get_legend().get_lines()]
+    assert "generated (bayeskino)" in [txt.get_text() for txt in fig.axes[0].get_legend().get_texts()], labels
+    plt.close(fig)

@@ -205,7 +205,7 @@ def test_cli_train(bartender, tmp_path):
             str(tmp_path / "x.npz"),
         ],
     )
-    assert res.exit_code == 1
+    assert res.exit_code == 2
 
 
 def test_replace_config_keeps_weights_loadable(place_library):

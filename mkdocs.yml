@@ -13,6 +13,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - The pipeline: pipeline.md
+  - Segmenting your own recordings: segmenting.md
   - Conventions: conventions.md
   - Evaluation protocol: evaluation.md
   - The paper's equations: equations.md

@@ -55,6 +55,9 @@ class PipelineConfig:
         planner: Algorithm 1 settings.
         evaluation: the trials.
         figures: write the paper's figures into the run folder.
+        segmentation: ``"hsmm"`` (default): one HSMM fit per slice; ``"truth"``: the demonstrations'
+            ground-truth phases as the segmentation (:func:`bayeskino.primitives.posterior_from_labels`,
+            one draw, no HSMM), to measure what the segmentation costs the planner.
     """
 
     name: str = "default"
@@ -69,8 +72,11 @@ class PipelineConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     figures: bool = True
+    segmentation: str = "hsmm"
 
     def __post_init__(self) -> None:
+        if self.segmentation not in ("hsmm", "truth"):
+            raise ConfigError(f"PipelineConfig.segmentation must be 'hsmm' or 'truth', got {self.segmentation!r}.")
         if self.num_demos < 2:
             raise ConfigError("PipelineConfig.num_demos must be >= 2 (types need several instances).")
         if self.num_variants < 1:
@@ -284,6 +290,10 @@ def run(
     with _progress(progress) as bar:
         task = bar.add_task("HSMM per slice", total=len(config.slices), detail="")
         for i, s in enumerate(config.slices):
+            if config.segmentation == "truth":
+                posteriors[s] = _truth_posterior(demos, s)
+                bar.advance(task)
+                continue
             posteriors[s] = stages.get(
                 f"hsmm-{s}",
                 _key("hsmm", demos_hash, s, config.hsmm, int(seeds[1]) + i),
@@ -377,6 +387,12 @@ def _check_demos(demos: DemoSet, config: PipelineConfig, spec: Any) -> None:
             "line: `bayeskino demos --from REC.csv --slice-by-goals --out demos.npz`, or --bottle/--tray X,Y,Z "
             "for other goal points), give each recording its slice ranges, or choose PipelineConfig.slices."
         )
+
+
+def _truth_posterior(demos: DemoSet, slice_name: str) -> HSMMPosterior:
+    from bayeskino import primitives
+
+    return primitives.posterior_from_labels(demos, slice_name)
 
 
 def _fit_hsmm(demos: DemoSet, config: HSMMConfig, slice_name: str, seed: int) -> HSMMPosterior:

@@ -60,6 +60,17 @@ def _reference_rate(posterior: HSMMPosterior, state: int, given: str) -> tuple[f
     return cfg.duration_shape + float(np.sum(d - 1)), cfg.duration_rate + d.size
 
 
+def _draws_with_frames(posterior: HSMMPosterior, state: int) -> np.ndarray:
+    """(C*D,) mask of the draws in which ``state`` labels frames; all draws where it labels none.
+
+    A draw in which a state is empty holds durations drawn from the prior: they say nothing about
+    the state's segments and are skipped. A state empty in every draw has the prior as its
+    posterior, so all draws (prior draws) are used.
+    """
+    occupied = posterior.occupied().reshape(-1, posterior.num_states)[:, state]
+    return occupied if occupied.any() else np.ones_like(occupied)
+
+
 def duration_mean(posterior: HSMMPosterior, state: int, *, given: str = "reference") -> float:
     """Posterior predictive mean duration of ``state``, s.
 
@@ -71,10 +82,10 @@ def duration_mean(posterior: HSMMPosterior, state: int, *, given: str = "referen
             from: ``1 + (a + sum(d - 1)) / (b + n)`` samples under the Gamma(a, b) prior (other
             families, or a state without a complete reference segment: as ``"draws"``).
             ``"draws"``: E_draws[E[d | θ]] over the sampler's draws in which the state labels
-            frames. They differ when the draws segment a state otherwise than the reference: on
-            demos seed 2 the draws' state 9 is often one 4.3 s shake and the reference splits it
-            in two 2.2 s halves, so ``"draws"`` gave 2.99 s, played the 2.2 s shake primitive 1.4x
-            slow and moved its 2.7 Hz peak below 2 Hz.
+            frames (all draws, the prior, for a state that labels none). They differ when the
+            draws segment a state otherwise than the reference: on demos seed 2 the draws' state 9
+            is often one 4.3 s shake and the reference splits it in two 2.2 s halves, so
+            ``"draws"`` gave 2.99 s, played the 2.2 s shake primitive 1.4x slow and moved its 2.7 Hz peak below 2 Hz.
 
     Returns:
         Mean duration in seconds.
@@ -84,10 +95,7 @@ def duration_mean(posterior: HSMMPosterior, state: int, *, given: str = "referen
     ref = _reference_rate(posterior, state, given)
     if ref is not None:
         return (1.0 + ref[0] / ref[1]) * posterior.dt
-    occupied = posterior.occupied()[..., state]
-    if not occupied.any():
-        raise TimingError(f"state {state} labels no frame in any posterior draw; it has no duration posterior.")
-    m = float(np.mean(posterior.duration_mean()[..., state][occupied]))
+    m = float(np.mean(posterior.duration_mean()[..., state].reshape(-1)[_draws_with_frames(posterior, state)]))
     if not np.isfinite(m) or m <= 0:
         raise TimingError(f"state {state}: the duration posterior has no finite positive mean ({m}).")
     return m * posterior.dt
@@ -106,11 +114,7 @@ def duration_sample(
         th = np.array([rng.gamma(ref[0], 1.0 / ref[1])])  # a Poisson rate
     else:
         # draws in which the state is empty hold prior-drawn durations: skip them
-        params = posterior.flat("duration_params")[:, state][
-            posterior.occupied().reshape(-1, posterior.num_states)[:, state]
-        ]
-        if params.shape[0] == 0:
-            raise TimingError(f"state {state} labels no frame in any posterior draw; it has no duration posterior.")
+        params = posterior.flat("duration_params")[:, state][_draws_with_frames(posterior, state)]
         th = params[int(rng.integers(params.shape[0]))]
     return float(posterior.sample_duration(th, rng)) * posterior.dt
 

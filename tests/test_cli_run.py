@@ -23,6 +23,7 @@ def test_options_reach_the_config() -> None:
     plain = run_config()
     assert plain.planner == default.planner and plain.evaluation == default.evaluation and plain.hsmm == default.hsmm
     assert run_config(quick=True).hsmm == PipelineConfig.quick("quick").hsmm
+    assert plain.segmentation == "hsmm" and run_config(segmentation="truth").segmentation == "truth"
 
 
 def test_the_bayeskino_method_spends_the_iterations_in_its_restarts() -> None:
@@ -37,7 +38,7 @@ def test_the_bayeskino_method_spends_the_iterations_in_its_restarts() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [({"methods": " , "}, "names no method"), ({"methods": "bayeskino,rrt"}, "unknown method"),
-     ({"iterations": 0}, "max_iterations must be >= 1")],
+     ({"iterations": 0}, "max_iterations must be >= 1"), ({"segmentation": "labels"}, "'hsmm' or 'truth'")],
 )  # fmt: skip
 def test_bad_options_are_refused(kwargs, match) -> None:
     with pytest.raises(ConfigError, match=match):

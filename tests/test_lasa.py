@@ -138,7 +138,9 @@ def test_chained_sequences_have_known_boundaries() -> None:
     "the model prefers a fourth state shared by about 15 samples of each of the second and third shape (near "
     "their junction) to one state per shape, a model limit that no sampler change fixes. "
     "Per-joint AR (ar_structure='paired') 0.79, with a location term 0.46; "
-    "Gaussian emissions 0.45. Segmental-regression emissions (emission='segmental') 0.41, 8 states, truth 265 "
+    "Gaussian emissions 0.45 before issue 18; the Gaussian default since (coarsening rule, offsets, resampled "
+    "concentrations, L=20) 0.54 with 7 states, chains disagreeing (R-hat 2.3). Segmental-regression emissions "
+    "(emission='segmental') 0.41, 8 states, truth 265 "
     "nats below the fit. Issue 8",
 )
 def test_hsmm_segments_chained_shapes() -> None:

@@ -21,6 +21,7 @@ RUN_OPTIONS = {
     "num_trials": "--trials",
     "methods": "--methods",
     "executor": "--executor",
+    "segmentation": "--segmentation",
 }
 
 
@@ -33,6 +34,7 @@ def run_config(
     methods: str | None = None,
     iterations: int | None = None,
     figures: bool = True,
+    segmentation: str = "hsmm",
 ) -> PipelineConfig:
     """The :class:`~bayeskino.pipeline.PipelineConfig` that ``bayeskino run``'s options describe.
 
@@ -45,6 +47,8 @@ def run_config(
         iterations: N_max per slice of the tree planners (``bayeskino`` spends it in its
             restarts), or None for the profile's.
         figures: draw the figures.
+        segmentation: ``hsmm`` (fit one HSMM per slice) or ``truth`` (the demonstrations' ground-truth
+            phases, to measure what the segmentation costs the planner).
 
     Raises:
         ConfigError: an empty method list, an unknown method, ``iterations < 1``.
@@ -64,7 +68,9 @@ def run_config(
     planner = config.planner
     if iterations is not None:
         planner = dataclasses.replace(planner, max_iterations=iterations)  # PlannerConfig refuses < 1
-    return dataclasses.replace(config, evaluation=evaluation, planner=planner, figures=figures)
+    return dataclasses.replace(
+        config, evaluation=evaluation, planner=planner, figures=figures, segmentation=segmentation
+    )
 
 
 @app.command("run")
@@ -89,6 +95,9 @@ def run_command(
         None, "--iterations", help="N_max per slice of the tree planners (default 2000; bayeskino: 8 restarts)."
     ),
     no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figures."),
+    segmentation: str = typer.Option(
+        "hsmm", "--segmentation", help="hsmm (fit one HSMM per slice) or truth (the demos' ground-truth phases)."
+    ),
 ) -> None:
     """Demonstrations → HSMM per slice → CNMP libraries → sample spaces → trials → report."""
     from bayeskino import pipeline
@@ -97,7 +106,7 @@ def run_command(
     try:
         config = run_config(
             name=name, quick=quick, trials=trials, executor=executor, methods=methods, iterations=iterations,
-            figures=not no_figures,
+            figures=not no_figures, segmentation=segmentation,
         )  # fmt: skip
         demo_set = load_demo_set(demos, command="run") if demos is not None else None
         result = pipeline.run(demo_set, config, seed=seed, out_dir=out, force=force)

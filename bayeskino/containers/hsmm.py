@@ -79,13 +79,20 @@ class HSMMConfig:
             ``emission="diag"``.
         alpha_prior, gamma_prior: Gamma(shape, rate) hyperpriors of alpha (with ``kappa > 0``: of
             alpha + kappa, Fox et al. 2011) and gamma; given, the concentrations are resampled every sweep
-            (:mod:`bayeskino.hsmm.concentrations`) starting from ``alpha`` / ``gamma``; ``None`` keeps them fixed.
+            (:mod:`bayeskino.hsmm.concentrations`) starting from ``alpha`` / ``gamma``; ``None`` keeps them
+            fixed. Default Gamma(1, 1/4) for both (mean 4; pyhsmm's HDP-HSMM examples).
         kappa_prior: Beta(a, b) hyperprior of rho = kappa / (alpha + kappa) (sticky HMM, ``kappa > 0``).
+        demo_offsets: a random offset ``b_n ~ N(0, offset_scale^2 I)`` per sequence added to every state
+            mean (:mod:`bayeskino.hsmm.offsets`): the same phase recorded at another place or posture
+            shares its state. Gaussian emissions and the Gibbs sampler only; ``None`` (default): on
+            exactly there (:attr:`uses_offsets`).
+        offset_scale: prior standard deviation of the offsets, standardised feature units.
         coarsening: exponent ζ of the coarsened (power) likelihood, ``p(x_t | z_t, theta)^zeta`` per frame
             (Miller & Dunson 2019; :mod:`bayeskino.hsmm.coarsening`): 1 is the ordinary posterior;
-            ``"auto"`` sets ζ = min(1, 1 / tau) from the residual autocorrelation time tau of the
-            unlabelled features (:func:`bayeskino.hsmm.coarsening.coarsening_exponent`); the fitted
-            posterior's config holds the number used.
+            ``"auto"`` (default) sets ζ = min(1, 1 / tau) from the residual autocorrelation time tau of
+            the unlabelled features (:func:`bayeskino.hsmm.coarsening.coarsening_exponent`) for Gaussian
+            emissions, and ζ = 1 for AR and segmental emissions (no rule was validated for them); the
+            fitted posterior's config holds the number used.
         ar_noise_scale: prior mean of the innovation covariance ``Sigma_k`` is ``ar_noise_scale * I``
             (standardised units squared; nu0 = F + niw_nu0_extra as for the Gaussian emissions).
     """
@@ -123,10 +130,12 @@ class HSMMConfig:
     ar_noise_scale: float = 0.01
     ar_structure: Literal["full", "paired", "located"] = "full"
     init_changepoints: int = 0
-    coarsening: float | Literal["auto"] = 1.0
-    alpha_prior: tuple[float, float] | None = None
-    gamma_prior: tuple[float, float] | None = None
+    coarsening: float | Literal["auto"] = "auto"
+    alpha_prior: tuple[float, float] | None = (1.0, 0.25)
+    gamma_prior: tuple[float, float] | None = (1.0, 0.25)
     kappa_prior: tuple[float, float] | None = None
+    demo_offsets: bool | None = None
+    offset_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if self.max_states < 2:
@@ -146,6 +155,7 @@ class HSMMConfig:
             "niw_scale",
             "ar_prior_precision",
             "ar_noise_scale",
+            "offset_scale",
         ):
             if not getattr(self, n) > 0:
                 raise ConfigError(f"HSMMConfig.{n} must be > 0, got {getattr(self, n)}.")
@@ -176,6 +186,12 @@ class HSMMConfig:
                 raise ConfigError(
                     f"HSMMConfig.{n} must be None or a (shape, rate) pair of positive numbers, got {v!r}."
                 )
+        if self.demo_offsets and not self._gaussian_gibbs:
+            raise ConfigError(
+                "HSMMConfig.demo_offsets works with Gaussian emissions and the Gibbs sampler (ar_order=0, emission "
+                f"'full' or 'diag', sampler='gibbs'); got ar_order={self.ar_order}, emission={self.emission!r}, "
+                f"sampler={self.sampler!r}. Leave demo_offsets=None to use them where they apply."
+            )
         if self.kappa_prior is not None and self.kappa <= 0:
             raise ConfigError("HSMMConfig.kappa_prior needs kappa > 0 (the sticky HMM: duration='geometric').")
         if self.features not in ("q", "qd", "q+qd"):
@@ -218,6 +234,15 @@ class HSMMConfig:
                 f"HSMMConfig.ar_order={self.ar_order} needs min_length > ar_order (got {self.min_length}): the first "
                 "ar_order frames of a sequence carry no emission term; raise min_length or lower ar_order."
             )
+
+    @property
+    def _gaussian_gibbs(self) -> bool:
+        return self.ar_order == 0 and self.emission != "segmental" and self.sampler == "gibbs"
+
+    @property
+    def uses_offsets(self) -> bool:
+        """Whether the fit has demonstration offsets (``demo_offsets``, or by default the Gaussian Gibbs fits)."""
+        return self._gaussian_gibbs if self.demo_offsets is None else bool(self.demo_offsets)
 
 
 @dataclass(frozen=True, slots=True)
@@ -266,6 +291,8 @@ class HSMMPosterior:
         relabelled: draws were permuted to the reference labels.
         concentration: (C, D, 3) the concentrations ``(alpha, gamma, kappa)`` of every draw (constant
             when the config fixes them); None for fits without them (NUTS, older artifacts).
+        demo_offset: (C, D, N, F) demonstration offsets of every draw in standardised feature units
+            (``config.demo_offsets``; the state means hold for ``x - offset``); None without them.
     """
 
     slice_name: str
@@ -291,6 +318,7 @@ class HSMMPosterior:
     sampler_state: Mapping[str, np.ndarray] = field(default_factory=dict)
     relabelled: bool = True
     concentration: np.ndarray | None = None
+    demo_offset: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         tr = frozen_array(self, "transition", self.transition, ndim=4)
@@ -333,6 +361,8 @@ class HSMMPosterior:
         frozen_mapping(self, "sampler_state", self.sampler_state)
         if self.concentration is not None:
             frozen_array(self, "concentration", self.concentration, shape=(c, d, 3))
+        if self.demo_offset is not None:
+            frozen_array(self, "demo_offset", self.demo_offset, shape=(c, d, n, f))
 
     @property
     def num_states(self) -> int:

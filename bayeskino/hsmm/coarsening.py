@@ -16,7 +16,8 @@ sufficient statistics weighted by ζ (the sampler's messages use ζ × log densi
 counts each independent piece of information once.
 
 The rule (:func:`coarsening_exponent`, from the unlabelled features only): cluster all frames
-with k-means (k = L / 2, the clustering that also starts the sampler's chains); the residuals of
+with k-means (k = max(10, L / 2): L / 2 is the largest clustering that starts the sampler's chains,
+and at least 10 so that a small L does not leave whole states in the residuals); the residuals of
 the frames about their cluster means are what a state's i.i.d. emission model has to explain.
 Their integrated autocorrelation time τ (Geyer's initial monotone sequence estimator, per
 feature, pooled over the sequences; the median over the features) says how many consecutive
@@ -27,14 +28,22 @@ likelihood; smooth demonstrations get τ ≈ 10-40.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from bayeskino.containers.hsmm import HSMMConfig
 from bayeskino.errors import ValidationError
 
-__all__ = ["CoarseningEstimate", "coarsening_exponent", "integrated_autocorrelation_time"]
+__all__ = [
+    "CoarseningEstimate",
+    "coarsening_exponent",
+    "integrated_autocorrelation_time",
+    "resolve_coarsening",
+    "rule_clusters",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -102,7 +111,7 @@ def coarsening_exponent(
 
     Args:
         sequences: N arrays (T_n, F) of standardised features.
-        num_clusters: k of the k-means clustering (the fit uses L / 2).
+        num_clusters: k of the k-means clustering (the fit uses max(10, L / 2)).
         seed: k-means seed.
         whiten: decorrelate each cluster's residuals by its covariance first (the score of a
             Gaussian mean, Sigma^-1 (x - mu)). Measured as an alternative: it gives tau 4-10 on the
@@ -140,3 +149,35 @@ def coarsening_exponent(
     finite = feature_tau[np.isfinite(feature_tau)]
     tau = float(np.median(finite)) if finite.size else 1.0
     return CoarseningEstimate(zeta=float(min(1.0, 1.0 / tau)), tau=tau, feature_tau=feature_tau, num_clusters=k)
+
+
+def rule_clusters(max_states: int) -> int:
+    """The number of clusters of the rule's k-means: ``max(10, L // 2)``.
+
+    Fewer clusters than states leave whole state means in the residuals, which are then constant
+    over every segment and read as a long autocorrelation: the planted 3-state test data, i.i.d.
+    given the state, gave τ = 14 with k = 2 and τ ≈ 1 with k = 3-10.
+    """
+    return max(10, max_states // 2)
+
+
+def resolve_coarsening(
+    config: HSMMConfig, sequences: Sequence[np.ndarray]
+) -> tuple[HSMMConfig, CoarseningEstimate | None]:
+    """The config with ``coarsening="auto"`` replaced by the number the rule gives on ``sequences``.
+
+    Args:
+        config: HSMM settings; a numeric ``coarsening`` is returned unchanged.
+        sequences: per sequence, (T_n, F) features as the sampler sees them (standardised).
+
+    Returns:
+        ``(config, estimate)``: the estimate of :func:`coarsening_exponent` (k-means with
+        :data:`rule_clusters` clusters, seed 0), or None where no rule applies: a numeric
+        ``coarsening``, or AR / segmental emissions (no rule was validated for them: ζ = 1).
+    """
+    if config.coarsening != "auto":
+        return config, None
+    if config.ar_order > 0 or config.emission == "segmental":
+        return dataclasses.replace(config, coarsening=1.0), None
+    est = coarsening_exponent(sequences, rule_clusters(config.max_states), seed=0)
+    return dataclasses.replace(config, coarsening=est.zeta), est

@@ -25,6 +25,7 @@ from bayeskino.errors import (
     InsufficientDataError,
     ValidationError,
 )
+from bayeskino.hsmm.coarsening import resolve_coarsening
 from bayeskino.hsmm.moves import changepoint_labels, kmeans_labels
 from bayeskino.hsmm.relabel import reference_order, relabel_draws
 
@@ -246,7 +247,7 @@ def fit_arrays(
     xpad = np.zeros((n, t_max, f))
     for i, s in enumerate(seqs):
         xpad[i, : s.shape[0]] = (s - mu) / sd
-    config, coarse = _resolve_coarsening(config, [xpad[i, : lengths[i]] for i in range(n)])
+    config, coarse = resolve_coarsening(config, [xpad[i, : lengths[i]] for i in range(n)])
     jkey = _as_key(key)
     start = time.perf_counter()
     with _precision(config):
@@ -267,16 +268,6 @@ def fit_arrays(
         diag = dict(post.diagnostics, coarsening_tau=coarse.tau)
         post = dataclasses.replace(post, diagnostics=diag)
     return post
-
-
-def _resolve_coarsening(config: HSMMConfig, sequences: list[np.ndarray]) -> tuple[HSMMConfig, object]:
-    """Replace ``coarsening="auto"`` by the exponent of the data's rule; returns it with its estimate."""
-    if config.coarsening != "auto":
-        return config, None
-    from bayeskino.hsmm.coarsening import coarsening_exponent
-
-    est = coarsening_exponent(sequences, max(2, config.max_states // 2), seed=0)
-    return dataclasses.replace(config, coarsening=est.zeta), est
 
 
 def _run_gibbs(
@@ -374,19 +365,32 @@ def _run_mcmc(
         num_warmup = 0
     else:
         n, t_max, _ = xpad.shape
-        flat = np.concatenate([xpad[i, : lengths[i]] for i in range(n)])
+        seqs = [xpad[i, : lengths[i]] for i in range(n)]
+        offset0 = None
+        if config.uses_offsets:
+            # start every demonstration's offset at its mean's deviation from the grand mean, so the
+            # starting clusters already share states across shifted demonstrations
+            grand = np.concatenate(seqs).mean(0)
+            offset0 = np.stack([s.mean(0) - grand for s in seqs])
+            seqs = [s - o for s, o in zip(seqs, offset0, strict=True)]
+        flat = np.concatenate(seqs)
         seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
         labels = np.zeros((c, n, t_max), np.int32)
         first_cp = c - config.init_changepoints
         for ci, k in enumerate(_init_clusters(config, flat.shape[0], wide=split_merge)):
             if ci >= first_cp:
-                parts = changepoint_labels([xpad[i, : lengths[i]] for i in range(n)], k, seed=seed + ci)
+                parts = changepoint_labels(seqs, k, seed=seed + ci)
             else:
                 parts = np.split(kmeans_labels(flat, k, seed=seed + ci), np.cumsum(lengths)[:-1])
             for i, s in enumerate(parts):
                 labels[ci, i, : s.size] = s
         keys = jax.random.split(key, c) if c > 1 else key[None]
         chains = [kernel.init(keys[ci], 0, jnp.asarray(labels[ci]), (), {}) for ci in range(c)]
+        if offset0 is not None:
+            chains = [
+                kernel.start_offsets(ch, jnp.asarray(offset0, dtype), jnp.asarray(labels[ci]))
+                for ci, ch in enumerate(chains)
+            ]
         state = jax.tree.map(lambda *a: jnp.stack(a), *chains)
         num_warmup = config.num_warmup
 
@@ -425,8 +429,9 @@ def _run_mcmc(
             t0 = time.perf_counter()
             cur = np.maximum(np.asarray(state.draw.states), 0).astype(np.int32)
             new = cur.copy()
+            offs = np.asarray(state.params.offset) if config.uses_offsets else None
             for ci in range(c):
-                res = mover.improve(cur[ci], rng)
+                res = mover.improve(cur[ci], rng, offset=None if offs is None else jnp.asarray(offs[ci]))
                 new[ci] = res.labels
                 moves[ci] += (res.merges, res.splits)
             keys = jax.random.split(jax.random.fold_in(k_moves, rounds), c)
@@ -526,6 +531,7 @@ def _build_posterior(
         sampler_state=last_state,
         relabelled=True,
         concentration=None if draws.get("hyper") is None else draws["hyper"].astype(np.float64),
+        demo_offset=draws["offset"].astype(np.float64) if config.uses_offsets and "offset" in draws else None,
     )
     _warn_duration_pileup(post)
     _warn_unconverged(post)
@@ -554,15 +560,43 @@ def _warn_unconverged(post: HSMMPosterior) -> None:
     )
 
 
+#: Share of a used state's duration distribution beyond ``max_duration`` above which the fit warns.
+#: A cut of a few percent moves the state's segments little (a 4.3 s shake at 50 Hz, Poisson mean
+#: 215 samples, loses about 1 % at D_max = 250); beyond 5 % its long segments get split.
+TRUNCATION_THRESHOLD = 0.05
+
+
+def truncated_duration_mass(post: HSMMPosterior) -> np.ndarray:
+    """(K,) per state: the duration distribution's mass beyond ``max_duration``, averaged over draws.
+
+    ``P(d > D_max | theta)`` of each draw's untruncated duration law (the model cuts it at D_max),
+    averaged over the draws in which the state labels frames (an empty state's durations are prior
+    draws); 0 for a state that labels none.
+    """
+    from scipy import stats
+
+    d_max = post.config.max_duration
+    p = post.duration_params
+    if post.duration_family == "poisson":  # d - 1 ~ Poisson(lam)
+        tail = stats.poisson.sf(d_max - 1, p[..., 0])
+    elif post.duration_family == "negbin":  # d - 1 ~ NegBin(r, p), mean r p / (1 - p)
+        tail = stats.nbinom.sf(d_max - 1, p[..., 0], 1.0 - p[..., 1])
+    else:  # P(d) = (1 - s) s^(d - 1)
+        tail = p[..., 0] ** d_max
+    occ = post.occupied()
+    return np.where(occ, tail, 0.0).sum(axis=(0, 1)) / np.maximum(occ.sum(axis=(0, 1)), 1)
+
+
 def _warn_duration_pileup(post: HSMMPosterior) -> None:
-    """Warn when reference segments (not cut off by the end) reach D_max, or mean durations near it."""
+    """Warn when reference segments (not cut off by the end) reach D_max, or the truncation cuts durations."""
     d_max = post.config.max_duration
     at_max = sum(1 for s in post.complete_segments() if s.stop - s.start >= d_max)
-    mean_dur = post.duration_mean()[:, :, post.used_states].mean(axis=(0, 1))
-    if at_max > 0 or np.any(mean_dur > 0.8 * d_max):
+    tail = truncated_duration_mass(post)
+    worst = int(np.argmax(tail))
+    if at_max > 0 or tail[worst] > TRUNCATION_THRESHOLD:
         warnings.warn(
             f"HSMM durations pile up at max_duration={d_max}: {at_max} reference segment(s) have the maximal "
-            f"length and the largest posterior mean duration is {mean_dur.max():.0f} samples; raise "
+            f"length and state {worst}'s duration law puts {100 * tail[worst]:.1f} % of its mass beyond it; raise "
             "config.max_duration (or downsample the data) so long segments are not cut.",
             HSMMDurationWarning,
             stacklevel=3,
@@ -598,7 +632,7 @@ def fit(
     key: object,
     slice_name: str,
     progress_bar: bool = False,
-    split_merge: bool = False,
+    split_merge: bool = True,
 ) -> HSMMPosterior:
     """Fit one HSMM to one task slice of the demonstrations.
 
@@ -612,10 +646,9 @@ def fit(
         key: int seed or JAX PRNG key (keyword-only, no default).
         slice_name: ``"pick"``, ``"place"``, ``"reset"`` (any slice of ``demos``).
         progress_bar: show the sampler's progress bar.
-        split_merge: warm-up split-merge moves (see :func:`fit_arrays`). Off by default here: on
-            the bartender slices they reach a higher joint density with more states (place: 17
-            instead of 13, one state's mean duration near D_max), which would change the
-            pipeline's segmentations; switch on deliberately.
+        split_merge: warm-up split-merge moves (see :func:`fit_arrays`), on as there (one default for
+            every data set): on the bartender slices they raised the coarsened fits' accuracy from
+            0.76-0.86 to 0.81-0.94 (docs/segmenting.md).
 
     Returns:
         :class:`HSMMPosterior` of that slice (segment indices relative to the slice; add

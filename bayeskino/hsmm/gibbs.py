@@ -50,12 +50,13 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.scipy.special import digamma, gammaln, polygamma
 from numpyro.infer.mcmc import MCMCKernel
 
 from bayeskino.containers.hsmm import HSMMConfig
 from bayeskino.errors import HSMMError
-from bayeskino.hsmm import _linalg, ar_paired, concentrations, segmental
+from bayeskino.hsmm import _linalg, ar_paired, concentrations, offsets, segmental
 from bayeskino.hsmm._random import log_gamma_sample
 from bayeskino.hsmm.durations import AbstractDuration, duration_family, duration_tables
 from bayeskino.hsmm.messages import HSMMSample, hsmm_sample
@@ -92,6 +93,8 @@ class GibbsParams(NamedTuple):
             emissions.
         hyper: (3,) the concentrations ``(alpha, gamma, kappa)`` (resampled under their hyperpriors
             when the config gives them, :mod:`.concentrations`; else the config's values).
+        offset: (N, F) demonstration offsets ``b_n`` (:mod:`.offsets`; zeros unless
+            ``config.demo_offsets``).
     """
 
     log_beta: Array
@@ -102,6 +105,7 @@ class GibbsParams(NamedTuple):
     cov: Array
     ar: Array | None = None
     hyper: Array | None = None
+    offset: Array | None = None
 
 
 class GibbsDraw(NamedTuple):
@@ -124,6 +128,7 @@ class GibbsDraw(NamedTuple):
     num_segments: Array
     ar: Array | None = None
     hyper: Array | None = None
+    offset: Array | None = None
 
 
 class SegmentalStats(NamedTuple):
@@ -337,6 +342,11 @@ class HSMMGibbs(MCMCKernel):
     sample_field = "draw"
 
     def __init__(self, x: Array, lengths: Array, config: HSMMConfig, *, on_sweep: object = None) -> None:
+        if config.coarsening == "auto":  # the rule of fit_arrays, on the sampler's own frames
+            from bayeskino.hsmm.coarsening import resolve_coarsening
+
+            xs, ls = np.asarray(x), np.asarray(lengths)
+            config, _ = resolve_coarsening(config, [xs[i, : ls[i]] for i in range(xs.shape[0])])
         self.config = config
         self.on_sweep = on_sweep  # host callback after each sweep (progress bars), or None
         self.family: AbstractDuration = duration_family(config.duration)
@@ -349,6 +359,7 @@ class HSMMGibbs(MCMCKernel):
         self.mask = mask
         # Coarsened (power) likelihood: every frame's emission density enters as p(x_t | theta)^zeta.
         self.zeta = float(config.coarsening)
+        self.offsets = config.uses_offsets
         self.xx = jnp.einsum("ntf,ntg->ntfg", self.x, self.x).reshape(n, t, f * f)
         self.label_dtype = jnp.int8 if config.max_states < 127 else jnp.int16
         self.ar_order = int(config.ar_order)
@@ -405,6 +416,17 @@ class HSMMGibbs(MCMCKernel):
             return jax.jit(jax.vmap(self._init_impl))(rng_key, labels)
         return self._init_jit(rng_key, labels)
 
+    def start_offsets(self, state: GibbsState, offset: Array, labels: Array) -> GibbsState:
+        """Restart one chain's parameters from demonstration offsets (N, F) and labels (N, T).
+
+        The emission parameters are redrawn given the labels with the frames less ``offset``; the
+        rest of the sweep then refines the offsets (``config.demo_offsets``).
+        """
+        params = state.params._replace(offset=offset)
+        segs = jax.vmap(_segments_from_states)(labels, self.lengths)
+        key, k_upd = jax.random.split(state.rng_key)
+        return GibbsState(self._update_params(k_upd, params, labels, segs), state.draw, key)
+
     def _init_impl(self, rng_key: Array, labels: Array | None) -> GibbsState:
         k_prior, k_upd, k_run = jax.random.split(rng_key, 3)
         params = self._prior_params(k_prior)
@@ -440,7 +462,13 @@ class HSMMGibbs(MCMCKernel):
             return ll + jnp.where((jnp.arange(self.x.shape[1]) >= self.ar_order)[None, :, None], loc, 0.0)
         if self.ar_order > 0:
             return ar_emission_log_likelihoods(self.x, self.reg, params.ar, params.cov, self.ar_order)
-        return emission_log_likelihoods(self.x, params.mean, params.cov)
+        return emission_log_likelihoods(self._centred(params.offset), params.mean, params.cov)
+
+    def _centred(self, offset: Array | None) -> Array:
+        """(N, T, F) observations less their demonstration's offset (the data when offsets are off)."""
+        if not self.offsets or offset is None:
+            return self.x
+        return (self.x - offset[:, None, :]) * self.mask[..., None]
 
     def segment_log_likelihoods(self, params: GibbsParams) -> Array:
         """(N, T, D, L) log-likelihoods of every segment ``[s, s + d)`` under every state (segmental emissions)."""
@@ -481,7 +509,8 @@ class HSMMGibbs(MCMCKernel):
             p = self.num_regressors
             zero_stats += (zero_n, jnp.zeros((num, p, p), dt), jnp.zeros((num, f, p), dt), jnp.zeros((num, f, f), dt))
         mean, cov, ar = self._sample_emissions(ke, *zero_stats)
-        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper)
+        offset = jnp.zeros((self.x.shape[0], f), dt)
+        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper, offset)
 
     def _empty_draw(self, params: GibbsParams) -> GibbsDraw:
         n, t, _ = self.x.shape
@@ -499,6 +528,7 @@ class HSMMGibbs(MCMCKernel):
             jnp.zeros((n,), jnp.int32),
             params.ar,
             params.hyper,
+            params.offset,
         )
 
     def _sample_emissions(self, key: Array, *stats: Array) -> tuple[Array, Array, Array]:
@@ -646,16 +676,22 @@ class HSMMGibbs(MCMCKernel):
         mean = sx / (cfg.niw_kappa0 + count)[:, None]
         return mean, cov, ar
 
-    def _emission_stats(self, labels: Array) -> tuple[Array, ...]:
+    def _emission_stats(self, labels: Array, offset: Array | None = None) -> tuple[Array, ...]:
         """Additive per-state statistics given (N, T) labels, each with a leading (L,) axis.
 
-        ``(count, sx, sxx)`` of all frames; AR emissions append ``(n, srr, syr, syy)`` of the
-        frames with a complete regressor (see :meth:`_ar_posterior`).
+        ``(count, sx, sxx)`` of all frames (less their demonstration ``offset`` (N, F) when the
+        config has offsets); AR emissions append ``(n, srr, syr, syy)`` of the frames with a
+        complete regressor (see :meth:`_ar_posterior`).
         """
         num, f = self.config.max_states, self.num_features
         onehot = jax.nn.one_hot(labels, num, dtype=self.dtype)
         w = onehot * (self.zeta * self.mask)[..., None]  # (N, T, L), zeta-weighted (coarsened) frames
         count = jnp.sum(w, axis=(0, 1))
+        if self.offsets and offset is not None:
+            xc = self._centred(offset)
+            sx = jnp.einsum("ntl,ntf->lf", w, xc)
+            sxx = jnp.einsum("ntl,ntf,ntg->lfg", w, xc, xc)
+            return count, sx, sxx
         sx = jnp.einsum("ntl,ntf->lf", w, self.x)
         sxx = jnp.einsum("ntl,ntk->lk", w, self.xx).reshape(num, f, f)
         if self.segmental:
@@ -685,8 +721,13 @@ class HSMMGibbs(MCMCKernel):
         geometric = cfg.duration == "geometric"
         k_em, k_imp, k_dur, k_aux, k_crt, k_ovr, k_beta, k_rows, k_mh, k_init = jax.random.split(key, 10)
         k_hyp = jax.random.fold_in(k_crt, 1)
-        stats = self._emission_stats(labels) if stats is None else stats
+        stats = self._emission_stats(labels, params.offset) if stats is None else stats
         mean, cov, ar = self._sample_emissions(k_em, *stats)
+        offset = params.offset
+        if self.offsets:
+            offset = offsets.sample_offsets(
+                jax.random.fold_in(k_em, 7), self.x, self.zeta * self.mask, labels, mean, cov, cfg.offset_scale
+            )
 
         t_max = labels.shape[1]
         pos = jnp.arange(t_max)[None, :]
@@ -729,7 +770,7 @@ class HSMMGibbs(MCMCKernel):
             log_rows, duration = self._geometric_mh(k_mh, params.log_rows, log_rows, segs, onehot, is_last)
         log_initial = _log_dirichlet(k_init, cfg.init_concentration / num + init_counts)
         hyper = jnp.stack([alpha, gamma, kappa]).astype(dt)
-        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper)
+        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper, offset)
 
     def _update_concentrations(
         self,
@@ -934,7 +975,8 @@ class HSMMGibbs(MCMCKernel):
         nxt = jnp.concatenate([st[:, 1:], st[:, :1]], axis=1)
         lp_tr = jnp.sum(jnp.where(valid & ~last, log_tr[st, nxt], 0.0))
         lp_init = jnp.sum(params.log_initial[st[:, 0]])
-        return lp_emis + lp_dur + lp_tr + lp_init
+        lp_off = offsets.offset_log_prior(params.offset, cfg.offset_scale) if self.offsets else 0.0
+        return lp_emis + lp_dur + lp_tr + lp_init + lp_off
 
     def _sweep_impl(self, state: GibbsState) -> GibbsState:
         cfg = self.config
@@ -966,7 +1008,7 @@ class HSMMGibbs(MCMCKernel):
                 censored=cfg.censored,
             )
         labels = jnp.maximum(smp.states, 0)
-        stats = self._emission_stats(labels)
+        stats = self._emission_stats(labels, params.offset)
         log_joint = self._log_joint(params, log_tr, tables, stats, smp)
         draw = GibbsDraw(
             jnp.exp(params.log_beta),
@@ -981,6 +1023,7 @@ class HSMMGibbs(MCMCKernel):
             smp.num_segments,
             params.ar,
             params.hyper,
+            params.offset,
         )
         new_params = self._update_params(k_upd, params, labels, smp, stats)
         if self.on_sweep is not None:

@@ -51,8 +51,15 @@ def model_parameters(config: HSMMConfig, num_features: int) -> dict[str, Array]:
         raise ConfigError(
             f"the NumPyro model has the full AR only; ar_structure={config.ar_structure!r} needs sampler='gibbs'."
         )
-    beta = numpyro.sample("beta", dist.Dirichlet(jnp.full((num,), config.gamma / num)))
-    conc = config.alpha * beta[None, :] + config.kappa * jnp.eye(num)
+    if config.kappa > 0 and (config.alpha_prior is not None or config.kappa_prior is not None):
+        raise ConfigError(
+            "the NumPyro model resamples alpha and gamma of the HSMM only; a sticky HMM (kappa > 0) with "
+            "alpha_prior or kappa_prior needs sampler='gibbs' (or set alpha_prior=None, kappa_prior=None)."
+        )
+    alpha = config.alpha if config.alpha_prior is None else numpyro.sample("alpha", dist.Gamma(*config.alpha_prior))
+    gamma = config.gamma if config.gamma_prior is None else numpyro.sample("gamma", dist.Gamma(*config.gamma_prior))
+    beta = numpyro.sample("beta", dist.Dirichlet(jnp.ones((num,)) * gamma / num))
+    conc = alpha * beta[None, :] + config.kappa * jnp.eye(num)
     rows = numpyro.sample("rows", dist.Dirichlet(conc).to_event(1))
     initial = numpyro.sample("initial", dist.Dirichlet(jnp.full((num,), config.init_concentration / num)))
     if config.duration == "poisson":
@@ -86,6 +93,7 @@ def model_parameters(config: HSMMConfig, num_features: int) -> dict[str, Array]:
         "mean": mean,
         "cov": cov,
         "beta": beta,
+        "hyper": jnp.stack([jnp.asarray(v, beta.dtype) for v in (alpha, gamma, config.kappa)]),
     }
     if config.ar_order > 0:
         out["ar"] = ar
@@ -134,7 +142,12 @@ def hsmm_model(
     p = model_parameters(config, num_features)
     tables = duration_tables(duration_family(config.duration), p["duration"], config.max_duration)
     if x is not None:
-        ll = _emission_ll(x, p, config)
+        if config.coarsening == "auto":
+            raise ConfigError(
+                "hsmm_model needs a numeric HSMMConfig.coarsening; resolve 'auto' with "
+                "bayeskino.hsmm.coarsening.resolve_coarsening(config, sequences) first (fit_arrays and run_nuts do)."
+            )
+        ll = float(config.coarsening) * _emission_ll(x, p, config)  # the coarsened likelihood (1: the ordinary one)
         total = hsmm_log_likelihood(
             p["log_initial"], p["log_transition"], tables[0], tables[1], ll, length=lengths, censored=config.censored
         )
@@ -211,8 +224,10 @@ def run_nuts(
     """
     from numpyro.infer import MCMC, NUTS, init_to_value
 
+    from bayeskino.hsmm.coarsening import resolve_coarsening
     from bayeskino.hsmm.fit import _run_gibbs
 
+    config, _ = resolve_coarsening(config, [xpad[i, : lengths[i]] for i in range(xpad.shape[0])])
     c = config.num_chains
     k_init, k_run, k_ffbs = jax.random.split(key, 3)
     f = xpad.shape[2]
@@ -237,6 +252,10 @@ def run_nuts(
     init["rows"] = rows / rows.sum(1, keepdims=True)
     if config.duration == "poisson":
         init["rate"] = np.maximum(gdraws["duration"][0, -1, :, 0], 1e-2)
+    if config.alpha_prior is not None:
+        init["alpha"] = float(gdraws["hyper"][0, -1, 0])
+    if config.gamma_prior is not None:
+        init["gamma"] = float(gdraws["hyper"][0, -1, 1])
     if config.emission == "full":
         init["cov"] = gdraws["cov"][0, -1]
     else:
@@ -262,7 +281,7 @@ def run_nuts(
         with numpyro.handlers.seed(rng_seed=0):
             par = p(config, f)
         tables = duration_tables(duration_family(config.duration), par["duration"], config.max_duration)
-        ll = _emission_ll(x, par, config)
+        ll = float(config.coarsening) * _emission_ll(x, par, config)
         smp, loglik = hsmm_sample(
             k,
             par["log_initial"],
@@ -293,6 +312,7 @@ def run_nuts(
         "log_likelihood": shaped(loglik),
         "log_joint": -pe,
         "num_segments": shaped(smp.num_segments),
+        "hyper": shaped(par["hyper"]),
     }
     if config.ar_order > 0:
         draws["ar"] = shaped(par["ar"])

@@ -153,10 +153,12 @@ class SplitMerge:
             return collapsed(tuple(a[i] + a[j] for a in stats))
 
         self._stats = jax.jit(kernel._emission_stats)
+        #: (N, F) demonstration offsets the statistics are taken about (``config.demo_offsets``), or None
+        self.offset = None
         # Statistics in a plain tuple add over frames, so a merge's statistics are the sum of two
         # rows; a structured result (e.g. posterior factors of an autoregressive emission) is
         # recomputed from the merged labels instead.
-        probe = jax.eval_shape(self._stats, jnp.zeros(kernel.x.shape[:2], jnp.int32))
+        probe = jax.eval_shape(self._stats, jnp.zeros(kernel.x.shape[:2], jnp.int32), None)
         self.additive = type(probe) is tuple
         self._score = jax.jit(collapsed)
         self._pair = jax.jit(pair_fn)
@@ -164,7 +166,7 @@ class SplitMerge:
     # ------------------------------------------------------------------ scores
     def emission_scores(self, labels: np.ndarray) -> tuple[tuple, np.ndarray]:
         """Per-state statistics and (L,) collapsed emission log marginals of (N, T) labels."""
-        stats = self._stats(jnp.asarray(labels, jnp.int32))
+        stats = self._stats(jnp.asarray(labels, jnp.int32), self.offset)
         return stats, np.asarray(self._score(stats), np.float64)
 
     def segments(self, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -282,18 +284,22 @@ class SplitMerge:
             out.append(seg[run])
         return [m for m in out if self.min_frames <= m.sum() <= idx.size - self.min_frames]
 
-    def improve(self, labels: np.ndarray, rng: np.random.Generator, *, max_moves: int = 3) -> MoveResult:
+    def improve(
+        self, labels: np.ndarray, rng: np.random.Generator, *, max_moves: int = 3, offset: object = None
+    ) -> MoveResult:
         """Greedily apply the best-scoring merge or split while it raises :meth:`score`.
 
         Args:
             labels: (N, T) int labels (padding beyond each length is ignored and kept).
             rng: numpy generator (the k-means seeds of the split proposals).
             max_moves: most moves accepted in this call.
+            offset: (N, F) the chain's demonstration offsets (``config.demo_offsets``), or None.
 
         Returns:
             :class:`MoveResult` with the new labels.
         """
         labels = np.asarray(labels, np.int32).copy()
+        self.offset = offset
         merges = splits = 0
         gain = 0.0
         for _ in range(max_moves):
@@ -359,7 +365,7 @@ class SplitMerge:
                 part = np.full(flat.size, u, np.int32)
                 for s, idx in todo.items():
                     part[idx] = s
-                part_stats = self._stats(jnp.asarray(self._unflat(part, labels), jnp.int32))
+                part_stats = self._stats(jnp.asarray(self._unflat(part, labels), jnp.int32), self.offset)
                 rest_stats = tuple(a - b for a, b in zip(stats, part_stats, strict=True))
                 em_part = np.asarray(self._score(part_stats), np.float64)
                 with np.errstate(invalid="ignore"):

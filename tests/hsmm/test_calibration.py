@@ -49,6 +49,11 @@ def test_sbc_ranks_uniform():
         alpha=2.0,
         gamma=2.0,
         init_concentration=2.0,
+        # the model _simulate draws from: fixed concentrations, the ordinary likelihood, no offsets
+        alpha_prior=None,
+        gamma_prior=None,
+        coarsening=1.0,
+        demo_offsets=False,
     )
     lengths = jnp.full((N_SEQ,), T)
 
@@ -126,6 +131,8 @@ def test_sbc_three_states_beta_transitions_and_concentrations():
         alpha_prior=(4.0, 1.0),
         gamma_prior=(4.0, 1.0),
         niw_scale=0.05,
+        coarsening=1.0,  # SBC holds for the ordinary posterior
+        demo_offsets=False,  # _simulate has no offsets
     )
     lengths = jnp.full((n_seq,), t)
 

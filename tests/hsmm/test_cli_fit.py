@@ -11,8 +11,6 @@ from bayeskino.demos import make_bartender_demos
 
 _register()
 runner = CliRunner()
-# 10 sweeps of one chain do not converge (the fit warns so); these tests check the scores table
-pytestmark = pytest.mark.filterwarnings("ignore::bayeskino.errors.HSMMConvergenceWarning")
 FAST = ["--chains", "1", "--warmup", "6", "--samples", "4", "--slice", "reset"]
 
 

@@ -120,3 +120,22 @@ def test_coarsening_config_is_checked():
         with pytest.raises(ConfigError, match="coarsening"):
             HSMMConfig(coarsening=bad)
     assert HSMMConfig(coarsening="auto").coarsening == "auto"
+
+
+def test_rule_keeps_the_full_likelihood_for_iid_frames_with_few_potential_states():
+    """Frames i.i.d. given 3 well-separated states, segments of 20: τ ≈ 1 even with L = 4.
+
+    With k = L / 2 = 2 clusters one state's mean stayed in the residuals, constant over its
+    segments, and the rule read τ = 14 (ζ = 0.07); k = max(10, L / 2) keeps ζ near 1.
+    """
+    from bayeskino.containers.hsmm import HSMMConfig
+    from bayeskino.hsmm.coarsening import resolve_coarsening, rule_clusters
+
+    rng = np.random.default_rng(0)
+    seqs = [np.eye(3)[np.repeat(rng.permutation(3), 20)] * 3.0 + 0.3 * rng.normal(size=(60, 3)) for _ in range(3)]
+    cfg, est = resolve_coarsening(HSMMConfig(max_states=4), seqs)
+    assert rule_clusters(4) == 10 and est.num_clusters == 10
+    assert est.tau < 1.5 and cfg.coarsening > 0.65, est
+    # AR emissions and numbers pass through
+    assert resolve_coarsening(HSMMConfig(ar_order=1), seqs)[0].coarsening == 1.0
+    assert resolve_coarsening(HSMMConfig(coarsening=0.3), seqs) == (HSMMConfig(coarsening=0.3), None)

@@ -16,13 +16,8 @@ from bayeskino.errors import (
     ValidationError,
 )
 
-# The small fit is misspecified on purpose (segments longer than D_max) and short: its chains may
-# disagree, which the fit reports with an HSMMConvergenceWarning that these tests do not check.
 #: one worker: the module-scoped small_fit fixture is then computed once, not once per xdist worker
-pytestmark = [
-    pytest.mark.xdist_group("hsmm_fit"),
-    pytest.mark.filterwarnings("ignore::bayeskino.errors.HSMMConvergenceWarning"),
-]
+pytestmark = pytest.mark.xdist_group("hsmm_fit")
 
 SMALL = HSMMConfig(
     max_states=4, max_duration=12, num_chains=2, num_warmup=15, num_samples=10, emission="diag", duration_rate=0.2
@@ -189,3 +184,42 @@ def test_prior_predictive():
         cut = np.r_[0, np.flatnonzero(np.diff(row)) + 1, 30]
         assert np.all(np.diff(cut)[:-1] <= cfg.max_duration)  # complete segments <= D_max
         assert np.all(row[cut[:-1][1:]] != row[cut[:-1][:-1]])  # no self-transitions
+
+
+def test_unconverged_fit_warns_with_the_disagreeing_diagnostics(small_fit):
+    """Split R-hat above 1.1 on log-likelihood or segment count warns; at or below it, or NaN, does not."""
+    import warnings
+
+    from bayeskino.errors import HSMMConvergenceWarning
+    from bayeskino.hsmm.fit import RHAT_THRESHOLD, _warn_unconverged
+
+    _, _, post = small_fit
+
+    def with_rhat(ll: float, nseg: float) -> HSMMPosterior:
+        diag = {**post.diagnostics, "rhat_log_likelihood": ll, "rhat_num_segments": nseg}
+        return dataclasses.replace(post, diagnostics=diag)
+
+    with pytest.warns(HSMMConvergenceWarning, match=r"log_likelihood 1\.50 > 1\.1.*chain"):
+        _warn_unconverged(with_rhat(1.5, 1.0))
+    with pytest.warns(HSMMConvergenceWarning, match=r"num_segments inf"):
+        _warn_unconverged(with_rhat(1.0, float("inf")))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        _warn_unconverged(with_rhat(RHAT_THRESHOLD, 1.0))
+        _warn_unconverged(with_rhat(float("nan"), float("nan")))
+
+
+def test_truncated_duration_mass_is_the_tail_beyond_max_duration(small_fit):
+    """Poisson tail P(d - 1 >= D_max) by direct summation of the pmf; empty draws are skipped."""
+    from scipy.stats import poisson
+
+    from bayeskino.hsmm.fit import truncated_duration_mass
+
+    _, _, post = small_fit
+    lam = np.zeros_like(post.duration_params)
+    lam[..., 0] = np.array([5.0, 11.0, 30.0, 0.0])  # per state, every draw
+    shaped = dataclasses.replace(post, duration_params=lam)
+    d_max = post.config.max_duration
+    direct = 1.0 - np.array([poisson.pmf(np.arange(d_max), m).sum() for m in (5.0, 11.0, 30.0, 0.0)])
+    occ = post.occupied().any(axis=(0, 1))
+    np.testing.assert_allclose(truncated_duration_mass(shaped), np.where(occ, direct, 0.0), atol=1e-12)

@@ -35,6 +35,7 @@ def test_gibbs_and_nuts_agree():
         gamma=2.0,
         init_concentration=2.0,
         float64=True,
+        demo_offsets=False,  # NUTS has no offsets; coarsening (the rule's ζ) and concentrations as the default
     )
     gibbs = hsmm.fit_arrays(
         seqs, HSMMConfig(**base, num_chains=1, num_warmup=100, num_samples=2000), key=0, standardise=False

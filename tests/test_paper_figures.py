@@ -34,6 +34,8 @@ def test_every_figure_of_the_paper_has_a_script() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("path", PARAMS)
+# smoke fits run 10-20 sweeps: their duration laws are still broad enough to reach max_duration
+@pytest.mark.filterwarnings("ignore::bayeskino.errors.HSMMDurationWarning")
 def test_figure_script_runs_in_smoke_mode(path: Path, tmp_path: Path) -> None:
     written = _load(path).main(tmp_path, smoke=True)
     images = [Path(p) for p in written if str(p).endswith(".png")]

@@ -17,6 +17,8 @@ def _mean_mcse(x: np.ndarray) -> tuple[float, float]:
 
 @pytest.mark.slow
 @pytest.mark.statistical
+# max_duration 12 against segments of 6-9 keeps NUTS fast; the truncation is part of the model both samplers share
+@pytest.mark.filterwarnings("ignore::bayeskino.errors.HSMMDurationWarning")
 def test_gibbs_and_nuts_agree():
     from bayeskino import hsmm
 

@@ -19,6 +19,7 @@ import argparse
 import contextlib
 import io
 import time
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -84,6 +85,25 @@ def generation(shapes: list[str], config: CNMPConfig, stride: int, folds: int, s
     return out
 
 
+def chained_sequences(shapes: Sequence[str], stride: int = 20) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Per drawing index n (7): the n-th drawing of each shape, each starting where the last ended.
+
+    Returns per sequence the (T, 4) features (position mm, velocity mm/s) and the (T,) shape labels.
+    """
+    feats, labels = [], []
+    for n in range(7):
+        parts, lab, offset = [], [], np.zeros(2)
+        for k, name in enumerate(shapes):
+            t, pos = drawing(name, n, stride)
+            p = pos - pos[0] + offset
+            parts.append(np.hstack([p, np.gradient(p, t, axis=0)]))
+            lab.append(np.full(t.size, k))
+            offset = p[-1]
+        feats.append(np.vstack(parts))
+        labels.append(np.concatenate(lab))
+    return feats, labels
+
+
 def segmentation(shapes: list[str], seed: int) -> tuple[float, float] | None:
     try:
         from scipy.optimize import linear_sum_assignment
@@ -94,17 +114,7 @@ def segmentation(shapes: list[str], seed: int) -> tuple[float, float] | None:
         return None
     if not hasattr(hsmm, "fit_arrays"):
         return None
-    feats, labels = [], []
-    for n in range(7):
-        parts, lab, offset = [], [], np.zeros(2)
-        for k, name in enumerate(shapes):
-            t, pos = drawing(name, n, 20)
-            p = pos - pos[0] + offset
-            parts.append(np.hstack([p, np.gradient(p, t, axis=0)]))
-            lab.append(np.full(t.size, k))
-            offset = p[-1]
-        feats.append(np.vstack(parts))
-        labels.append(np.concatenate(lab))
+    feats, labels = chained_sequences(shapes)
     config = HSMMConfig(max_states=8, max_duration=120, num_chains=1, num_warmup=60, num_samples=30)
     t0 = time.perf_counter()
     post = hsmm.fit_arrays(feats, config, key=seed)

@@ -29,16 +29,61 @@ def _stats(params, config):
     )
 
 
+def _sbc_ranks(keys, config, n_seq, t, *, burn, draws, thin, of_state, of_truth, hyper=None):
+    """One SBC replication: ranks (S,) of the true statistics among ``draws`` thinned posterior draws.
+
+    Parameters from the sampler's prior (under concentrations ``hyper``, default the config's), data
+    simulated from them, the sampler started from an independent prior draw, ``burn`` sweeps, then
+    every ``thin``-th of ``draws * thin``. ``of_state`` maps a sampler state, ``of_truth`` the true
+    parameters, to the statistics.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from bayeskino.hsmm.durations import duration_tables
+    from bayeskino.hsmm.gibbs import HSMMGibbs, _hsmm_transition
+    from bayeskino.hsmm.model import _simulate
+
+    k_true, k_sim, k_init = keys
+    lengths = jnp.full((n_seq,), t)
+    prior_kernel = HSMMGibbs(jnp.zeros((n_seq, t, 1)), lengths, config)
+    truth = prior_kernel._prior_params(k_true, hyper)
+    tables = duration_tables(prior_kernel.family, truth.duration, config.max_duration)
+    p = {
+        "log_initial": truth.log_initial,
+        "log_transition": _hsmm_transition(truth.log_rows, False),
+        "mean": truth.mean,
+        "cov": truth.cov,
+    }
+    _, x = _simulate(k_sim, p, tables[0], n_seq, t)
+    kernel = HSMMGibbs(x, lengths, config)
+    state = kernel._init_impl(k_init, None)
+
+    def sweep(s, _):
+        s = kernel._sweep_impl(s)
+        return s, of_state(s)
+
+    state, _ = jax.lax.scan(sweep, state, None, length=burn)
+    _, traj = jax.lax.scan(sweep, state, None, length=draws * thin)
+    kept = traj[thin - 1 :: thin]  # (draws, S)
+    return jnp.sum(kept < of_truth(truth)[None], axis=0)
+
+
+def _assert_uniform_ranks(ranks: np.ndarray, draws: int, names) -> None:
+    """Chi-square test of each column of (R, S) ranks on 0..draws against uniform (false alarm 1e-3)."""
+    expected = ranks.shape[0] / (draws + 1)
+    for s, name in enumerate(names):
+        counts = np.bincount(ranks[:, s], minlength=draws + 1)
+        p = chi2.sf(((counts - expected) ** 2 / expected).sum(), draws)
+        assert p > 1e-3, (name, counts, p)
+
+
 @pytest.mark.statistical
 @pytest.mark.slow
 def test_sbc_ranks_uniform():
     import jax
-    import jax.numpy as jnp
 
     from bayeskino.containers.hsmm import HSMMConfig
-    from bayeskino.hsmm.durations import duration_tables
-    from bayeskino.hsmm.gibbs import HSMMGibbs, _hsmm_transition
-    from bayeskino.hsmm.model import _simulate
 
     config = HSMMConfig(
         max_states=2,
@@ -55,39 +100,13 @@ def test_sbc_ranks_uniform():
         coarsening=1.0,
         demo_offsets=False,
     )
-    lengths = jnp.full((N_SEQ,), T)
 
     def one(key):
-        k_true, k_sim, k_init = jax.random.split(key, 3)
-        prior_kernel = HSMMGibbs(jnp.zeros((N_SEQ, T, 1)), lengths, config)
-        truth = prior_kernel._prior_params(k_true)
-        tables = duration_tables(prior_kernel.family, truth.duration, config.max_duration)
-        p = {
-            "log_initial": truth.log_initial,
-            "log_transition": _hsmm_transition(truth.log_rows, False),
-            "mean": truth.mean,
-            "cov": truth.cov,
-        }
-        _, x = _simulate(k_sim, p, tables[0], N_SEQ, T)
-        kernel = HSMMGibbs(x, lengths, config)
-        state = kernel._init_impl(k_init, None)
-
-        def sweep(s, _):
-            s = kernel._sweep_impl(s)
-            return s, _stats(s.draw, config)
-
-        state, _ = jax.lax.scan(sweep, state, None, length=BURN_IN)
-        _, traj = jax.lax.scan(sweep, state, None, length=DRAWS * THIN)
-        draws = traj[THIN - 1 :: THIN]  # (DRAWS, S)
-        return jnp.sum(draws < _stats(truth, config)[None], axis=0)  # ranks (S,)
+        return _sbc_ranks(jax.random.split(key, 3), config, N_SEQ, T, burn=BURN_IN, draws=DRAWS, thin=THIN,
+                          of_state=lambda s: _stats(s.draw, config), of_truth=lambda p: _stats(p, config))  # fmt: skip
 
     ranks = np.asarray(jax.jit(jax.vmap(one))(jax.random.split(jax.random.key(2024), REPLICATIONS)))
-    for s in range(ranks.shape[1]):
-        counts = np.bincount(ranks[:, s], minlength=DRAWS + 1)
-        expected = REPLICATIONS / (DRAWS + 1)
-        stat = ((counts - expected) ** 2 / expected).sum()
-        p = chi2.sf(stat, DRAWS)
-        assert p > 1e-3, (s, counts, p)
+    _assert_uniform_ranks(ranks, DRAWS, range(ranks.shape[1]))
 
 
 def _ordered_stats(params):
@@ -116,9 +135,6 @@ def test_sbc_three_states_beta_transitions_and_concentrations():
     import jax.numpy as jnp
 
     from bayeskino.containers.hsmm import HSMMConfig
-    from bayeskino.hsmm.durations import duration_tables
-    from bayeskino.hsmm.gibbs import HSMMGibbs, _hsmm_transition
-    from bayeskino.hsmm.model import _simulate
 
     reps, burn, draws, thin, n_seq, t = 200, 120, 10, 12, 3, 30
     config = HSMMConfig(
@@ -134,38 +150,14 @@ def test_sbc_three_states_beta_transitions_and_concentrations():
         coarsening=1.0,  # SBC holds for the ordinary posterior
         demo_offsets=False,  # _simulate has no offsets
     )
-    lengths = jnp.full((n_seq,), t)
 
     def one(key):
-        k_hyp, k_true, k_sim, k_init = jax.random.split(key, 4)
-        prior_kernel = HSMMGibbs(jnp.zeros((n_seq, t, 1)), lengths, config)
+        k_hyp, *keys = jax.random.split(key, 4)
         ag = jax.random.gamma(k_hyp, jnp.array([4.0, 4.0]))  # Gamma(4, 1) hyperpriors
-        truth = prior_kernel._prior_params(k_true, jnp.array([ag[0], ag[1], 0.0]))
-        tables = duration_tables(prior_kernel.family, truth.duration, config.max_duration)
-        p = {
-            "log_initial": truth.log_initial,
-            "log_transition": _hsmm_transition(truth.log_rows, False),
-            "mean": truth.mean,
-            "cov": truth.cov,
-        }
-        _, x = _simulate(k_sim, p, tables[0], n_seq, t)
-        kernel = HSMMGibbs(x, lengths, config)
-        state = kernel._init_impl(k_init, None)
-
-        def sweep(s, _):
-            s = kernel._sweep_impl(s)
-            return s, _ordered_stats(s.params)
-
         # the stats of the parameters the sweep leaves (a consistent posterior draw), thinned
-        state, _ = jax.lax.scan(sweep, state, None, length=burn)
-        _, traj = jax.lax.scan(sweep, state, None, length=draws * thin)
-        kept = traj[thin - 1 :: thin]
-        return jnp.sum(kept < _ordered_stats(truth)[None], axis=0)
+        return _sbc_ranks(keys, config, n_seq, t, burn=burn, draws=draws, thin=thin,
+                          of_state=lambda s: _ordered_stats(s.params), of_truth=_ordered_stats,
+                          hyper=jnp.array([ag[0], ag[1], 0.0]))  # fmt: skip
 
     ranks = np.asarray(jax.jit(jax.vmap(one))(jax.random.split(jax.random.key(7), reps)))
-    names = ["beta_0", "beta_1", "beta_2", "T_01", "T_12", "T_20", "alpha", "gamma"]
-    for s, name in enumerate(names):
-        counts = np.bincount(ranks[:, s], minlength=draws + 1)
-        expected = reps / (draws + 1)
-        p = chi2.sf(((counts - expected) ** 2 / expected).sum(), draws)
-        assert p > 1e-3, (name, counts, p)
+    _assert_uniform_ranks(ranks, draws, ["beta_0", "beta_1", "beta_2", "T_01", "T_12", "T_20", "alpha", "gamma"])

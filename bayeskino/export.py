@@ -36,9 +36,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from bayeskino.chain import gen3_spec
 from bayeskino.containers.timing import JointTrajectory
 from bayeskino.errors import ArtifactError, ValidationError
+from bayeskino.kinematics import gen3_spec
 
 __all__ = [
     "FORMATS",

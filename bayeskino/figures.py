@@ -35,7 +35,7 @@ def _save(fig: Any, out_dir: Path, stem: str, *, dpi: int, pdf: bool) -> list[Pa
 
 def figure_demos(demos: DemoSet, out_dir: str | os.PathLike[str], *, dpi: int = 150, pdf: bool = False) -> list[Path]:
     """Demonstrations: joint angles coloured by phase, tool paths in 3-D (Fig. 3 style)."""
-    from bayeskino.chain import ee_pose, fk, gen3_spec
+    from bayeskino.kinematics import ee_pose, fk, gen3_spec
     from bayeskino.viz.demos import plot_demos_figure
 
     spec = gen3_spec()
@@ -88,12 +88,12 @@ def figure_plans(
             with its six Fig. 7 snapshot times in ``<stem>_times.npy``: initial posture, during
             picking, three during shaking, during placing.
     """
-    from bayeskino.chain import ee_pose, gen3_spec
     from bayeskino.containers.robot import Scene
     from bayeskino.demos.task import bartender_task, mean_start_posture
     from bayeskino.evaluation.protocol import trial_scene
     from bayeskino.evaluation.run import default_methods, shake_requirements
     from bayeskino.evaluation.trial import solve_with_fallback, task_solver
+    from bayeskino.kinematics import ee_pose, gen3_spec
     from bayeskino.scenes import bartender_table
     from bayeskino.viz.plans import PlanPanel, plot_plan_grid
 
@@ -179,8 +179,8 @@ def _save_fig7_trajectory(task: Any, posteriors: Mapping[str, Any], shake_states
     ``shake_states`` are the placing slice's shaking states (from ``shake_requirements``); the
     three shaking snapshots fall in the plan's first segment of one of them.
     """
-    from bayeskino.chain import gen3_spec
     from bayeskino.io import save
+    from bayeskino.kinematics import gen3_spec
     from bayeskino.timing import time_plan
 
     spec = gen3_spec()

@@ -266,7 +266,7 @@ def run(
         ValidationError: demonstrations without the configured task slices.
     """
     from bayeskino import demos as demos_stage
-    from bayeskino.chain import gen3_spec
+    from bayeskino.kinematics import gen3_spec
 
     spec = gen3_spec()
     if demos is not None:  # refuse unusable demonstrations before any folder is made

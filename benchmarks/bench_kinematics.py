@@ -20,7 +20,7 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
-from bayeskino import chain
+from bayeskino import kinematics
 from bayeskino.containers.robot import Obstacle, Scene
 from bayeskino.robot import CollisionChecker, FCLCollisionChecker, Robot
 from bayeskino.scenes import bartender_table
@@ -59,7 +59,7 @@ def main() -> None:
     spec = robot.spec
     sc = scene(0)
     fast, oracle = CollisionChecker(spec, sc), FCLCollisionChecker(spec, sc)
-    q_all = chain.sample_configurations(spec, max(args.batches), seed=1)
+    q_all = kinematics.sample_configurations(spec, max(args.batches), seed=1)
     agree = np.mean(fast.in_collision(q_all[:2000]) == oracle.in_collision(q_all[:2000]))
 
     table = Table(title="Gen3 kinematics and collision throughput (configurations / s, incl. FK)")
@@ -67,7 +67,7 @@ def main() -> None:
         table.add_column(col, justify="right")
     for b in args.batches:
         q = q_all[:b]
-        fk_pk, fk_np = rate(robot.fk, q, args.min_time), rate(lambda x: chain.fk(spec, x), q, args.min_time)
+        fk_pk, fk_np = rate(robot.fk, q, args.min_time), rate(lambda x: kinematics.fk(spec, x), q, args.min_time)
         c_fcl, c_an = rate(oracle.in_collision, q, args.min_time), rate(fast.in_collision, q, args.min_time)
         table.add_row(
             f"{b:,}", f"{fk_pk:,.0f}", f"{fk_np:,.0f}", f"{fk_np / fk_pk:.1f}x", f"{c_fcl:,.0f}", f"{c_an:,.0f}",

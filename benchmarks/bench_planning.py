@@ -31,10 +31,10 @@ def load_stages(quick: bool, seed: int = 0):
 
 def task_inputs(result):
     """Start posture, slice goals and the evaluation scenes' candidate obstacles."""
-    from bayeskino.chain import gen3_spec
     from bayeskino.containers import SLICE_GOALS
     from bayeskino.demos.task import bartender_task, mean_start_posture
     from bayeskino.evaluation.protocol import ObstacleProtocol, make_candidate_obstacles
+    from bayeskino.kinematics import gen3_spec
 
     spec = gen3_spec()
     demos = result.demos

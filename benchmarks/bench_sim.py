@@ -16,9 +16,9 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from bayeskino.chain import gen3_spec
 from bayeskino.containers import Obstacle, Scene, SimConfig
 from bayeskino.demos import make_bartender_demos
+from bayeskino.kinematics import gen3_spec
 from bayeskino.scenes import bartender_table
 from bayeskino.sim import build_model, simulate, trajectory_from_positions
 

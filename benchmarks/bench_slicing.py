@@ -14,11 +14,11 @@ import time
 
 import numpy as np
 
-from bayeskino.chain import ee_pose, gen3_spec
 from bayeskino.containers import DemoSet
 from bayeskino.demos import bartender_task, make_bartender_demos
 from bayeskino.demos.slicing import find_goal_cuts
 from bayeskino.errors import ConfigError, IKError
+from bayeskino.kinematics import ee_pose, gen3_spec
 
 
 def main(seeds: int) -> None:

@@ -42,7 +42,7 @@ for name in ("carry", "shake"):
 # Joint angles over time, coloured by phase, and the end-effector paths in the workspace:
 
 # %%
-from bayeskino.chain import ee_pose, gen3_spec
+from bayeskino.kinematics import ee_pose, gen3_spec
 from bayeskino.viz.demos import plot_demos_figure
 
 spec = gen3_spec()

@@ -63,9 +63,9 @@ print(scene.name, [o.name for o in scene.obstacles])
 # %%
 import numpy as np
 
-from bayeskino.chain import gen3_spec
 from bayeskino.containers import SLICE_GOALS, PlannerConfig
 from bayeskino.demos.task import mean_start_posture
+from bayeskino.kinematics import gen3_spec
 from bayeskino.planning import plan_task
 from bayeskino.robot import make_validity
 
@@ -111,7 +111,7 @@ if task.success:
 # The generated end-effector path (blue) beside the demonstrations (green):
 
 # %%
-from bayeskino.chain import ee_pose
+from bayeskino.kinematics import ee_pose
 from bayeskino.viz.plans import PlanPanel, plot_plan_grid
 
 spheres = np.array([[*o.position, o.size[0]] for o in scene.obstacles])

@@ -173,8 +173,8 @@ print("pick: primitive types", library.states, "instances", library.num_instance
 
 # %%
 if PLAN:
-    from bayeskino.chain import gen3_spec
     from bayeskino.containers import PlannerConfig, Scene
+    from bayeskino.kinematics import gen3_spec
     from bayeskino.pipeline import PipelineConfig, run
     from bayeskino.planning import plan_task
     from bayeskino.robot import make_validity

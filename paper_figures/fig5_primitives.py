@@ -3,7 +3,7 @@
 Usage: ``python paper_figures/fig5_primitives.py --out DIR [--smoke]``. The libraries are built
 from the ground-truth segmentation of the synthetic demos (so the figure shows the primitives
 stage alone) and cached in ``paper_figures/_cache/fig5`` (git-ignored). End-effector paths are
-the tool-frame positions by FK (:mod:`bayeskino.chain`), each variant started at the mean start
+the tool-frame positions by FK (:mod:`bayeskino.kinematics`), each variant started at the mean start
 posture of its type's instances.
 """
 
@@ -33,10 +33,10 @@ def main(out_dir: str | os.PathLike[str], *, smoke: bool) -> list[Path]:
 
     import torch
 
-    from bayeskino.chain import ee_pose, gen3_spec
     from bayeskino.containers import CNMPConfig, PrimitiveLibrary
     from bayeskino.demos import make_bartender_demos
     from bayeskino.io import load, save
+    from bayeskino.kinematics import ee_pose, gen3_spec
     from bayeskino.primitives import build_library, extract, posterior_from_labels
     from bayeskino.viz.primitives import PrimitivePanel, plot_primitives
 

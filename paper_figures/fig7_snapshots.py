@@ -99,7 +99,7 @@ def bottle_and_tray(spec, t: np.ndarray, q: np.ndarray, frames: np.ndarray, task
         task: the task geometry (bottle and tray).
         events: times at which the bottle is grasped and released, s.
     """
-    from bayeskino.chain import ee_pose
+    from bayeskino.kinematics import ee_pose
     from bayeskino.sim.render import Decoration
 
     radius, height = (float(v) for v in task.bottle_size)
@@ -139,9 +139,9 @@ def main(out_dir: str | os.PathLike[str], *, smoke: bool, gif: bool = False, fal
 
     import matplotlib.pyplot as plt
 
-    from bayeskino.chain import gen3_spec
     from bayeskino.containers import Obstacle, Scene
     from bayeskino.io import load
+    from bayeskino.kinematics import gen3_spec
     from bayeskino.scenes import bartender_table
     from bayeskino.sim import simulate
     from bayeskino.sim.render import CameraView, capsule_segments, render_frames

@@ -16,9 +16,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from bayeskino.chain import ee_pose, fk, gen3_spec
 from bayeskino.containers.demos import DemoSet
 from bayeskino.demos import make_bartender_demos
+from bayeskino.kinematics import ee_pose, fk, gen3_spec
 from bayeskino.viz.demos import plot_demos_figure
 
 CACHE = Path(__file__).parent / "_cache" / "demos.npz"

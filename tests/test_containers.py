@@ -7,7 +7,6 @@ import dataclasses
 import numpy as np
 import pytest
 
-from bayeskino.chain import gen3_spec
 from bayeskino.containers import (
     SLICE_GOALS,
     SLICE_NAMES,
@@ -26,6 +25,7 @@ from bayeskino.containers import (
 from bayeskino.containers.demos import Demonstration, DemoSet, TaskGeometry
 from bayeskino.containers.planning import Plan
 from bayeskino.errors import BayeskinoError, ConfigError, ValidationError
+from bayeskino.kinematics import gen3_spec
 
 J = 3
 

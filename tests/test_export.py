@@ -9,7 +9,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-from bayeskino.chain import gen3_spec
 from bayeskino.containers import JointTrajectory
 from bayeskino.errors import ArtifactError, ValidationError
 from bayeskino.export import (
@@ -21,6 +20,7 @@ from bayeskino.export import (
     to_ros_dict,
     write_ros_json,
 )
+from bayeskino.kinematics import gen3_spec
 
 # JSON Schema (draft 2020-12 subset) of ROS 2 trajectory_msgs/msg/JointTrajectory as JSON:
 # std_msgs/Header header, string[] joint_names, JointTrajectoryPoint[] points, each point with

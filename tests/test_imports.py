@@ -13,7 +13,14 @@ HEAVY = ("jax", "jaxlib", "numpyro", "torch", "pyro", "pytorch_kinematics", "arv
 
 @pytest.mark.parametrize(
     "module",
-    ["bayeskino", "bayeskino.demos", "bayeskino.planning", "bayeskino.timing", "bayeskino.chain", "bayeskino.scenes"],
+    [
+        "bayeskino",
+        "bayeskino.demos",
+        "bayeskino.planning",
+        "bayeskino.timing",
+        "bayeskino.kinematics",
+        "bayeskino.scenes",
+    ],
 )
 def test_numpy_only_modules_load_no_framework(module: str) -> None:
     code = (

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from bayeskino import io
-from bayeskino.chain import gen3_spec
 from bayeskino.containers import (
     HSMMConfig,
     JointTrajectory,
@@ -23,6 +22,7 @@ from bayeskino.containers import (
 from bayeskino.containers.demos import Demonstration, DemoSet, TaskGeometry
 from bayeskino.containers.planning import Plan, TaskPlan
 from bayeskino.errors import ArtifactError
+from bayeskino.kinematics import gen3_spec
 
 
 def _demoset():

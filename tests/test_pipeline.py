@@ -71,10 +71,10 @@ def test_rerun_reuses_every_stage(quick_run) -> None:
 @pytest.mark.slow
 def test_same_seed_same_outcomes_with_local_processes_and_dask(quick_run) -> None:
     distributed = pytest.importorskip("distributed")
-    from bayeskino.chain import gen3_spec
     from bayeskino.containers import Scene
     from bayeskino.demos.task import mean_start_posture
     from bayeskino.evaluation import EvaluationConfig, make_context, run_trials
+    from bayeskino.kinematics import gen3_spec
     from bayeskino.scenes import bartender_table
 
     cfg = EvaluationConfig(num_trials=2, methods=("bayeskino", "replay"), executor="inline")

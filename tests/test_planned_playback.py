@@ -28,8 +28,8 @@ def stages():
 
 
 def _plan(stages, scene, seed):
-    from bayeskino.chain import gen3_spec
     from bayeskino.containers import SLICE_GOALS, PlannerConfig
+    from bayeskino.kinematics import gen3_spec
     from bayeskino.planning import plan_task
     from bayeskino.robot import make_validity
 

@@ -14,7 +14,7 @@
   motion - its 2-4 Hz shake reaches 14 rad/s^2 in joint_4 and 11 rad/s^2 in joint_6, which the
   MoveIt "hard" set (4.94 / 9.5) would slow to below 2 Hz - and MuJoCo playback of the
   demonstrations at these accelerations stays within the URDF effort limits (peak 23 of
-  39 N m). A choice, not a manufacturer figure. Read by bayeskino.chain from the
+  39 N m). A choice, not a manufacturer figure. Read by bayeskino.kinematics from the
   bayeskino:acceleration elements below.
 -->
 <robot name="kinova_gen3" xmlns:bayeskino="https://bayeskino.invalid/urdf">

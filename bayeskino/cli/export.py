@@ -56,7 +56,7 @@ def load_timed(plan_path: Path, posterior_path: Path | None = None, *, rate_hz: 
                 "(the HSMM posterior artifact whose durations time it), or export a timed JointTrajectory."
             )
         try:
-            from bayeskino.chain import gen3_spec
+            from bayeskino.kinematics import gen3_spec
             from bayeskino.timing import time_plan
         except ImportError as exc:
             raise BayeskinoError(f"timing a plan needs bayeskino.timing ({exc}); export a JointTrajectory.") from exc

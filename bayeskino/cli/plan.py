@@ -71,11 +71,11 @@ def plan_command(
     from rich.console import Console
     from rich.table import Table
 
-    from bayeskino.chain import gen3_spec
     from bayeskino.containers import SLICE_GOALS, SLICE_NAMES, HSMMPosterior, PlannerConfig, PrimitiveLibrary
     from bayeskino.demos.task import bartender_task
     from bayeskino.errors import BayeskinoError, ValidationError
     from bayeskino.io import save
+    from bayeskino.kinematics import gen3_spec
     from bayeskino.planning import build_sample_space, plan_task
     from bayeskino.robot import make_validity
     from bayeskino.scenes import load_scene

@@ -33,12 +33,12 @@ from typing import Any
 
 import numpy as np
 
-from bayeskino.chain import gen3_spec
 from bayeskino.containers.demos import Demonstration, DemoSet
 from bayeskino.containers.robot import RobotSpec
 from bayeskino.errors import ArtifactError, ConfigError, DemoFileError
 from bayeskino.io import load as _load_artifact
 from bayeskino.io import save as _save_artifact
+from bayeskino.kinematics import gen3_spec
 
 __all__ = ["hermite_resample", "load_demos", "read_demos", "save_demos", "write_csv"]
 
@@ -365,7 +365,7 @@ def load_demos(
             or a sequence of these (one demonstration each).
         joint_names: (J,) joint names (default: the robot's, ``joint_1`` ... ``joint_7``).
         rate_hz: sampling rate of the result, Hz (default: the median rate of the recordings).
-        spec: robot whose joint limits are checked (default :func:`bayeskino.chain.gen3_spec`).
+        spec: robot whose joint limits are checked (default :func:`bayeskino.kinematics.gen3_spec`).
         angle_unit: ``"rad"`` or ``"deg"`` (angles and velocities are converted to rad).
         min_samples: fewest samples a recording may have.
         check_limits: reject angles outside the joint limits of ``spec``.

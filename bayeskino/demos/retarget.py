@@ -1,6 +1,6 @@
 """Retargeting a recorded human arm to the Kinova Gen3 by multi-point inverse kinematics.
 
-numpy only (kinematics from :mod:`bayeskino.chain`). Following the paper (section III), the
+numpy only (kinematics from :mod:`bayeskino.kinematics`). Following the paper (section III), the
 human arm is modelled with the Gen3's structure: a spherical shoulder, an elbow, a spherical
 wrist. The recording's key points are mapped onto the robot in four steps:
 
@@ -38,11 +38,11 @@ from typing import Literal
 
 import numpy as np
 
-from bayeskino.chain import fk, gen3_spec, sample_configurations, wrap_continuous
 from bayeskino.containers.demos import Demonstration, DemoSet
 from bayeskino.containers.robot import RobotSpec
 from bayeskino.demos.bvh import ArmKeypoints
 from bayeskino.errors import ConfigError, ValidationError
+from bayeskino.kinematics import fk, gen3_spec, sample_configurations, wrap_continuous
 
 __all__ = [
     "KEYPOINT_NAMES",

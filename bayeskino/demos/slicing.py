@@ -43,7 +43,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bayeskino.chain import ee_pose, gen3_spec, jacobian
 from bayeskino.containers.demos import SLICE_NAMES, Demonstration, DemoSet
 from bayeskino.containers.robot import RobotSpec
 from bayeskino.errors import (
@@ -54,6 +53,7 @@ from bayeskino.errors import (
     SliceTooShortError,
     SlicingError,
 )
+from bayeskino.kinematics import ee_pose, gen3_spec, jacobian
 
 __all__ = ["CUT_GOALS", "GoalCut", "find_goal_cuts", "guess_goals", "slice_by_goals", "tool_path"]
 
@@ -220,7 +220,7 @@ def find_goal_cuts(
         demos: the demonstrations; their ``joint_names`` must be ``spec``'s.
         goals: ``"bottle"`` and ``"tray"`` -> (3,) tool position in the robot base frame, m, or
             (N, 3), one per demonstration; other keys are ignored.
-        spec: the robot (default :func:`bayeskino.chain.gen3_spec`).
+        spec: the robot (default :func:`bayeskino.kinematics.gen3_spec`).
         capture_radius: a goal counts as approached within this distance, m.
         stop_speed: the tool counts as stopped below this smoothed speed, m/s.
         min_stop: shortest stop, s.
@@ -331,7 +331,7 @@ def slice_by_goals(
     Args:
         demos: the demonstrations (existing slices and goals are replaced).
         goals: ``"bottle"`` and ``"tray"`` -> (3,) or (N, 3) tool position, robot base frame, m.
-        spec: the robot (default :func:`bayeskino.chain.gen3_spec`).
+        spec: the robot (default :func:`bayeskino.kinematics.gen3_spec`).
         capture_radius: a goal counts as approached within this distance, m.
         stop_speed: the tool counts as stopped below this smoothed speed, m/s.
         min_stop: shortest stop, s.
@@ -386,7 +386,7 @@ def guess_goals(
 
     Args:
         demos: the demonstrations (each with its rest postures at the start and end).
-        spec: the robot (default :func:`bayeskino.chain.gen3_spec`).
+        spec: the robot (default :func:`bayeskino.kinematics.gen3_spec`).
         stop_speed: the tool counts as stopped below this smoothed speed, m/s.
         min_stop: shortest stop, s.
         smoothing: width of the moving average over the tool speed, s.

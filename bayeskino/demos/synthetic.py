@@ -8,7 +8,7 @@ How one demonstration is made:
 
 1. **Keyposes** (task-space targets for the tool frame) are drawn around the nominal task
    geometry: the bottle and tray move by up to ``target_jitter`` (default 3 cm), the shaking
-   pose and the via points by similar amounts. :func:`bayeskino.chain.ik` turns them into
+   pose and the via points by similar amounts. :func:`bayeskino.kinematics.ik` turns them into
    joint angles, warm-started from the nominal keypose chain (rest -> ... -> retreat, each
    solved from the previous one), so all demonstrations stay in one IK branch.
 2. **Motion** between keyposes is a superposition of minimum-jerk submovements in joint
@@ -55,12 +55,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bayeskino.chain import ee_pose, fk, gen3_spec, ik
 from bayeskino.containers.demos import SLICE_NAMES, Demonstration, DemoSet, TaskGeometry
 from bayeskino.containers.robot import RobotSpec
 from bayeskino.demos.motion import MIN_JERK_PEAK_SPEED, Shake, Submovement, shake_offset, superpose
 from bayeskino.demos.task import GRASP_HEIGHT, bartender_task, tool_pose
 from bayeskino.errors import ConfigError, IKError
+from bayeskino.kinematics import ee_pose, fk, gen3_spec, ik
 
 __all__ = ["KEYPOSE_NAMES", "PHASE_NAMES", "SLICE_PHASES", "make_bartender_demos"]
 
@@ -419,7 +419,7 @@ def make_bartender_demos(
         shake_seconds: range of the shaking duration, s.
         noise_q: standard deviation of the angle noise, rad.
         noise_qd: standard deviation of the velocity noise, rad/s.
-        spec: the robot (default :func:`bayeskino.chain.gen3_spec`; a 7-joint Gen3-like arm).
+        spec: the robot (default :func:`bayeskino.kinematics.gen3_spec`; a 7-joint Gen3-like arm).
         task: the task geometry (default :func:`bayeskino.demos.task.bartender_task`).
 
     Returns:

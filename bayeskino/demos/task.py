@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from bayeskino.chain import ee_pose, gen3_spec
 from bayeskino.containers.demos import DemoSet, TaskGeometry
 from bayeskino.containers.robot import RobotSpec
+from bayeskino.kinematics import ee_pose, gen3_spec
 
 __all__ = ["GRASP_HEIGHT", "REST_Q", "bartender_task", "mean_start_posture", "tool_pose"]
 
@@ -62,7 +62,7 @@ def bartender_task(spec: RobotSpec | None = None) -> TaskGeometry:
     ``"rest"`` the tool position of the rest posture.
 
     Args:
-        spec: the robot (default :func:`bayeskino.chain.gen3_spec`), used for the rest position.
+        spec: the robot (default :func:`bayeskino.kinematics.gen3_spec`), used for the rest position.
 
     Returns:
         The :class:`~bayeskino.containers.demos.TaskGeometry`.

@@ -26,10 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bayeskino.chain import fk
 from bayeskino.containers.demos import DemoSet
 from bayeskino.containers.robot import Obstacle, RobotSpec, Scene
 from bayeskino.errors import ValidationError
+from bayeskino.kinematics import fk
 
 __all__ = ["ObstacleProtocol", "make_candidate_obstacles", "sphere_arm_clearance", "trial_draws", "trial_scene"]
 

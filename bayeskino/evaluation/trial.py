@@ -8,7 +8,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bayeskino.chain import fk
 from bayeskino.containers.evaluation import TrialResult
 from bayeskino.containers.hsmm import HSMMPosterior
 from bayeskino.containers.planning import PlannerConfig, SampleSpace, TaskPlan
@@ -24,6 +23,7 @@ from bayeskino.evaluation.metrics import (
     spectral_peak,
 )
 from bayeskino.evaluation.protocol import trial_scene
+from bayeskino.kinematics import fk
 
 __all__ = ["EvalContext", "MethodSpec", "run_trial", "solve_with_fallback", "task_solver"]
 

@@ -1,7 +1,7 @@
 """The Kinova Gen3 (or any serial arm): pytorch-kinematics FK/IK, analytic and FCL collision checking.
 
 Numpy in, numpy out. ``Robot`` wraps a pytorch-kinematics chain; the hot paths (collision,
-the planner's validity callables) use the numpy kernels of :mod:`bayeskino.chain`, tested equal.
+the planner's validity callables) use the numpy kernels of :mod:`bayeskino.kinematics`, tested equal.
 ``Robot`` and ``load_robot`` are imported on first use: they bring in torch and
 pytorch-kinematics (seconds per process), which the numpy checkers never need — the
 evaluation's worker processes only build validity callables.
@@ -9,8 +9,8 @@ evaluation's worker processes only build validity callables.
 
 from typing import TYPE_CHECKING, Any
 
-from bayeskino.chain import IKResult as IKResult
-from bayeskino.chain import gen3_spec as gen3_spec
+from bayeskino.kinematics import IKResult as IKResult
+from bayeskino.kinematics import gen3_spec as gen3_spec
 from bayeskino.robot.collision import GEN3_SELF_PAIRS as GEN3_SELF_PAIRS
 from bayeskino.robot.collision import CollisionChecker as CollisionChecker
 from bayeskino.robot.collision import default_self_pairs as default_self_pairs

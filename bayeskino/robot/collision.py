@@ -1,7 +1,7 @@
 """Batched analytic collision checking of the arm's capsules against spheres, boxes and itself.
 
 Every link carries one capsule (:attr:`RobotSpec.capsule_a` ... in the link frame). For a batch
-of configurations the numpy FK of :mod:`bayeskino.chain` places them in the world, and the
+of configurations the numpy FK of :mod:`bayeskino.kinematics` places them in the world, and the
 exact kernels of :mod:`bayeskino.robot.geometry` give capsule-sphere, capsule-box (oriented
 boxes, through the obstacle pose) and capsule-capsule signed distances. ``in_collision`` runs
 cheap conservative tests first (bounding sphere of each box, separation along each box face
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bayeskino import chain as npchain
+from bayeskino import kinematics as npkin
 from bayeskino.containers.robot import RobotSpec, Scene
 from bayeskino.errors import ValidationError
 from bayeskino.robot.geometry import (
@@ -111,7 +111,7 @@ def capsule_points(spec: RobotSpec, q: np.ndarray, *, component_first: bool = Fa
     Returns:
         ``(a, b)``: (B, C, 3) each ((3, C, B) with ``component_first``), m.
     """
-    frames = npchain.fk_columns(spec, q, component_first=True)
+    frames = npkin.fk_columns(spec, q, component_first=True)
     # (C, 4, 3, B): the rotation columns and origin of every capsule's link, then both end
     # points in one contraction with the homogeneous local end points (C, 4).
     f = np.array([[*frames[li][0], frames[li][1]] for li in spec.capsule_link])
@@ -128,7 +128,7 @@ def capsules_in_world(spec: RobotSpec, frames: np.ndarray) -> tuple[np.ndarray, 
 
     Args:
         spec: the robot.
-        frames: (B, L, 4, 4) link poses from :func:`bayeskino.chain.fk`.
+        frames: (B, L, 4, 4) link poses from :func:`bayeskino.kinematics.fk`.
 
     Returns:
         ``(a, b)``: (B, C, 3) each, m.

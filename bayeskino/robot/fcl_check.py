@@ -12,7 +12,7 @@ from __future__ import annotations
 import fcl
 import numpy as np
 
-from bayeskino import chain as npchain
+from bayeskino import kinematics as npkin
 from bayeskino.containers.robot import Obstacle, Scene
 from bayeskino.errors import ValidationError
 from bayeskino.robot.collision import capsules_in_world, default_self_pairs, resolve_spec
@@ -102,7 +102,7 @@ class FCLCollisionChecker:
         q = np.asarray(q, dtype=float)
         if q.ndim != 2 or q.shape[1] != self.spec.num_joints:
             raise ValidationError(f"q must have shape (B, {self.spec.num_joints}), got {q.shape}.")
-        return _capsule_frames(*capsules_in_world(self.spec, npchain.fk(self.spec, q)))
+        return _capsule_frames(*capsules_in_world(self.spec, npkin.fk(self.spec, q)))
 
     def _place(self, rot: np.ndarray, center: np.ndarray) -> None:
         for c in range(len(self._caps)):

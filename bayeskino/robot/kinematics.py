@@ -10,10 +10,10 @@ import numpy as np
 import pytorch_kinematics as pk
 import torch
 
-from bayeskino import chain as npchain
-from bayeskino.chain import IKResult
+from bayeskino import kinematics as npkin
 from bayeskino.containers.robot import RobotSpec
 from bayeskino.errors import RobotError, ValidationError
+from bayeskino.kinematics import IKResult
 
 __all__ = ["Robot", "load_robot"]
 
@@ -35,9 +35,9 @@ class Robot:
     """A serial arm: its :class:`RobotSpec` plus a pytorch-kinematics chain built from its URDF.
 
     ``fk`` runs pytorch-kinematics (float64, exact fixed offsets); ``fk_fast`` runs the
-    vectorised numpy kernel of :mod:`bayeskino.chain` (tested equal to 1e-9), which the
+    vectorised numpy kernel of :mod:`bayeskino.kinematics` (tested equal to 1e-9), which the
     collision checker and the planner's validity callables use. IK is the numpy damped least
-    squares of :func:`bayeskino.chain.ik`.
+    squares of :func:`bayeskino.kinematics.ik`.
     """
 
     def __init__(self, spec: RobotSpec, *, device: str = "cpu") -> None:
@@ -75,16 +75,16 @@ class Robot:
             exact[chain.frame_to_idx[name]] = torch.tensor(np.array(off), dtype=torch.float64)
         err = float((exact - chain._static_offsets).abs().max())
         if err > 1e-5:
-            raise RobotError(f"pk and bayeskino.chain read different joint origins (max difference {err:.2e}).")
+            raise RobotError(f"pk and bayeskino.kinematics read different joint origins (max difference {err:.2e}).")
         axes = chain.axes.detach().cpu().numpy()
         if not np.allclose(axes, self.spec.joint_axes, atol=1e-6):
-            raise RobotError("pk and bayeskino.chain read different joint axes.")
+            raise RobotError("pk and bayeskino.kinematics read different joint axes.")
         chain._static_offsets = exact.to(self.device)
 
     @classmethod
     def gen3(cls, *, device: str = "cpu") -> Robot:
         """The shipped Kinova Gen3 (``tool_frame`` = Robotiq 2F-85 TCP as end effector)."""
-        return cls(npchain.gen3_spec(), device=device)
+        return cls(npkin.gen3_spec(), device=device)
 
     @property
     def num_joints(self) -> int:
@@ -122,7 +122,7 @@ class Robot:
 
     def fk_fast(self, q: np.ndarray) -> np.ndarray:
         """Same as :meth:`fk` with the vectorised numpy kernel (no torch): (B, J) -> (B, L, 4, 4)."""
-        return npchain.fk(self.spec, self._check_q(q))
+        return npkin.fk(self.spec, self._check_q(q))
 
     def ee_pose(self, q: np.ndarray) -> np.ndarray:
         """End-effector (``spec.ee_link``) poses, (B, J) rad -> (B, 4, 4)."""
@@ -134,11 +134,11 @@ class Robot:
 
     def ee_orientation(self, q: np.ndarray) -> np.ndarray:
         """End-effector orientations as quaternions (w, x, y, z), w >= 0: (B, J) rad -> (B, 4)."""
-        return npchain.rotation_to_quaternion(self.ee_pose(q)[:, :3, :3])
+        return npkin.rotation_to_quaternion(self.ee_pose(q)[:, :3, :3])
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Geometric Jacobian of the end effector in the base frame, (B, J) -> (B, 6, J)."""
-        return npchain.jacobian(self.spec, self._check_q(q))
+        return npkin.jacobian(self.spec, self._check_q(q))
 
     def ik(
         self,
@@ -162,10 +162,10 @@ class Robot:
             orientation: (4,) or (B, 4) quaternions (w, x, y, z), or None.
             seed: seed for the random restarts.
             q_init: (J,) or (B, J) warm start, rad.
-            **options: passed on to :func:`bayeskino.chain.ik` (restarts, pos_tol, rot_tol, ...).
+            **options: passed on to :func:`bayeskino.kinematics.ik` (restarts, pos_tol, rot_tol, ...).
 
         Returns:
-            An :class:`~bayeskino.chain.IKResult`.
+            An :class:`~bayeskino.kinematics.IKResult`.
         """
         if (target_pose is None) == (position is None):
             raise ValidationError("give exactly one of target_pose or position.")
@@ -183,10 +183,10 @@ class Robot:
                     raise ValidationError(
                         f"orientation must be (4,) or (B, 4) quaternions, got {np.shape(orientation)}."
                     )
-                target_pose[:, :3, :3] = npchain.quaternion_to_rotation(quat)
+                target_pose[:, :3, :3] = npkin.quaternion_to_rotation(quat)
         elif orientation is not None:
             raise ValidationError("orientation goes with position, not with target_pose.")
-        return npchain.ik(self.spec, target_pose, seed=seed, q_init=q_init, **options)  # type: ignore[arg-type]
+        return npkin.ik(self.spec, target_pose, seed=seed, q_init=q_init, **options)  # type: ignore[arg-type]
 
 
 def load_robot(spec: RobotSpec, *, device: str = "cpu") -> Robot:

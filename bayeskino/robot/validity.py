@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bayeskino import chain as npchain
+from bayeskino import kinematics as npchain
 from bayeskino.containers.robot import Scene
 from bayeskino.errors import ValidationError
 from bayeskino.interfaces import ClearanceFn, EndEffectorFn, MotionValidator, StateValidityChecker

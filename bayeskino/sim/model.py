@@ -22,10 +22,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from bayeskino.chain import rotation_to_quaternion
 from bayeskino.containers.robot import Obstacle, RobotSpec, Scene
 from bayeskino.containers.sim import SimConfig
 from bayeskino.errors import SimulationError
+from bayeskino.kinematics import rotation_to_quaternion
 
 __all__ = ["ARM_RGBA", "SimModel", "build_model"]
 

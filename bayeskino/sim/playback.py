@@ -110,7 +110,7 @@ def simulate(
     Args:
         traj: the timed trajectory (T samples, J = ``spec.num_joints`` joints).
         scene: table and obstacles in the robot base frame.
-        spec: the robot (from ``bayeskino.chain.gen3_spec()`` for the Gen3).
+        spec: the robot (from ``bayeskino.kinematics.gen3_spec()`` for the Gen3).
         controller: ``"computed_torque"`` or ``"pd_gravity"``; overrides ``config.controller``.
         config: physics and controller settings; defaults to :class:`SimConfig` ().
         progress: show a progress bar.

@@ -1,7 +1,7 @@
 """Figures of demonstrations: joint angles coloured by phase, tool paths in the workspace.
 
 Functions take arrays and containers only; tool paths are computed by the caller (for
-example with :func:`bayeskino.chain.ee_pose`), so this module needs no kinematics.
+example with :func:`bayeskino.kinematics.ee_pose`), so this module needs no kinematics.
 """
 
 from __future__ import annotations

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bayeskino.chain import gen3_spec
 from bayeskino.demos import hermite_resample, load_demos, make_bartender_demos, read_demos, save_demos, write_csv
 from bayeskino.errors import ArtifactError, ConfigError, DemoFileError, ValidationError
+from bayeskino.kinematics import gen3_spec
 
 SPEC = gen3_spec()
 NAMES = SPEC.joint_names

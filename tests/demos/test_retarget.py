@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bayeskino.chain import gen3_spec
 from bayeskino.containers import DemoSet
 from bayeskino.demos.bvh import ArmKeypoints, arm_keypoints, read_bvh, write_bvh
 from bayeskino.demos.retarget import (
@@ -19,6 +18,7 @@ from bayeskino.demos.retarget import (
     robot_shoulder,
 )
 from bayeskino.errors import ConfigError, ValidationError
+from bayeskino.kinematics import gen3_spec
 
 SPEC = gen3_spec()
 QA = np.array([0.3, -0.8, 1.2, 1.5, 2.6, 1.0, 2.5])

@@ -19,7 +19,6 @@ import dataclasses
 import numpy as np
 import pytest
 
-from bayeskino.chain import ee_pose, gen3_spec
 from bayeskino.containers import DemoSet
 from bayeskino.demos import bartender_task, make_bartender_demos, write_csv
 from bayeskino.demos.bvh import write_bvh
@@ -33,6 +32,7 @@ from bayeskino.errors import (
     SliceTooShortError,
     SlicingError,
 )
+from bayeskino.kinematics import ee_pose, gen3_spec
 
 SPEC = gen3_spec()
 GOALS = bartender_task().goals

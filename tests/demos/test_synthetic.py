@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bayeskino.chain import ee_pose, fk, gen3_spec
 from bayeskino.containers.demos import SLICE_GOALS, SLICE_NAMES
 from bayeskino.demos import (
     PHASE_NAMES,
@@ -16,6 +15,7 @@ from bayeskino.demos import (
     make_bartender_demos,
 )
 from bayeskino.errors import ConfigError
+from bayeskino.kinematics import ee_pose, fk, gen3_spec
 
 SPEC = gen3_spec()
 SHAKE = PHASE_NAMES.index("shake")

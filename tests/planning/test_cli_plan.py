@@ -38,8 +38,8 @@ def _invoke(args):
 
 def test_plan_command_writes_a_task_plan(artifacts):
     pytest.importorskip("bayeskino.robot")
-    from bayeskino.chain import ee_pose, gen3_spec
     from bayeskino.demos.task import REST_Q
+    from bayeskino.kinematics import ee_pose, gen3_spec
 
     d = artifacts
     goal = ee_pose(gen3_spec(), (REST_Q + np.array([0, 0.05, 0, 0.05, 0, 0.05, 0]))[None])[0, :3, 3]

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bayeskino.chain import fk, gen3_spec
 from bayeskino.containers import Obstacle, Scene
+from bayeskino.kinematics import fk, gen3_spec
 from bayeskino.planning import densify
 from bayeskino.planning.deform import bump_basis, min_jerk_blend, nullspace_projectors, nullspace_repair
 from bayeskino.robot import make_validity

@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("fcl")
 
-from bayeskino import chain
+from bayeskino import kinematics
 from bayeskino.containers.robot import Obstacle, Scene
 from bayeskino.errors import ValidationError
 from bayeskino.robot import CollisionChecker, FCLCollisionChecker
@@ -21,7 +21,7 @@ DOWN = np.array([0, 2.0, 0, 0, 0, 0, 0])  # the arm swung down through the table
 
 @pytest.fixture(scope="module")
 def spec():
-    return chain.gen3_spec()
+    return kinematics.gen3_spec()
 
 
 def _random_scene(rng):
@@ -32,7 +32,7 @@ def _random_scene(rng):
     for _ in range(3):
         quat = rng.normal(size=4)
         pose = np.eye(4)
-        pose[:3, :3] = chain.quaternion_to_rotation(quat)
+        pose[:3, :3] = kinematics.quaternion_to_rotation(quat)
         pose[:3, 3] = rng.uniform([-0.6, -0.6, 0.1], [0.6, 0.6, 0.9])
         obstacles.append(Obstacle("box", pose, rng.uniform(0.05, 0.3, 3)))
     return Scene(tuple(obstacles), bartender_table())
@@ -43,7 +43,7 @@ def test_agrees_with_fcl_on_5000_configurations(spec, margin):
     # 5,000 configurations: more than two blocks of the batched kernel.
     rng = np.random.default_rng(2024)
     scene = _random_scene(rng)
-    q = chain.sample_configurations(spec, 5000, seed=rng)
+    q = kinematics.sample_configurations(spec, 5000, seed=rng)
     fast = CollisionChecker(spec, scene, margin=margin)
     oracle = FCLCollisionChecker(spec, scene, margin=margin)
     hit, hit_fcl = fast.in_collision(q), oracle.in_collision(q)
@@ -59,7 +59,7 @@ def test_agrees_with_fcl_on_5000_configurations(spec, margin):
 def test_obstacle_distances_match_fcl(spec):
     rng = np.random.default_rng(7)
     scene = _random_scene(rng)
-    q = chain.sample_configurations(spec, 300, seed=rng)
+    q = kinematics.sample_configurations(spec, 300, seed=rng)
     fast = CollisionChecker(spec, scene, self_collision=False)
     d = fast.pair_distances(q)
     mine = np.minimum(d["sphere"].reshape(300, -1).min(1), d["box"].reshape(300, -1).min(1))
@@ -88,13 +88,13 @@ def test_self_collision_switch(spec):
 
 
 def test_random_postures_rarely_self_collide(spec):
-    q = chain.sample_configurations(spec, 5000, seed=3)
+    q = kinematics.sample_configurations(spec, 5000, seed=3)
     frac = CollisionChecker(spec, Scene()).in_collision(q).mean()
     assert 0.005 < frac < 0.1  # measured 3 %: real folds only, no always-colliding pair
 
 
 def test_sphere_at_tool_and_clearance_monotone(spec):
-    tool = chain.ee_pose(spec, HOME[None])[0, :3, 3]
+    tool = kinematics.ee_pose(spec, HOME[None])[0, :3, 3]
     gaps = np.array([0.3, 0.2, 0.1, 0.05, 0.0])
     clear = []
     for g in gaps:
@@ -106,7 +106,7 @@ def test_sphere_at_tool_and_clearance_monotone(spec):
 
 
 def test_margin_flags_near_misses(spec):
-    tool = chain.ee_pose(spec, HOME[None])[0, :3, 3]
+    tool = kinematics.ee_pose(spec, HOME[None])[0, :3, 3]
     scene = Scene((Obstacle.sphere(tool + np.array([0.0, 0.0, -0.3]), 0.05),))
     c = CollisionChecker(spec, scene).clearance(HOME[None])[0]
     assert c > 0
@@ -122,7 +122,7 @@ def test_mesh_obstacle_goes_through_fcl(spec):
     pose = np.eye(4)
     pose[:3, 3] = center
     mesh = Obstacle("mesh", pose, np.ones(3), vertices=box.vertices, faces=box.faces)
-    q = chain.sample_configurations(spec, 300, seed=9)
+    q = kinematics.sample_configurations(spec, 300, seed=9)
     as_mesh = CollisionChecker(spec, Scene((mesh,))).in_collision(q)
     as_box = CollisionChecker(spec, Scene((Obstacle.box(center, np.array([0.2, 0.3, 0.4])),)))
     clear = as_box.clearance(q)
@@ -141,8 +141,8 @@ def test_bad_input(spec):
 
 
 def test_capsule_points_fast_path(spec, rng):
-    q = chain.sample_configurations(spec, 50, seed=rng)
+    q = kinematics.sample_configurations(spec, 50, seed=rng)
     a, b = capsule_points(spec, q)
-    a_ref, b_ref = capsules_in_world(spec, chain.fk(spec, q))
+    a_ref, b_ref = capsules_in_world(spec, kinematics.fk(spec, q))
     np.testing.assert_allclose(a, a_ref, atol=1e-14)
     np.testing.assert_allclose(b, b_ref, atol=1e-14)

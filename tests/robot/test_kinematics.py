@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("pytorch_kinematics")
 
-from bayeskino import chain
+from bayeskino import kinematics
 from bayeskino.errors import ValidationError
 from bayeskino.robot import Robot, load_robot
 
@@ -47,20 +47,20 @@ def test_pk_fk_matches_fact_sheet(robot, name):
     assert frames.shape == (1, len(robot.link_names), 4, 4) and frames.dtype == np.float64
     ee = frames[0, robot.link_names.index("end_effector_link")]
     np.testing.assert_allclose(ee[:3, 3], ee_p, atol=1e-5)
-    np.testing.assert_allclose(chain.rotation_to_quaternion(ee[:3, :3]), ee_quat, atol=1e-5)
+    np.testing.assert_allclose(kinematics.rotation_to_quaternion(ee[:3, :3]), ee_quat, atol=1e-5)
     np.testing.assert_allclose(frames[0, -1, :3, 3], tool_p, atol=1e-5)
     np.testing.assert_allclose(robot.ee_position(np.array([q], dtype=float))[0], tool_p, atol=1e-5)
     np.testing.assert_allclose(robot.ee_orientation(np.array([q], dtype=float))[0], ee_quat, atol=1e-5)
 
 
 def test_fast_path_equals_pytorch_kinematics(robot, rng):
-    q = chain.sample_configurations(robot.spec, 1000, seed=rng)
+    q = kinematics.sample_configurations(robot.spec, 1000, seed=rng)
     q[:100] *= 3.0  # continuous joints beyond +-pi too
     np.testing.assert_allclose(robot.fk(q), robot.fk_fast(q), rtol=0, atol=1e-9)
 
 
 def test_pk_batched_equals_looped(robot, rng):
-    q = chain.sample_configurations(robot.spec, 32, seed=rng)
+    q = kinematics.sample_configurations(robot.spec, 32, seed=rng)
     looped = np.stack([robot.fk(qi[None])[0] for qi in q])
     np.testing.assert_allclose(robot.fk(q), looped, rtol=0, atol=1e-12)
 
@@ -68,13 +68,13 @@ def test_pk_batched_equals_looped(robot, rng):
 def test_jacobian_equals_pytorch_kinematics(robot, rng):
     import torch
 
-    q = chain.sample_configurations(robot.spec, 20, seed=rng)
+    q = kinematics.sample_configurations(robot.spec, 20, seed=rng)
     jac_pk = robot.chain.jacobian(torch.as_tensor(q)).numpy()
     np.testing.assert_allclose(robot.jacobian(q), jac_pk, atol=1e-9)
 
 
 def test_ik_position_and_quaternion_round_trip(robot):
-    q_true = chain.sample_configurations(robot.spec, 50, seed=8)
+    q_true = kinematics.sample_configurations(robot.spec, 50, seed=8)
     pos, quat = robot.ee_position(q_true), robot.ee_orientation(q_true)
     res = robot.ik(position=pos, orientation=quat, seed=0)
     assert res.success.mean() >= 0.98
@@ -101,6 +101,6 @@ def test_bad_input(robot):
 
 
 def test_load_robot_is_gen3(robot):
-    other = load_robot(chain.gen3_spec())
-    q = chain.sample_configurations(other.spec, 3, seed=1)
+    other = load_robot(kinematics.gen3_spec())
+    q = kinematics.sample_configurations(other.spec, 3, seed=1)
     np.testing.assert_array_equal(other.fk(q), robot.fk(q))

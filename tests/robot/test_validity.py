@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("fcl")
 
-from bayeskino import chain
+from bayeskino import kinematics
 from bayeskino.containers.robot import Obstacle, Scene
 from bayeskino.errors import ValidationError
 from bayeskino.robot import densify, make_validity
@@ -18,7 +18,7 @@ HOME = np.array([0, 0.26179939, 3.14159265, -2.26892803, 0, 0.95993109, 1.570796
 
 @pytest.fixture(scope="module")
 def spec():
-    return chain.gen3_spec()
+    return kinematics.gen3_spec()
 
 
 def test_densify_respects_step_and_keeps_waypoints(rng):
@@ -43,7 +43,7 @@ def test_check_motion_catches_a_collision_between_waypoints(spec):
     # Sweep joint 1 through a sphere that neither end point touches.
     start, end = HOME.copy(), HOME.copy()
     start[0], end[0] = -0.6, 0.6
-    tool = chain.ee_pose(spec, HOME[None])[0, :3, 3]
+    tool = kinematics.ee_pose(spec, HOME[None])[0, :3, 3]
     scene = Scene((Obstacle.sphere(tool, 0.05),), bartender_table())
     is_valid, check_motion, _ = make_validity(spec, scene)
     assert is_valid(np.stack([start, end])).all()
@@ -55,8 +55,8 @@ def test_check_motion_catches_a_collision_between_waypoints(spec):
 
 def test_ee_position_is_tool_frame(spec, rng):
     _, _, ee_position = make_validity(spec, Scene())
-    q = chain.sample_configurations(spec, 10, seed=rng)
-    np.testing.assert_allclose(ee_position(q), chain.fk(spec, q)[:, spec.link_names.index("tool_frame"), :3, 3])
+    q = kinematics.sample_configurations(spec, 10, seed=rng)
+    np.testing.assert_allclose(ee_position(q), kinematics.fk(spec, q)[:, spec.link_names.index("tool_frame"), :3, 3])
 
 
 def test_accepts_a_robot():

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bayeskino.chain import fk, gen3_spec
 from bayeskino.containers import JointTrajectory, RobotSpec
+from bayeskino.kinematics import fk, gen3_spec
 
 #: Home (fact sheet 4.3) and two bartender-like keyposes, rad.
 HOME = np.array([0.0, 0.26179939, 3.14159265, -2.26892803, 0.0, 0.95993109, 1.57079633])

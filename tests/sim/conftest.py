@@ -10,8 +10,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import pytest
 from _sim_motion import bartender_motion
 
-from bayeskino.chain import gen3_spec
 from bayeskino.containers import JointTrajectory, RobotSpec, Scene
+from bayeskino.kinematics import gen3_spec
 from bayeskino.scenes import bartender_table
 
 

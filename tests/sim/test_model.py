@@ -8,9 +8,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from bayeskino.chain import fk
 from bayeskino.containers import Obstacle, Scene, SimConfig
 from bayeskino.errors import SimulationError
+from bayeskino.kinematics import fk
 from bayeskino.sim import body_positions, build_model
 from bayeskino.sim.controllers import TrackingController
 

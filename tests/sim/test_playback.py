@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from _sim_motion import sphere_clearance
 
-from bayeskino.chain import fk
 from bayeskino.containers import JointTrajectory, Obstacle, Scene, SimConfig, SimResult
 from bayeskino.errors import ValidationError
 from bayeskino.io import load, save
+from bayeskino.kinematics import fk
 from bayeskino.scenes import bartender_table
 from bayeskino.sim import scale_time, simulate
 

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from _sim_motion import HOME, PICK
 
-from bayeskino.chain import fk
 from bayeskino.containers import Obstacle, Scene
 from bayeskino.errors import SimulationError, ValidationError
+from bayeskino.kinematics import fk
 from bayeskino.scenes import bartender_table
 from bayeskino.sim.render import CameraView, Decoration, capsule_segments, render_frames
 from bayeskino.viz.snapshots import FIG7_LABELS, plot_capsule_snapshots, plot_snapshots, save_gif

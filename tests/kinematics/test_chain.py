@@ -1,11 +1,11 @@
-"""bayeskino.chain: URDF parsing, numpy FK against the fact sheet, Jacobian, IK."""
+"""bayeskino.kinematics: URDF parsing, numpy FK against the fact sheet, Jacobian, IK."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from bayeskino import chain
+from bayeskino import kinematics
 from bayeskino.errors import RobotError, ValidationError
 
 # specs/kinova_gen3.md section 4.3 (end_effector_link in base_link, exact pi URDF).
@@ -69,7 +69,7 @@ PLANAR = """<?xml version="1.0"?>
 
 @pytest.fixture(scope="module")
 def spec():
-    return chain.gen3_spec()
+    return kinematics.gen3_spec()
 
 
 def test_spec_contents(spec):
@@ -86,15 +86,15 @@ def test_spec_contents(spec):
     np.testing.assert_allclose(spec.capsule_a[1], [0, 0.002, -0.042])
     np.testing.assert_allclose(spec.capsule_b[1], [0, 0.006, -0.132])
     assert spec.capsule_radius[1] == pytest.approx(0.061)
-    assert chain.gen3_spec() is spec  # cached
+    assert kinematics.gen3_spec() is spec  # cached
 
 
 @pytest.mark.parametrize("name", list(POSES))
 def test_fk_matches_fact_sheet(spec, name):
-    frames = chain.fk(spec, POSES[name][None])[0]
+    frames = kinematics.fk(spec, POSES[name][None])[0]
     ee = frames[spec.link_names.index("end_effector_link")]
     np.testing.assert_allclose(ee[:3, 3], EE_POS[name], atol=1e-5)
-    np.testing.assert_allclose(chain.rotation_to_quaternion(ee[:3, :3]), EE_QUAT[name], atol=1e-5)
+    np.testing.assert_allclose(kinematics.rotation_to_quaternion(ee[:3, :3]), EE_QUAT[name], atol=1e-5)
     np.testing.assert_allclose(frames[spec.ee_index, :3, 3], TOOL_POS[name], atol=1e-5)
     if name in ELBOW:
         np.testing.assert_allclose(frames[spec.link_names.index("forearm_link"), :3, 3], ELBOW[name], atol=1e-5)
@@ -104,13 +104,13 @@ def test_fk_matches_fact_sheet(spec, name):
 
 
 def test_rotation_matrix_qa(spec):
-    r = chain.fk(spec, POSES["qA"][None])[0, spec.link_names.index("end_effector_link"), :3, :3]
+    r = kinematics.fk(spec, POSES["qA"][None])[0, spec.link_names.index("end_effector_link"), :3, :3]
     want = [[0.464220, 0.430521, 0.774049], [0.551805, 0.543022, -0.632960], [-0.692828, 0.720957, 0.014518]]
     np.testing.assert_allclose(r, want, atol=1e-5)
 
 
 def test_frame_origins_at_zero(spec):
-    frames = chain.fk(spec, np.zeros((1, 7)))[0]
+    frames = kinematics.fk(spec, np.zeros((1, 7)))[0]
     np.testing.assert_array_equal(frames[0], np.eye(4))
     for link, (origin, z) in ORIGINS_Q0.items():
         f = frames[spec.link_names.index(link)]
@@ -119,26 +119,26 @@ def test_frame_origins_at_zero(spec):
 
 
 def test_batched_equals_looped_and_rigid(spec, rng):
-    q = chain.sample_configurations(spec, 64, seed=rng)
-    batched = chain.fk(spec, q)
-    looped = np.stack([chain.fk(spec, qi[None])[0] for qi in q])
+    q = kinematics.sample_configurations(spec, 64, seed=rng)
+    batched = kinematics.fk(spec, q)
+    looped = np.stack([kinematics.fk(spec, qi[None])[0] for qi in q])
     np.testing.assert_array_equal(batched, looped)
     r = batched[..., :3, :3]
     np.testing.assert_allclose(r @ np.swapaxes(r, -1, -2), np.broadcast_to(np.eye(3), r.shape), atol=1e-12)
     np.testing.assert_allclose(np.linalg.det(r), 1.0, atol=1e-12)
-    np.testing.assert_allclose(chain.ee_pose(spec, q), batched[:, spec.ee_index])
+    np.testing.assert_allclose(kinematics.ee_pose(spec, q), batched[:, spec.ee_index])
 
 
 def test_jacobian_matches_finite_differences(spec, rng):
-    q = chain.sample_configurations(spec, 5, seed=rng)
-    jac = chain.jacobian(spec, q)
+    q = kinematics.sample_configurations(spec, 5, seed=rng)
+    jac = kinematics.jacobian(spec, q)
     eps = 1e-6
     for j in range(7):
         dq = np.zeros(7)
         dq[j] = eps
-        tp, tm = chain.ee_pose(spec, q + dq), chain.ee_pose(spec, q - dq)
+        tp, tm = kinematics.ee_pose(spec, q + dq), kinematics.ee_pose(spec, q - dq)
         np.testing.assert_allclose(jac[:, :3, j], (tp[:, :3, 3] - tm[:, :3, 3]) / (2 * eps), atol=1e-8)
-        _, dw = chain.pose_error(tm, tp)
+        _, dw = kinematics.pose_error(tm, tp)
         np.testing.assert_allclose(jac[:, 3:, j], dw / (2 * eps), atol=1e-8)
 
 
@@ -146,11 +146,13 @@ def test_quaternion_round_trip(rng):
     quat = rng.normal(size=(200, 4))
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
     quat[quat[:, 0] < 0] *= -1
-    np.testing.assert_allclose(chain.rotation_to_quaternion(chain.quaternion_to_rotation(quat)), quat, atol=1e-12)
+    np.testing.assert_allclose(
+        kinematics.rotation_to_quaternion(kinematics.quaternion_to_rotation(quat)), quat, atol=1e-12
+    )
     # half turns (w = 0) are the hard case of the conversion
     for axis in np.eye(3):
-        r = chain.quaternion_to_rotation(np.r_[0.0, axis])
-        np.testing.assert_allclose(np.abs(chain.rotation_to_quaternion(r)), np.abs(np.r_[0.0, axis]), atol=1e-12)
+        r = kinematics.quaternion_to_rotation(np.r_[0.0, axis])
+        np.testing.assert_allclose(np.abs(kinematics.rotation_to_quaternion(r)), np.abs(np.r_[0.0, axis]), atol=1e-12)
 
 
 def test_pose_error_angles(rng):
@@ -160,8 +162,8 @@ def test_pose_error_angles(rng):
     angle[:3] = [0.0, np.pi, np.pi - 1e-6]
     quat = np.c_[np.cos(angle / 2), np.sin(angle / 2)[:, None] * axis]
     target = np.tile(np.eye(4), (50, 1, 1))
-    target[:, :3, :3] = chain.quaternion_to_rotation(quat)
-    _, dw = chain.pose_error(np.tile(np.eye(4), (50, 1, 1)), target)
+    target[:, :3, :3] = kinematics.quaternion_to_rotation(quat)
+    _, dw = kinematics.pose_error(np.tile(np.eye(4), (50, 1, 1)), target)
     np.testing.assert_allclose(np.linalg.norm(dw, axis=1), angle, atol=1e-7)
     # direction is the axis (up to sign at exactly pi)
     cos = np.abs(np.sum(dw[3:] * axis[3:], axis=1)) / np.linalg.norm(dw[3:], axis=1)
@@ -169,14 +171,14 @@ def test_pose_error_angles(rng):
 
 
 def test_planar_two_link_closed_form():
-    spec = chain.parse_urdf(PLANAR, ee_link="tip", default_acceleration=5.0)
+    spec = kinematics.parse_urdf(PLANAR, ee_link="tip", default_acceleration=5.0)
     assert spec.joint_names == ("j1", "j2")
     np.testing.assert_allclose(spec.qdd_max, [2.0, 5.0])
     np.testing.assert_array_equal(spec.continuous, [False, True])
     np.testing.assert_allclose(spec.capsule_a, [[0, 0, 0]], atol=1e-12)
     np.testing.assert_allclose(spec.capsule_b, [[0.5, 0, 0]], atol=1e-12)
     q = np.array([[0.3, 0.7], [-1.2, 2.5], [0.0, 0.0]])
-    p = chain.ee_pose(spec, q)[:, :3, 3]
+    p = kinematics.ee_pose(spec, q)[:, :3, 3]
     a1, a12 = q[:, 0], q[:, 0] - q[:, 1]  # j2 turns about -z
     want = np.c_[0.5 * np.cos(a1) + 0.3 * np.cos(a12), 0.5 * np.sin(a1) + 0.3 * np.sin(a12), np.full(3, 0.1)]
     np.testing.assert_allclose(p, want, atol=1e-12)
@@ -194,25 +196,25 @@ def test_planar_two_link_closed_form():
 )
 def test_parse_errors(text, match):
     with pytest.raises(RobotError, match=match):
-        chain.parse_urdf(text, ee_link="tip")
+        kinematics.parse_urdf(text, ee_link="tip")
 
 
 def test_parse_unknown_ee_link():
     with pytest.raises(RobotError, match="ee_link"):
-        chain.parse_urdf(PLANAR, ee_link="gripper", default_acceleration=1.0)
+        kinematics.parse_urdf(PLANAR, ee_link="gripper", default_acceleration=1.0)
 
 
 def test_fk_rejects_bad_shape(spec):
     with pytest.raises(ValidationError, match=r"\(B, 7\)"):
-        chain.fk(spec, np.zeros(7))
+        kinematics.fk(spec, np.zeros(7))
 
 
 def test_ik_round_trip_200_poses(spec):
-    q_true = chain.sample_configurations(spec, 200, seed=7)
-    target = chain.ee_pose(spec, q_true)
-    res = chain.ik(spec, target, seed=3)
+    q_true = kinematics.sample_configurations(spec, 200, seed=7)
+    target = kinematics.ee_pose(spec, q_true)
+    res = kinematics.ik(spec, target, seed=3)
     # Every reported success really is within 1 mm and 0.5 deg (checked by an independent FK call).
-    dp, dw = chain.pose_error(chain.ee_pose(spec, res.q), target)
+    dp, dw = kinematics.pose_error(kinematics.ee_pose(spec, res.q), target)
     assert np.all(np.linalg.norm(dp, axis=1)[res.success] <= 1e-3)
     assert np.all(np.linalg.norm(dw, axis=1)[res.success] <= np.deg2rad(0.5))
     np.testing.assert_allclose(res.position_error, np.linalg.norm(dp, axis=1), atol=1e-12)
@@ -225,41 +227,41 @@ def test_ik_round_trip_200_poses(spec):
 def test_ik_reports_unreachable_target(spec):
     far = np.eye(4)
     far[:3, 3] = [2.0, 0.0, 0.5]  # 2 m away: beyond the 0.9 m + 0.12 m reach
-    res = chain.ik(spec, far, seed=0, restarts=3)
+    res = kinematics.ik(spec, far, seed=0, restarts=3)
     assert not res.success[0]
     assert res.position_error[0] > 0.5
 
 
 def test_ik_warm_start_stays_near(spec):
-    q_true = chain.sample_configurations(spec, 20, seed=11)
+    q_true = kinematics.sample_configurations(spec, 20, seed=11)
     q_init = q_true + 0.05
-    res = chain.ik(spec, chain.ee_pose(spec, q_true), seed=0, q_init=q_init, branch="nearest")
+    res = kinematics.ik(spec, kinematics.ee_pose(spec, q_true), seed=0, q_init=q_init, branch="nearest")
     assert res.all_succeeded
     # Redundant arm: not the same q, but close to the warm start.
     assert np.max(np.abs(res.q - q_init)) < 0.3
 
 
 def test_ik_position_only(spec):
-    q_true = chain.sample_configurations(spec, 20, seed=5)
-    p = chain.ee_pose(spec, q_true)
+    q_true = kinematics.sample_configurations(spec, 20, seed=5)
+    p = kinematics.ee_pose(spec, q_true)
     target = np.tile(np.eye(4), (20, 1, 1))
     target[:, :3, 3] = p[:, :3, 3]
-    res = chain.ik(spec, target, seed=1, position_only=True)
+    res = kinematics.ik(spec, target, seed=1, position_only=True)
     assert res.all_succeeded
-    np.testing.assert_allclose(chain.ee_pose(spec, res.q)[:, :3, 3], p[:, :3, 3], atol=1e-3)
+    np.testing.assert_allclose(kinematics.ee_pose(spec, res.q)[:, :3, 3], p[:, :3, 3], atol=1e-3)
     np.testing.assert_array_equal(res.rotation_error, 0.0)
 
 
 def test_ik_same_seed_same_answer(spec):
-    target = chain.ee_pose(spec, chain.sample_configurations(spec, 5, seed=2))
-    a, b = chain.ik(spec, target, seed=4), chain.ik(spec, target, seed=4)
+    target = kinematics.ee_pose(spec, kinematics.sample_configurations(spec, 5, seed=2))
+    a, b = kinematics.ik(spec, target, seed=4), kinematics.ik(spec, target, seed=4)
     np.testing.assert_array_equal(a.q, b.q)
 
 
 def test_ik_bad_input(spec):
     with pytest.raises(ValidationError, match="target_pose"):
-        chain.ik(spec, np.eye(3), seed=0)
+        kinematics.ik(spec, np.eye(3), seed=0)
     with pytest.raises(ValidationError, match="q_init"):
-        chain.ik(spec, np.eye(4), seed=0, q_init=np.zeros(6))
+        kinematics.ik(spec, np.eye(4), seed=0, q_init=np.zeros(6))
     with pytest.raises(ValidationError, match="nearest"):
-        chain.ik(spec, np.eye(4), seed=0, branch="nearest")
+        kinematics.ik(spec, np.eye(4), seed=0, branch="nearest")

@@ -1,0 +1,47 @@
+"""Serial-chain kinematics in pure numpy: URDF parsing, batched FK, Jacobian and IK.
+
+This package sits below the stages (the numpy-only :mod:`bayeskino.demos` uses it to turn
+task-space keyposes into joint angles). It is also the fast path of
+:class:`bayeskino.robot.Robot`, which wraps pytorch-kinematics and is tested equal to it.
+
+Modules, each importing only the ones above it:
+
+- :mod:`~bayeskino.kinematics.rotations`: roll/pitch/yaw and quaternion conversions;
+- :mod:`~bayeskino.kinematics.urdf`: :func:`parse_urdf` into a :class:`RobotSpec`, :func:`gen3_spec`;
+- :mod:`~bayeskino.kinematics.fk`: :func:`fk`, :func:`fk_columns`, :func:`ee_pose`, joint wrapping
+  and sampling;
+- :mod:`~bayeskino.kinematics.jacobian`: the geometric :func:`jacobian`;
+- :mod:`~bayeskino.kinematics.ik`: :func:`ik` by damped least squares, :func:`pose_error`.
+"""
+
+from bayeskino.kinematics.fk import ee_pose as ee_pose
+from bayeskino.kinematics.fk import fk as fk
+from bayeskino.kinematics.fk import fk_columns as fk_columns
+from bayeskino.kinematics.fk import sample_configurations as sample_configurations
+from bayeskino.kinematics.fk import wrap_continuous as wrap_continuous
+from bayeskino.kinematics.ik import IKResult as IKResult
+from bayeskino.kinematics.ik import ik as ik
+from bayeskino.kinematics.ik import pose_error as pose_error
+from bayeskino.kinematics.jacobian import jacobian as jacobian
+from bayeskino.kinematics.rotations import quaternion_to_rotation as quaternion_to_rotation
+from bayeskino.kinematics.rotations import rotation_to_quaternion as rotation_to_quaternion
+from bayeskino.kinematics.rotations import rpy_to_rotation as rpy_to_rotation
+from bayeskino.kinematics.urdf import gen3_spec as gen3_spec
+from bayeskino.kinematics.urdf import parse_urdf as parse_urdf
+
+__all__ = [
+    "IKResult",
+    "ee_pose",
+    "fk",
+    "fk_columns",
+    "gen3_spec",
+    "ik",
+    "jacobian",
+    "parse_urdf",
+    "pose_error",
+    "quaternion_to_rotation",
+    "rotation_to_quaternion",
+    "rpy_to_rotation",
+    "sample_configurations",
+    "wrap_continuous",
+]

@@ -25,11 +25,13 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from bayeskino.errors import BVHError
 
@@ -180,6 +182,12 @@ def _check_order(order: str) -> str:
 def euler_to_matrix(angles_deg: np.ndarray, order: str) -> np.ndarray:
     """Rotation matrices from BVH Euler angles, ``R = R_order[0] R_order[1] R_order[2]``.
 
+    Intrinsic rotations, as ``scipy.spatial.transform.Rotation.from_euler(order, angles,
+    degrees=True)`` (tested equal to 1e-12), written out by hand because the BVH reader calls
+    it for every joint of every frame and scipy is slower at those batch sizes
+    (``benchmarks/bench_rotations.py``, one thread: 51 vs 183 µs for 100 frames, 2.9 vs
+    11.3 ms for 10,000).
+
     Args:
         angles_deg: (..., 3) angles in degrees, in the order of ``order``.
         order: the three axes in channel order, e.g. ``"YXZ"``.
@@ -197,8 +205,10 @@ def euler_to_matrix(angles_deg: np.ndarray, order: str) -> np.ndarray:
 def euler_from_matrix(rot: np.ndarray, order: str) -> np.ndarray:
     """BVH Euler angles of rotation matrices (inverse of :func:`euler_to_matrix`).
 
-    The middle angle lies in [-90°, 90°]; at the gimbal lock (middle angle ±90°) the last
-    angle is set to 0.
+    ``scipy.spatial.transform.Rotation.as_euler`` with the intrinsic sequence ``order``. The
+    middle angle lies in [-90°, 90°]; at the gimbal lock (middle angle within 1e-7 rad of
+    ±90°) only the sum or difference of the other two is defined and the last angle is set
+    to 0.
 
     Args:
         rot: (..., 3, 3) rotation matrices.
@@ -208,18 +218,12 @@ def euler_from_matrix(rot: np.ndarray, order: str) -> np.ndarray:
         (..., 3) angles in degrees, in the order of ``order``.
     """
     order = _check_order(order)
-    i, j, k = (_AXIS[c] for c in order)
-    s = 1.0 if (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
     r = np.asarray(rot, dtype=float)
-    b = np.arcsin(np.clip(s * r[..., i, k], -1.0, 1.0))
-    a = np.arctan2(-s * r[..., j, k], r[..., k, k])
-    c = np.arctan2(-s * r[..., i, j], r[..., i, i])
-    lock = np.abs(r[..., i, k]) > 1 - 1e-12
-    if np.any(lock):
-        # Only a +- c is defined: put it all in a (column j of R is then R_i(a) e_j).
-        a = np.where(lock, np.arctan2(s * r[..., k, j], r[..., j, j]), a)
-        c = np.where(lock, 0.0, c)
-    return np.rad2deg(np.stack([a, b, c], axis=-1))
+    with warnings.catch_warnings():
+        # scipy warns at the gimbal lock; the docstring states the convention instead.
+        warnings.filterwarnings("ignore", message="Gimbal lock", category=UserWarning)
+        angles = Rotation.from_matrix(r.reshape(-1, 3, 3)).as_euler(order, degrees=True)
+    return angles.reshape(*r.shape[:-2], 3)
 
 
 # --------------------------------------------------------------------------------------------

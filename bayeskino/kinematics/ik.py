@@ -24,6 +24,11 @@ def pose_error(current: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.
     Returns:
         ``(dp, dw)``: (B, 3) position difference target - current (m) and (B, 3) rotation
         vector (axis times angle, rad, base frame) of ``R_target R_current^T``.
+
+    The rotation vector is ``scipy.spatial.transform.Rotation.from_matrix(r).as_rotvec()``
+    (tested equal), written out because every IK iteration calls it and scipy is slower at
+    the IK's batch sizes (``benchmarks/bench_rotations.py``, one thread: 39 vs 71 µs for 8
+    poses, 58 vs 176 µs for 100).
     """
     dp = target[:, :3, 3] - current[:, :3, 3]
     r = target[:, :3, :3] @ np.swapaxes(current[:, :3, :3], 1, 2)
@@ -33,15 +38,20 @@ def pose_error(current: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.
     angle = np.arctan2(sin, cos)
     scale = np.where(sin > 1e-9, angle / np.maximum(sin, 1e-300), 1.0)
     dw = v * scale[:, None]
-    # Near a half turn v vanishes: take the axis from the symmetric part instead.
-    near_pi = (sin < 1e-4) & (cos < 0)
+    # Near a half turn v vanishes, and angle / sin amplifies its rounding (1e-12 rad at sin =
+    # 1e-4). There the axis comes from the symmetric part R + R^T - 2 cos I = 2 (1 - cos) a a^T:
+    # its largest diagonal entry gives a_k, row k the other components, and v (= sin a, still
+    # nonzero short of the half turn itself) the overall sign.
+    near_pi = (sin < 1e-2) & (cos < 0)
     if np.any(near_pi):
-        rs = r[near_pi]
-        d = np.clip((np.diagonal(rs, axis1=1, axis2=2) + 1.0) / 2.0, 0.0, None)
-        ax = np.sqrt(d)
+        rs, c_pi, v_pi = r[near_pi], cos[near_pi], v[near_pi]
+        rows = np.arange(len(rs))
+        d = (np.diagonal(rs, axis1=1, axis2=2) - c_pi[:, None]) / (1.0 - c_pi[:, None])  # a_i^2
         k = np.argmax(d, axis=1)
-        ref = rs[np.arange(len(rs)), k]  # row k, whose signs fix the other components
-        ax = np.where(np.sign(ref + rs[np.arange(len(rs)), :, k]) < 0, -ax, ax)
+        a_k = np.sqrt(d[rows, k])  # >= 1/sqrt(3)
+        ax = (rs[rows, k] + rs[rows, :, k]) / (2.0 * (1.0 - c_pi) * a_k)[:, None]
+        ax[rows, k] = a_k
+        ax = np.where((np.sum(ax * v_pi, axis=1) < 0)[:, None], -ax, ax)
         ax /= np.linalg.norm(ax, axis=1, keepdims=True)
         dw[near_pi] = ax * angle[near_pi, None]
     return dp, dw

@@ -42,7 +42,7 @@ import numpy as np
 
 from bayeskino.demos import make_bartender_demos
 from bayeskino.demos.bvh import write_bvh
-from bayeskino.demos.retarget import human_arm_bvh
+from bayeskino.demos.synthetic_bvh import human_arm_bvh
 
 truth = make_bartender_demos(NUM_DEMOS, seed=0, rate_hz=RATE_HZ)
 folder = Path(os.environ.get("BAYESKINO_NOTEBOOK_OUT", tempfile.mkdtemp()))

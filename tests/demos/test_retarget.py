@@ -10,13 +10,13 @@ from bayeskino.demos.bvh import ArmKeypoints, arm_keypoints, read_bvh, write_bvh
 from bayeskino.demos.retarget import (
     RetargetConfig,
     default_mounting,
-    human_arm_bvh,
     retarget,
     retarget_demoset,
     robot_keypoints,
     robot_segment_lengths,
     robot_shoulder,
 )
+from bayeskino.demos.synthetic_bvh import human_arm_bvh
 from bayeskino.errors import ConfigError, ValidationError
 from bayeskino.kinematics import gen3_spec
 

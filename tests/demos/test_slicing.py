@@ -22,8 +22,9 @@ import pytest
 from bayeskino.containers import DemoSet
 from bayeskino.demos import bartender_task, make_bartender_demos, write_csv
 from bayeskino.demos.bvh import write_bvh
-from bayeskino.demos.retarget import demos_from_bvh, human_arm_bvh
+from bayeskino.demos.retarget import demos_from_bvh
 from bayeskino.demos.slicing import _reach, find_goal_cuts, guess_goals, slice_by_goals
+from bayeskino.demos.synthetic_bvh import human_arm_bvh
 from bayeskino.errors import (
     ConfigError,
     GoalMissedError,

@@ -433,6 +433,14 @@ def _solve_frame(
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Levenberg-Marquardt for a batch of starts q0 (B, J) on one frame's targets (K, 3).
 
+    Hand-written rather than ``scipy.optimize.least_squares`` because it is faster here and
+    solves the same problem: ``benchmarks/bench_retarget.py`` (the 120-frame recording of
+    ``tests/demos/test_retarget.py``, one thread, a loaded 2-core machine) retargets in
+    0.51 s against 1.23 s for ``method="trf"`` with the joint limits as bounds and 0.89 s for
+    ``method="lm"`` (which takes no bounds), with joint paths within 4e-9 rad of this one.
+    The gap is the first frame, whose 25 starts run here as one batch (9 ms, scipy 200 ms
+    start by start); a single warm-started frame takes 4.5 ms here, 6.2 (trf) and 5.2 ms (lm).
+
     Returns the final q (B, J), cost (B,) and the iterations used.
     """
     lo, hi = spec.q_min, spec.q_max

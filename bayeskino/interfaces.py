@@ -5,6 +5,10 @@ satisfy these protocols (and, for the collision-repair option, a fourth: the cle
 :func:`bayeskino.robot.make_validity` builds them for the Kinova Gen3 and a
 :class:`~bayeskino.containers.Scene` (the clearance as ``is_valid.clearance``); tests build
 them for pure-numpy toy worlds.
+
+:func:`densify` is the one resolution rule of a motion check: the planner's checkpoints and
+``make_validity``'s ``check_motion`` both interpolate a joint path with it, so the two sides
+of the split agree on what "every waypoint (densified)" means.
 """
 
 from __future__ import annotations
@@ -13,7 +17,32 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["ClearanceFn", "EndEffectorFn", "MotionValidator", "StateValidityChecker"]
+__all__ = ["ClearanceFn", "EndEffectorFn", "MotionValidator", "StateValidityChecker", "densify"]
+
+
+def densify(path: np.ndarray, step: float) -> np.ndarray:
+    """Insert linearly interpolated waypoints so no joint moves more than ``step`` between rows.
+
+    A segment whose largest joint change is ``n * step`` up to floating-point rounding (a
+    relative 1e-12) gets ``n`` sub-steps, not ``n + 1``.
+
+    Args:
+        path: (P, J) joint waypoints, rad.
+        step: largest allowed per-joint change between consecutive rows, rad (> 0).
+
+    Returns:
+        (T, J) with T ≥ P; the original rows are kept, in order (a path of fewer than two
+        rows is returned as it is).
+    """
+    path = np.asarray(path, float)
+    if path.shape[0] < 2:
+        return path
+    d = np.abs(np.diff(path, axis=0)).max(axis=1)
+    n = np.maximum(1, np.ceil(d / step - 1e-12).astype(np.int64))  # sub-steps per segment
+    seg = np.repeat(np.arange(n.size), n)
+    frac = (np.arange(seg.size) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
+    out = path[seg] + frac[:, None] * (path[seg + 1] - path[seg])
+    return np.concatenate([out, path[-1:]], axis=0)
 
 
 class StateValidityChecker(Protocol):

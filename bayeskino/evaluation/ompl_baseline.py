@@ -53,7 +53,7 @@ def rrtconnect(
     from ompl import geometric as og
     from ompl import util as ou
 
-    from bayeskino.planning import densify
+    from bayeskino.interfaces import densify
 
     ou.setLogLevel(ou.LOG_ERROR)
     if not _SEEDED:

@@ -24,6 +24,7 @@ from bayeskino.evaluation.metrics import (
     spectral_peak,
 )
 from bayeskino.evaluation.protocol import trial_scene
+from bayeskino.interfaces import densify
 
 __all__ = ["EvalContext", "MethodSpec", "run_trial", "solve_with_fallback", "task_solver"]
 
@@ -125,12 +126,6 @@ def _nearest_demo(ctx: EvalContext) -> int:
     return int(np.argmin(cost))
 
 
-def _densify(q: np.ndarray, step: float) -> np.ndarray:
-    from bayeskino.planning import densify
-
-    return densify(q, step)
-
-
 #: A shake is present when its 2–4 Hz amplitude is at least this share of the demonstrated one.
 SHAKE_MIN_AMPLITUDE_RATIO: float = 0.5
 
@@ -156,7 +151,7 @@ def _recheck(ctx: EvalContext, scene: Scene, q: np.ndarray) -> bool:
     """Independent dense re-check (finer step, no margin): True when collision-free."""
     from bayeskino.robot import CollisionChecker
 
-    dense = _densify(q, ctx.recheck_step)
+    dense = densify(q, ctx.recheck_step)
     lo, hi = ctx.spec.q_min, ctx.spec.q_max
     if np.any(dense < lo - 1e-9) or np.any(dense > hi + 1e-9):
         return False
@@ -378,7 +373,7 @@ def _run_rrtconnect(ctx: EvalContext, method: MethodSpec, scene: Scene, seed: in
     # time the place path at the demonstrated duration of the slice, then look for the shake
     if "place" in paths:
         a, b = ctx.demo_slices["place"][n]
-        dense = _densify(paths["place"], 0.01)
+        dense = densify(paths["place"], 0.01)
         from bayeskino.evaluation.metrics import resample_path
 
         rate = ctx.demo_rate_hz

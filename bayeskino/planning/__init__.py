@@ -4,6 +4,7 @@ numpy only; never imports :mod:`bayeskino.robot` — the world comes in as the t
 of :mod:`bayeskino.interfaces`.
 """
 
+from bayeskino.planning.motions import path_length as path_length
 from bayeskino.planning.sample_space import build_sample_space as build_sample_space
 from bayeskino.planning.sample_space import default_p_min as default_p_min
 from bayeskino.planning.sample_space import path_log_prob as path_log_prob
@@ -15,8 +16,6 @@ from bayeskino.planning.termination import all_of as all_of
 from bayeskino.planning.termination import any_of as any_of
 from bayeskino.planning.termination import max_iterations as max_iterations
 from bayeskino.planning.termination import time_limit as time_limit
-from bayeskino.planning.tree import densify as densify
-from bayeskino.planning.tree import path_length as path_length
 from bayeskino.planning.tree import plan as plan
 
 __all__ = [
@@ -26,7 +25,6 @@ __all__ = [
     "any_of",
     "build_sample_space",
     "default_p_min",
-    "densify",
     "max_iterations",
     "path_length",
     "path_log_prob",

@@ -15,7 +15,6 @@ from bayeskino.robot.collision import GEN3_SELF_PAIRS as GEN3_SELF_PAIRS
 from bayeskino.robot.collision import CollisionChecker as CollisionChecker
 from bayeskino.robot.collision import default_self_pairs as default_self_pairs
 from bayeskino.robot.fcl_check import FCLCollisionChecker as FCLCollisionChecker
-from bayeskino.robot.validity import densify as densify
 from bayeskino.robot.validity import make_validity as make_validity
 
 if TYPE_CHECKING:  # for type checkers and the API docs; at run time see __getattr__ below
@@ -29,7 +28,6 @@ __all__ = [
     "IKResult",
     "Robot",
     "default_self_pairs",
-    "densify",
     "gen3_spec",
     "load_robot",
     "make_validity",

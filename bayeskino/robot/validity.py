@@ -7,31 +7,11 @@ import numpy as np
 from bayeskino import chain as npchain
 from bayeskino.containers.robot import Scene
 from bayeskino.errors import ValidationError
-from bayeskino.interfaces import ClearanceFn, EndEffectorFn, MotionValidator, StateValidityChecker
+from bayeskino.interfaces import ClearanceFn, EndEffectorFn, MotionValidator, StateValidityChecker, densify
 from bayeskino.robot.collision import CollisionChecker, capsule_points, resolve_spec
 from bayeskino.robot.geometry import point_segment_distance2_cf, segment_box_sdf
 
-__all__ = ["densify", "make_clearance", "make_validity"]
-
-
-def densify(q: np.ndarray, step: float) -> np.ndarray:
-    """Insert evenly spaced points into a joint path so no joint moves more than ``step`` per point.
-
-    Args:
-        q: (T, J) waypoints, rad.
-        step: largest joint change between consecutive points, rad (> 0).
-
-    Returns:
-        (T', J) path through every waypoint, T' >= T.
-    """
-    q = np.asarray(q, dtype=float)
-    if len(q) < 2:
-        return q
-    n = np.maximum(1, np.ceil(np.max(np.abs(np.diff(q, axis=0)), axis=1) / step).astype(np.int64))  # (T-1,)
-    seg = np.repeat(np.arange(len(q) - 1), n)
-    frac = (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
-    out = q[seg] + frac[:, None] * (q[seg + 1] - q[seg])
-    return np.concatenate([out, q[-1:]], axis=0)
+__all__ = ["make_clearance", "make_validity"]
 
 
 def make_validity(
@@ -47,7 +27,8 @@ def make_validity(
     - ``is_valid(q (B, J)) -> (B,) bool``: finite, within the joint limits, and no collision
       closer than ``margin`` (obstacles, table, self pairs).
     - ``check_motion(q (T, J)) -> bool``: the path, densified by linear interpolation to at most
-      ``step`` rad per joint between points, is valid at every point (one batched check).
+      ``step`` rad per joint between points (:func:`bayeskino.interfaces.densify`), is valid at
+      every point (one batched check).
     - ``ee_position(q (B, J)) -> (B, 3)``: the end-effector (``spec.ee_link``, the Gen3's
       ``tool_frame``) position in the base frame, m.
 

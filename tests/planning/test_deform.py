@@ -7,7 +7,8 @@ import pytest
 from _toys import REACH_REF, REACH_T, REACH_TYPES, CircleWorld, ee_position, fcl_contact, make_library, make_posterior
 
 from bayeskino.containers import PlannerConfig, PlanningProblem
-from bayeskino.planning import build_sample_space, densify, plan
+from bayeskino.interfaces import densify
+from bayeskino.planning import build_sample_space, plan
 from bayeskino.planning.deform import complete_to_goal, deform, mahalanobis, min_jerk_blend, sample_offsets
 
 Q0 = np.array([0.0, 0.5, 0.5])

@@ -7,7 +7,7 @@ import pytest
 
 from bayeskino.chain import fk, gen3_spec
 from bayeskino.containers import Obstacle, Scene
-from bayeskino.planning import densify
+from bayeskino.interfaces import densify
 from bayeskino.planning.deform import bump_basis, min_jerk_blend, nullspace_projectors, nullspace_repair
 from bayeskino.robot import make_validity
 

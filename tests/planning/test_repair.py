@@ -20,7 +20,8 @@ from _toys import (
 
 from bayeskino.containers import PlannerConfig, PlanningProblem
 from bayeskino.errors import ConfigError
-from bayeskino.planning import build_sample_space, densify, plan
+from bayeskino.interfaces import densify
+from bayeskino.planning import build_sample_space, plan
 from bayeskino.planning.deform import bump_basis, bump_peak, min_jerk_blend, repair
 
 PHASE = np.linspace(0.0, 1.0, 60)

@@ -23,7 +23,8 @@ from _toys import (
 
 from bayeskino.containers import PlannerConfig
 from bayeskino.errors import PlanningError
-from bayeskino.planning import build_sample_space, densify, plan_task
+from bayeskino.interfaces import densify
+from bayeskino.planning import build_sample_space, plan_task
 from bayeskino.timing import time_plan
 
 Q0 = np.array([0.0, 0.5, 0.5])

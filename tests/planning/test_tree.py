@@ -18,7 +18,8 @@ from _toys import (
 
 from bayeskino.containers import PlannerConfig, PlanningProblem, PlanStatus
 from bayeskino.errors import GoalUnreachableError, InvalidStartError, SampleSpaceError, ValidationError
-from bayeskino.planning import Termination, build_sample_space, densify, max_iterations, plan, time_limit
+from bayeskino.interfaces import densify
+from bayeskino.planning import Termination, build_sample_space, max_iterations, plan, time_limit
 
 Q0 = np.array([0.0, 0.5, 0.5])
 GOAL = np.array([0.3, 1.0, 0.0])
@@ -233,15 +234,15 @@ def test_visit_any_needs_one_state_of_the_group(setup):
 def test_hops_through_a_required_state():
     from _toys import PLACE_REF, PLACE_T, PLACE_TYPES
 
-    from bayeskino.planning.tree import _hops_to, _hops_to_finish
+    from bayeskino.planning.informed import hops_to
 
     post = make_posterior("place", PLACE_T, PLACE_REF, seed=1, noise=0.0)
     lib = make_library("place", PLACE_TYPES, seed=2)
     sp = build_sample_space(post, lib, seed=0)
     table = sp.p_next.mean(0)
     idx = {int(s): i for i, s in enumerate(sp.states)}  # labels 1, 3, 4, 6, 8
-    to_shake = _hops_to(sp, table, sp.states == 4)
+    to_shake = hops_to(sp, table, sp.states == 4)
     # 1 -> 3 -> 4 -> 6 -> 8; from 6 and 8 (the 6 <-> 8 loop) the shake is out of reach (K + 1)
     assert [int(to_shake[idx[s]]) for s in (1, 3, 4, 6, 8)] == [2, 1, 0, 6, 6]
-    fin = _hops_to_finish(sp, table)
+    fin = hops_to(sp, table, np.isin(sp.states, sp.finishing_states))
     assert int(fin[idx[1]]) == 4 and int(fin[idx[8]]) == 0

@@ -10,7 +10,8 @@ pytest.importorskip("fcl")
 from bayeskino import chain
 from bayeskino.containers.robot import Obstacle, Scene
 from bayeskino.errors import ValidationError
-from bayeskino.robot import densify, make_validity
+from bayeskino.interfaces import densify
+from bayeskino.robot import make_validity
 from bayeskino.scenes import bartender_table
 
 HOME = np.array([0, 0.26179939, 3.14159265, -2.26892803, 0, 0.95993109, 1.57079633])

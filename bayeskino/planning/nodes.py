@@ -1,0 +1,107 @@
+"""The growing search tree of Algorithm 1 and its sampling pool G (Python lists, frozen at the end)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Pool", "Tree"]
+
+
+@dataclass
+class Tree:
+    """The growing search tree (Python lists; frozen into a SearchTree at the end).
+
+    Per node: end configuration ``q`` (J,) rad, ``parent``, sample-space column ``col``, state
+    index ``kidx`` (-1 and -1 at the root), ``depth``, number of ``children``, end-effector
+    distance ``dist`` to the goal (m), its primitive ``traj`` (P, J) when it differs from the
+    library's variant (deformed or repaired, else None), its endpoint ``offset`` (J,) or None,
+    and ``visits``: bit k set when the path to the node visits state index k. ``remaining``
+    holds each extended node's (V,) columns not drawn yet.
+    """
+
+    q: list[np.ndarray] = field(default_factory=list)
+    parent: list[int] = field(default_factory=list)
+    col: list[int] = field(default_factory=list)
+    kidx: list[int] = field(default_factory=list)
+    depth: list[int] = field(default_factory=list)
+    children: list[int] = field(default_factory=list)
+    dist: list[float] = field(default_factory=list)
+    remaining: dict[int, np.ndarray] = field(default_factory=dict)
+    traj: list[np.ndarray | None] = field(default_factory=list)
+    offset: list[np.ndarray | None] = field(default_factory=list)
+    visits: list[int] = field(default_factory=list)
+
+    def add(
+        self,
+        q: np.ndarray,
+        parent: int,
+        col: int,
+        kidx: int,
+        depth: int,
+        dist: float,
+        traj: np.ndarray | None = None,
+        offset: np.ndarray | None = None,
+    ) -> int:
+        """Append a node (``parent`` -1 for the root) and return its index."""
+        self.visits.append((self.visits[parent] if parent >= 0 else 0) | (1 << kidx if kidx >= 0 else 0))
+        self.traj.append(traj)
+        self.offset.append(offset)
+        self.q.append(q)
+        self.parent.append(parent)
+        self.col.append(col)
+        self.kidx.append(kidx)
+        self.depth.append(depth)
+        self.children.append(0)
+        self.dist.append(dist)
+        return len(self.q) - 1
+
+    def path(self, node: int) -> list[int]:
+        """The nodes from the root's first child down to ``node`` (the root itself excluded)."""
+        out = []
+        while node > 0:
+            out.append(node)
+            node = self.parent[node]
+        return out[::-1]
+
+    def trajectory(self, node: int, dq: np.ndarray) -> np.ndarray:
+        """(P, J) the (possibly deformed) primitive that produced ``node``; ``dq`` the (V, P, J) variants."""
+        t = self.traj[node]
+        return dq[self.col[node]] if t is None else t
+
+
+class Pool:
+    """The sampling pool G with O(1) removal and a weight per node."""
+
+    def __init__(self) -> None:
+        self.items: list[int] = []
+        self.weights: list[float] = []
+        self.pos: dict[int, int] = {}
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def add(self, node: int, weight: float = 1.0) -> None:
+        """Put ``node`` in the pool with a selection weight."""
+        self.pos[node] = len(self.items)
+        self.items.append(node)
+        self.weights.append(weight)
+
+    def remove(self, node: int) -> None:
+        """Take ``node`` out of the pool (no-op when it is not there)."""
+        i = self.pos.pop(node, None)
+        if i is None:
+            return
+        last, lw = self.items.pop(), self.weights.pop()
+        if i < len(self.items):
+            self.items[i], self.weights[i] = last, lw
+            self.pos[last] = i
+
+    def choose(self, rng: np.random.Generator, weighted: bool) -> int:
+        """A node drawn uniformly (one ``rng.integers``) or by weight (one ``rng.random``)."""
+        if not weighted:
+            return self.items[int(rng.integers(len(self.items)))]
+        w = np.asarray(self.weights)
+        c = np.cumsum(w)
+        return self.items[int(np.searchsorted(c, rng.random() * c[-1], side="right").clip(0, len(w) - 1))]

@@ -74,6 +74,15 @@ class ChildPMF:
     p_next: np.ndarray
     draw: int
 
+    @classmethod
+    def of(cls, space: SampleSpace, p_start: np.ndarray, draw: int) -> ChildPMF:
+        """The PMFs of a sample space: ``p_start`` (K,) the start states π, ``draw`` as above."""
+        score = np.zeros(space.variant_state.size)  # (V,) P(j | k) of every column
+        for k in range(space.states.size):
+            cols = np.flatnonzero(space.variant_state == k)
+            score[cols] = space.p_variant[k, : cols.size]
+        return cls(start=p_start[space.variant_state] * score, p_next=space.p_next, draw=draw)
+
     def __call__(self, kidx: int, rng: np.random.Generator) -> np.ndarray:
         """(V,) the PMF of a node in state index ``kidx`` (-1: the root); draws T when ``draw`` is -1."""
         if kidx < 0:
@@ -203,7 +212,9 @@ def grow(
         n_motion_checks += len(paths)
         n_state_checks += sum(p.shape[0] for p in paths)
         repaired = [False] * len(paths)
-        if len(paths) == 1 and repair is None:
+        if not paths:  # the extension offered nothing to check
+            ok = []
+        elif len(paths) == 1 and repair is None:
             ok = [bool(check_motion(paths[0]))]  # 11: IN_COLLISION(parentN.q + Δq), every waypoint
         else:  # 11, batched: one is_valid call, per-waypoint flags for the repair
             flags = np.asarray(is_valid(np.concatenate(paths, axis=0)), bool)

@@ -56,15 +56,6 @@ from bayeskino.planning.termination import Termination, from_config
 __all__ = ["plan"]
 
 
-def _column_scores(space: SampleSpace) -> np.ndarray:
-    """(V,) P(j | k) of every column (its rank within the type indexes ``p_variant``)."""
-    out = np.zeros(space.variant_state.size)
-    for k in range(space.states.size):
-        cols = np.flatnonzero(space.variant_state == k)
-        out[cols] = space.p_variant[k, : cols.size]
-    return out
-
-
 def _demands(space: SampleSpace, config: PlannerConfig) -> tuple[int, ...]:
     """``require_visits`` as bit masks of state indices: the path must visit one state of each.
 
@@ -191,10 +182,9 @@ def plan(
         finishing=np.isin(space.states, space.finishing_states),
         demands=_demands(space, config),
     )
-    col_score = _column_scores(space)
     draw = int(rng.integers(space.num_draws)) if config.draws == "per_tree" else -1
     p_start = _start_distribution(space, problem)
-    select_child = ChildPMF(start=p_start[space.variant_state] * col_score, p_next=space.p_next, draw=draw)
+    select_child = ChildPMF.of(space, p_start, draw)
     d_root = float(np.linalg.norm(ee0 - problem.goal_position))
 
     strategies = _strategies(

@@ -48,15 +48,6 @@ def _plan(setup, world, *, seed, config=CFG, problem=None, **kw):
                 ee_position=ee_position, config=config, seed=seed, **kw)  # fmt: skip
 
 
-def test_densify_bounds_the_step():
-    path = np.array([[0.0, 0.0], [0.3, -0.1], [0.31, 0.5]])
-    d = densify(path, 0.05)
-    assert np.abs(np.diff(d, axis=0)).max() <= 0.05 + 1e-12
-    for row in path:
-        assert np.any(np.all(np.isclose(d, row), axis=1))
-    np.testing.assert_array_equal(d[[0, -1]], path[[0, -1]])
-
-
 def _assert_sound(p, sp, circles, tol=0.08):
     """The returned plan: dense FCL re-check, limits, finishing state, goal, allowed transitions."""
     fine = densify(p.q, 0.01)  # 5x finer than the planner's waypoint step

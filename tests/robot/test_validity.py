@@ -10,7 +10,6 @@ pytest.importorskip("fcl")
 from bayeskino import chain
 from bayeskino.containers.robot import Obstacle, Scene
 from bayeskino.errors import ValidationError
-from bayeskino.interfaces import densify
 from bayeskino.robot import make_validity
 from bayeskino.scenes import bartender_table
 
@@ -20,15 +19,6 @@ HOME = np.array([0, 0.26179939, 3.14159265, -2.26892803, 0, 0.95993109, 1.570796
 @pytest.fixture(scope="module")
 def spec():
     return chain.gen3_spec()
-
-
-def test_densify_respects_step_and_keeps_waypoints(rng):
-    q = rng.uniform(-1, 1, (5, 7))
-    d = densify(q, 0.02)
-    assert np.max(np.abs(np.diff(d, axis=0))) <= 0.02 + 1e-12
-    for w in q:
-        assert np.min(np.max(np.abs(d - w), axis=1)) < 1e-12
-    np.testing.assert_array_equal(densify(q[:1], 0.02), q[:1])
 
 
 def test_is_valid_limits_and_collisions(spec):

@@ -49,7 +49,7 @@ from bayeskino.containers import PlanStatus, SampleSpace
 from bayeskino.interfaces import EndEffectorFn, MotionValidator, StateValidityChecker
 from bayeskino.planning.motions import checkpoints
 from bayeskino.planning.nodes import Pool, Tree
-from bayeskino.planning.strategies import Strategies
+from bayeskino.planning.strategies import Repair, Strategies
 from bayeskino.planning.termination import Progress, Termination
 
 __all__ = ["ChildPMF", "GoalTest", "Growth", "TreeLimits", "grow", "visits_ok"]
@@ -144,6 +144,45 @@ class Growth:
     num_motion_checks: int
 
 
+def _in_collision(
+    q_par: np.ndarray,
+    cand_cols: list[int],
+    cand_offs: list[np.ndarray | None],
+    trajs: list[np.ndarray],
+    step: float,
+    is_valid: StateValidityChecker,
+    check_motion: MotionValidator,
+    repair: Repair | None,
+) -> tuple[list[bool], list[bool], int, int]:
+    """Line 11 for the candidates from ``q_par`` (J,): which are valid, which were repaired, the check counts.
+
+    One candidate and no repair: ``check_motion`` of its checkpoints (the paper's test). Else one
+    ``is_valid`` call over every candidate's checkpoints, and the repair of the failed ones
+    (``trajs`` and ``cand_offs`` are updated in place where a repair succeeds).
+
+    Returns:
+        ``(ok, repaired, motion checks, state checks)``.
+    """
+    paths = [checkpoints(q_par + t, step) for t in trajs]
+    n_motion, n_state = len(paths), sum(p.shape[0] for p in paths)
+    repaired = [False] * len(paths)
+    if not paths:  # the extension offered nothing to check
+        return [], repaired, 0, 0
+    if len(paths) == 1 and repair is None:
+        return [bool(check_motion(paths[0]))], repaired, n_motion, n_state
+    flags = np.asarray(is_valid(np.concatenate(paths, axis=0)), bool)
+    seg_flags = np.split(flags, np.cumsum([p.shape[0] for p in paths])[:-1])
+    ok = [bool(f.all()) for f in seg_flags]
+    if repair is not None and not all(ok):
+        for i, t_new, off_new, n_checked in repair(q_par, cand_cols, cand_offs, trajs, seg_flags, ok):
+            n_motion += 1
+            n_state += n_checked
+            if t_new is not None:
+                trajs[i], ok[i], repaired[i] = t_new, True, True
+                cand_offs[i] = off_new
+    return ok, repaired, n_motion, n_state
+
+
 def grow(
     q0: np.ndarray,
     d_root: float,
@@ -202,31 +241,18 @@ def grow(
         if total <= 0:  # 20: G.remove(parentN) — nothing left to draw from it
             pool.remove(node)
             continue
-        # 8: children < K (depth < D holds for every pool node: deeper ones never enter it, line 17)
+        # 8: children < K and depth < D hold for every pool node (line 17 and line 20 keep G so)
         b = int(min(limits.batch_children, max_k - tree.children[node], np.count_nonzero(w)))
         cols = rng.choice(pmf.size, size=b, replace=False, p=w / total)  # 9: k, j = SELECT_CHILD(...), no replacement
         rem[cols] = False
         q_par = tree.q[node]
         cand_cols, cand_offs, trajs = ext.candidates(cols, q_par, rng)  # 10: Δq = E(k, j)
-        paths = [checkpoints(q_par + t, limits.waypoint_step) for t in trajs]
-        n_motion_checks += len(paths)
-        n_state_checks += sum(p.shape[0] for p in paths)
-        repaired = [False] * len(paths)
-        if not paths:  # the extension offered nothing to check
-            ok = []
-        elif len(paths) == 1 and repair is None:
-            ok = [bool(check_motion(paths[0]))]  # 11: IN_COLLISION(parentN.q + Δq), every waypoint
-        else:  # 11, batched: one is_valid call, per-waypoint flags for the repair
-            flags = np.asarray(is_valid(np.concatenate(paths, axis=0)), bool)
-            seg_flags = np.split(flags, np.cumsum([p.shape[0] for p in paths])[:-1])
-            ok = [bool(f.all()) for f in seg_flags]
-            if repair is not None and tree.children[node] < max_k and not all(ok):
-                for i, t_new, off_new, n_checked in repair(q_par, cand_cols, cand_offs, trajs, seg_flags, ok):
-                    n_motion_checks += 1
-                    n_state_checks += n_checked
-                    if t_new is not None:
-                        trajs[i], ok[i], repaired[i] = t_new, True, True
-                        cand_offs[i] = off_new
+        # 11: IN_COLLISION(parentN.q + Δq), every waypoint of every candidate; then the repair, if any
+        ok, repaired, n_motion, n_state = _in_collision(
+            q_par, cand_cols, cand_offs, trajs, limits.waypoint_step, is_valid, check_motion, repair
+        )
+        n_motion_checks += n_motion
+        n_state_checks += n_state
         good = [i for i, o in enumerate(ok) if o]  # 12: else (collision-free)
         if good:
             q_new = np.stack([q_par + trajs[i][-1] for i in good])

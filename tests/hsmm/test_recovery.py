@@ -11,16 +11,14 @@ from smoke_cache import SMOKE_DIR
 
 from bayeskino.containers.hsmm import HSMMConfig
 
-ANCHOR = Path(__file__).resolve().parents[3] / "shared" / "data" / "hsmm_anchor"
+#: The anchor data sets, shipped with the tests (copies of ../shared/data/hsmm_anchor; PROVENANCE.md there).
+ANCHOR = Path(__file__).resolve().parents[1] / "data" / "hsmm_anchor"
 
 
 def _anchor_fit(seed: int):
     from bayeskino import hsmm
 
-    path = ANCHOR / f"anchor_seed{seed}.npz"
-    if not path.is_file():
-        pytest.skip(f"anchor data not found at {path}")
-    data = np.load(path)
+    data = np.load(ANCHOR / f"anchor_seed{seed}.npz")  # a missing file fails the test: it ships with the tests
     cfg = HSMMConfig(max_states=20, max_duration=250, num_chains=4, num_warmup=60, num_samples=40)
     post = hsmm.fit_arrays(list(data["X"]), cfg, key=seed)
     return data, post

@@ -3,9 +3,13 @@
 ``demos → one HSMM per task slice → primitive extraction + CNMP training → libraries →
 sample spaces → the evaluation trials → a report``. Every stage's output is saved through
 :mod:`bayeskino.io` in the run folder under a name that carries a hash of the stage's inputs
-and configuration; rerunning with the same folder reuses finished stages, ``force=True``
-recomputes them. Artifacts are written atomically, so an interrupted run leaves only complete
-artifacts behind and a rerun picks up where it stopped.
+and configuration and of the code that computes it (:data:`STAGE_SOURCES`: the package version
+and a hash of the stage's source files; an upstream stage's key chains into the keys downstream);
+rerunning with the same folder reuses finished stages whose code is unchanged, ``force=True``
+(``bayeskino run --fresh``) recomputes them. Next to each artifact a ``.json`` file records the
+code it came from, and the report says per stage whether it was reused or computed. Artifacts are
+written atomically, so an interrupted run leaves only complete artifacts behind and a rerun picks
+up where it stopped.
 """
 
 from __future__ import annotations
@@ -33,9 +37,190 @@ from bayeskino.evaluation.run import EvaluationConfig
 from bayeskino.io import content_hash, load, save
 from bayeskino.report import _config_json
 
-__all__ = ["PipelineConfig", "PipelineResult", "run"]
+__all__ = [
+    "STAGE_LIBRARIES",
+    "STAGE_SOURCES",
+    "PipelineConfig",
+    "PipelineResult",
+    "StageRecord",
+    "cache_key",
+    "run",
+    "stage_code_hashes",
+    "stage_keys",
+]
 
 T = TypeVar("T")
+
+#: The bayeskino source each cached stage's computation reads, relative to the package folder
+#: (a folder stands for every ``.py`` file under it). A stage's key hashes these files and the
+#: package version, so an edit of any of them recomputes that stage, and the stages after it
+#: through their keys, which contain the upstream stage's key. Every list is the stage's own
+#: package(s), the containers it reads and writes, and what they import (``tests/test_stage_keys.py``
+#: checks that the lists cover the stages' static imports). Left out of every list:
+#: ``errors.py``, ``interfaces.py`` (messages and protocols; no numbers), ``io.py`` (an artifact
+#: whose format changed fails to load and is recomputed) and ``report.py``, ``figures.py``,
+#: ``viz/``, ``cli/`` (they read the stages' results, never write them). ``pipeline.py`` passes
+#: the hsmm and library stages only arguments that are in their keys, so it is in the trials'
+#: list alone (the trials' set-up, goals and start posture, is computed here).
+STAGE_SOURCES: dict[str, tuple[str, ...]] = {
+    # the built-in synthetic demonstrations: the generator, the arm (FK/IK for the task points)
+    "demos": (
+        "demos/", "chain.py", "assets/gen3.urdf",
+        "containers/demos.py", "containers/robot.py", "containers/_validate.py",
+    ),
+    # one HSMM fit per slice: the sampler, the slice arrays it reads, the posterior it writes
+    "hsmm": ("hsmm/", "containers/demos.py", "containers/hsmm.py", "containers/_validate.py"),
+    # instances, CNMP training, variants and scores (and the ground-truth segmentation of --segmentation truth)
+    "library": (
+        "primitives/", "containers/demos.py", "containers/hsmm.py", "containers/primitives.py",
+        "containers/_validate.py",
+    ),
+    # sample spaces, Algorithm 1 and the baselines, collision checking, timing, the trials
+    "trials": (
+        "evaluation/", "planning/", "robot/", "timing.py", "scenes.py", "chain.py", "assets/gen3.urdf",
+        "demos/task.py", "containers/", "pipeline.py",
+    ),
+}  # fmt: skip
+
+#: The third-party distributions whose versions key each stage as well (a JAX or torch upgrade
+#: changes the random streams and the floating-point results as surely as an edit does).
+STAGE_LIBRARIES: dict[str, tuple[str, ...]] = {
+    "demos": ("numpy", "scipy"),
+    "hsmm": ("numpy", "jax", "jaxlib", "numpyro"),
+    "library": ("numpy", "torch", "pyro-ppl"),
+    "trials": ("numpy", "scipy", "torch", "pytorch-kinematics"),
+}
+
+
+def _package_root() -> Path:
+    return Path(__file__).resolve().parent
+
+
+def _source_files(stage: str, root: Path) -> list[Path]:
+    """The files of ``STAGE_SOURCES[stage]`` under ``root``, sorted; a missing entry raises ConfigError."""
+    files: set[Path] = set()
+    for entry in STAGE_SOURCES[stage]:
+        path = root / entry
+        if entry.endswith("/") and path.is_dir():
+            files.update(p for p in path.rglob("*.py") if "__pycache__" not in p.parts)
+        elif path.is_file():
+            files.add(path)
+        else:
+            raise ConfigError(
+                f"STAGE_SOURCES[{stage!r}] names {entry!r}, which is not in {root}; a module moved: update the "
+                "list in bayeskino/pipeline.py so that the stage cache sees edits of it."
+            )
+    return sorted(files)
+
+
+def _library_versions(stage: str) -> dict[str, str]:
+    import importlib.metadata as md
+
+    out = {}
+    for name in STAGE_LIBRARIES[stage]:
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def stage_code_hashes(source_root: str | os.PathLike[str] | None = None) -> dict[str, str]:
+    """Per cached stage, a hash of the code that computes it.
+
+    Args:
+        source_root: the ``bayeskino`` package folder to read (default: the imported package's);
+            tests point it at an edited copy.
+
+    Returns:
+        Stage kind (``demos``, ``hsmm``, ``library``, ``trials``) -> 16 hex digits: SHA-256 of the
+        package version, the versions of :data:`STAGE_LIBRARIES` and the paths and bytes of the
+        files of :data:`STAGE_SOURCES`.
+
+    Raises:
+        ConfigError: a file of :data:`STAGE_SOURCES` does not exist under ``source_root``.
+    """
+    from bayeskino import __version__
+
+    root = Path(source_root) if source_root is not None else _package_root()
+    out = {}
+    for stage in STAGE_SOURCES:
+        h = hashlib.sha256(f"bayeskino {__version__}\n".encode())
+        h.update(json.dumps(_library_versions(stage), sort_keys=True).encode())
+        for path in _source_files(stage, root):
+            h.update(b"\0" + path.relative_to(root).as_posix().encode() + b"\0")
+            h.update(path.read_bytes())
+        out[stage] = h.hexdigest()[:16]
+    return out
+
+
+def cache_key(stages: tuple[str, ...], *parts: Any, source_root: str | os.PathLike[str] | None = None) -> str:
+    """A cache key for a computation outside :func:`run` (figure scripts, notebooks) done by stages' code.
+
+    Args:
+        stages: the stage kinds whose code the computation runs (keys of :data:`STAGE_SOURCES`).
+        parts: its inputs and settings (configs, seeds, content hashes), hashed as in the stage keys.
+        source_root: as in :func:`stage_code_hashes`.
+
+    Returns:
+        16 hex digits that change with ``parts``, the package version and the stages' source.
+    """
+    code = stage_code_hashes(source_root)
+    return _key("cache", [code[s] for s in stages], *parts)
+
+
+def stage_keys(
+    config: PipelineConfig,
+    *,
+    seed: int,
+    demos_hash: str | None = None,
+    source_root: str | os.PathLike[str] | None = None,
+) -> dict[str, str]:
+    """The cache key of every stage that :func:`run` caches, before anything is computed.
+
+    Each key hashes the stage's configuration and seed, its code (:func:`stage_code_hashes`) and
+    the key of the stage it reads, so an edit of one stage's code changes the keys of that stage
+    and of every stage after it, and of no stage before it.
+
+    Args:
+        config: the run's configuration.
+        seed: the run's seed.
+        demos_hash: :func:`bayeskino.io.content_hash` of given demonstrations, or None for the
+            built-in ones (then the ``demos`` stage is cached too).
+        source_root: as in :func:`stage_code_hashes`.
+
+    Returns:
+        Stage label (``demos``, ``hsmm-<slice>``, ``library-<slice>``, ``trials``) -> 16 hex digits;
+        no ``hsmm-*`` with ``segmentation="truth"``, no ``demos`` with given demonstrations.
+    """
+    code = stage_code_hashes(source_root)
+    seeds = np.random.SeedSequence(seed).generate_state(8)
+    keys: dict[str, str] = {}
+    if demos_hash is None:
+        keys["demos"] = demos_ref = _key("demos", config.num_demos, seed, code["demos"])
+    else:
+        demos_ref = demos_hash
+    post_refs = []
+    for i, s in enumerate(config.slices):
+        if config.segmentation == "truth":  # the labels' posterior is made by the library stage's code
+            post_refs.append(_key("truth", demos_ref, s))
+        else:
+            keys[f"hsmm-{s}"] = _key("hsmm", demos_ref, s, config.hsmm, int(seeds[1]) + i, code["hsmm"])
+            post_refs.append(keys[f"hsmm-{s}"])
+    for i, s in enumerate(config.slices):
+        keys[f"library-{s}"] = _key(
+            "library", demos_ref, post_refs[i], config.cnmp, config.num_variants, config.score, "on_few=drop",
+            int(seeds[2]) + i, code["library"],
+        )  # fmt: skip
+    from bayeskino.evaluation.run import default_methods
+
+    # The method table is part of the key: a changed planner option recomputes the trials.
+    keys["trials"] = _key(
+        "trials", demos_ref, post_refs, [keys[f"library-{s}"] for s in config.slices], config.planner,
+        dataclasses.replace(config.evaluation, executor="any"), int(seeds[5]), config.p_min, config.num_draws,
+        int(seeds[3]), default_methods(config.planner), code["trials"],
+    )  # fmt: skip
+    return keys
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,6 +297,7 @@ class PipelineResult:
         timings: stage name -> wall time, s.
         reused: stage artifacts that were loaded instead of computed.
         config: the configuration of the run.
+        stages: per cached stage, whether it was reused and from which code (:class:`StageRecord`).
     """
 
     demos: DemoSet
@@ -123,6 +309,29 @@ class PipelineResult:
     timings: Mapping[str, float]
     reused: tuple[str, ...] = ()
     config: PipelineConfig | None = None
+    stages: Mapping[str, StageRecord] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True)
+class StageRecord:
+    """Where one cached stage's artifact came from (the report's *Stages* table).
+
+    Attributes:
+        label: the stage (``demos``, ``hsmm-<slice>``, ``library-<slice>``, ``trials``).
+        key: its cache key (:func:`stage_keys`); the artifact is ``<label>-<key>.npz``.
+        reused: loaded from the cache (True) or computed by this run (False).
+        code_hash: :func:`stage_code_hashes` of the code that computed it.
+        version: the bayeskino version that computed it.
+        computed_at: when it was computed (ISO 8601, UTC); ``"unknown"`` for an artifact
+            whose provenance file is missing.
+    """
+
+    label: str
+    key: str
+    reused: bool
+    code_hash: str
+    version: str
+    computed_at: str
 
 
 def _key(*parts: Any) -> str:
@@ -130,30 +339,62 @@ def _key(*parts: Any) -> str:
 
 
 class _Stages:
-    """Cache of stage artifacts in ``run_dir/stages`` keyed by input hashes."""
+    """Cache of stage artifacts in ``run_dir/stages`` keyed by :func:`stage_keys`.
 
-    def __init__(self, stage_dir: Path, *, force: bool) -> None:
+    Each artifact ``<label>-<key>.npz`` has a provenance file ``<label>-<key>.json`` beside it:
+    the code hash and version that computed it, when, and in how many seconds.
+    """
+
+    def __init__(self, stage_dir: Path, *, force: bool, code: Mapping[str, str]) -> None:
         self.dir = stage_dir
         self.dir.mkdir(parents=True, exist_ok=True)
         self.force = force
+        self.code = code
         self.reused: list[str] = []
+        self.records: dict[str, StageRecord] = {}
         self.timings: dict[str, float] = {}
 
     def get(self, label: str, key: str, compute: Callable[[], T], expected: type) -> T:
+        from bayeskino import __version__
+
         path = self.dir / f"{label}-{key}.npz"
+        meta_path = path.with_suffix(".json")
+        code_hash = self.code[label.split("-")[0]]
         t0 = time.perf_counter()
         if path.exists() and not self.force:
             try:
                 obj = load(path, expected_type=expected)
                 self.reused.append(label)
                 self.timings[label] = self.timings.get(label, 0.0) + time.perf_counter() - t0
+                meta = _read_meta(meta_path)
+                self.records[label] = StageRecord(
+                    label, key, True, str(meta.get("code_hash", code_hash)), str(meta.get("version", __version__)),
+                    str(meta.get("computed_at", "unknown")),
+                )  # fmt: skip
                 return obj
             except ArtifactError:
                 path.unlink(missing_ok=True)  # corrupt or stale: recompute
         obj = compute()
         save(obj, path)
-        self.timings[label] = self.timings.get(label, 0.0) + time.perf_counter() - t0
+        elapsed = time.perf_counter() - t0
+        self.timings[label] = self.timings.get(label, 0.0) + elapsed
+        stamp = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        self.records[label] = StageRecord(label, key, False, code_hash, __version__, stamp)
+        meta = {**dataclasses.asdict(self.records[label]), "compute_s": round(elapsed, 3)}
+        del meta["reused"]
+        tmp = meta_path.with_name(f".{meta_path.name}.tmp")
+        tmp.write_text(json.dumps(meta, indent=1))
+        os.replace(tmp, meta_path)
         return obj
+
+
+def _read_meta(path: Path) -> dict[str, Any]:
+    """A stage artifact's provenance file, or {} when it is missing or unreadable."""
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return meta if isinstance(meta, dict) else {}
 
 
 def _check_writable(run_dir: Path) -> None:
@@ -251,7 +492,7 @@ def run(
         config: the settings of every stage.
         seed: the run's seed; each stage derives its own from it.
         out_dir: run folder (default ``runs/<config.name>``).
-        force: recompute every stage even when its artifact exists.
+        force: recompute every stage even when its artifact exists (``bayeskino run --fresh``).
         progress: show progress bars.
         evaluate: run the evaluation trials and write the report.
         cache_dir: folder of the stage artifacts (default ``<run folder>/stages``); runs that
@@ -276,18 +517,18 @@ def run(
     stage_dir = Path(cache_dir) if cache_dir is not None else run_dir / "stages"
     if cache_dir is not None:
         _check_writable(stage_dir)
-    stages = _Stages(stage_dir, force=force)
+    keys = stage_keys(config, seed=seed, demos_hash=content_hash(demos) if demos is not None else None)
+    stages = _Stages(stage_dir, force=force, code=stage_code_hashes())
     seeds = np.random.SeedSequence(seed).generate_state(8)
     t_start = time.perf_counter()
     if demos is None:
         demos = stages.get(
             "demos",
-            _key("demos", config.num_demos, seed),
+            keys["demos"],
             lambda: demos_stage.make_bartender_demos(config.num_demos, seed=int(seeds[0])),
             DemoSet,
         )
         _check_demos(demos, config, spec)
-    demos_hash = content_hash(demos)
     posteriors: dict[str, HSMMPosterior] = {}
     libraries: dict[str, PrimitiveLibrary] = {}
     spaces: dict[str, SampleSpace] = {}
@@ -300,19 +541,16 @@ def run(
                 continue
             posteriors[s] = stages.get(
                 f"hsmm-{s}",
-                _key("hsmm", demos_hash, s, config.hsmm, int(seeds[1]) + i),
+                keys[f"hsmm-{s}"],
                 lambda s=s, i=i: _fit_hsmm(demos, config.hsmm, s, int(seeds[1]) + i),
                 HSMMPosterior,
             )
             bar.advance(task)
         task = bar.add_task("CNMP libraries", total=len(config.slices), detail="")
         for i, s in enumerate(config.slices):
-            post_hash = content_hash(posteriors[s])
             libraries[s] = stages.get(
                 f"library-{s}",
-                _key(
-                    "library", demos_hash, post_hash, config.cnmp, config.num_variants, config.score, int(seeds[2]) + i
-                ),
+                keys[f"library-{s}"],
                 lambda s=s, i=i: _build_library(demos, posteriors[s], config, int(seeds[2]) + i),
                 PrimitiveLibrary,
             )
@@ -326,7 +564,7 @@ def run(
     if evaluate:
         from bayeskino.containers.robot import Scene
         from bayeskino.demos.task import bartender_task, mean_start_posture
-        from bayeskino.evaluation.run import default_methods, make_context, run_trials
+        from bayeskino.evaluation.run import make_context, run_trials
         from bayeskino.scenes import bartender_table
 
         geometry = bartender_task(spec)
@@ -337,16 +575,12 @@ def run(
             demos, spec, Scene((), bartender_table(), "bartender"), posteriors, libraries, spaces,
             config.evaluation, config.planner, start_q=start_q, goals=goals, seed=int(seeds[4]),
         )  # fmt: skip
-        key = _key("trials", demos_hash, [content_hash(x) for x in (*posteriors.values(), *libraries.values())],
-                   config.planner, dataclasses.replace(config.evaluation, executor="any"), int(seeds[5]),
-                   config.p_min, config.num_draws, default_methods(config.planner))  # fmt: skip
-        # The method table is part of the key: a changed planner option recomputes the trials.
         failed: Counter[str] = Counter()
         with _progress(progress) as bar:
             task = bar.add_task("trials", total=config.evaluation.num_trials, detail="")
             trials = stages.get(
                 "trials",
-                key,
+                keys["trials"],
                 lambda: run_trials(
                     ctx, config.evaluation, seed=int(seeds[5]),
                     progress=lambda n: bar.update(task, completed=n, detail=_failures(failed)),
@@ -366,6 +600,7 @@ def run(
         timings=timings,
         reused=tuple(stages.reused),
         config=config,
+        stages=dict(stages.records),
     )
     if evaluate:
         from bayeskino.report import write_report

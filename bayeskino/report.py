@@ -310,6 +310,31 @@ def _atomic_write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def _stage_json(record: Any) -> dict[str, Any]:
+    """A :class:`bayeskino.pipeline.StageRecord` as report.json's entry: ``status`` reused/computed and its fields."""
+    out = {"status": "reused" if record.reused else "computed"}
+    out.update(
+        {f.name: getattr(record, f.name) for f in dataclasses.fields(record) if f.name not in ("label", "reused")}
+    )
+    return out
+
+
+def _stages_intro() -> str:
+    return (
+        "A stage is reused from the cache when its inputs, settings and code (the bayeskino version and a hash "
+        "of the source files it depends on, `bayeskino.pipeline.STAGE_SOURCES`) are those of an earlier run; "
+        "`bayeskino run --fresh` recomputes every stage."
+    )
+
+
+def _stage_cells(record: Any) -> str:
+    """The artifact / code hash / version cells of one row of the *Stages* table (dashes: not cached)."""
+    if record is None:
+        return "— | — | —"
+    status = f"reused (computed {record.computed_at})" if record.reused else "computed"
+    return f"{status} | `{record.code_hash}` | {record.version}"
+
+
 def write_report(result: Any, config: Any, *, seed: int, figures: bool = True) -> dict[str, Any]:
     """Write ``report.md``, ``report.json`` and (optionally) the figures into ``result.run_dir``.
 
@@ -342,6 +367,8 @@ def write_report(result: Any, config: Any, *, seed: int, figures: bool = True) -
         "versions": versions(),
         "timings_s": dict(result.timings),
         "reused_stages": list(result.reused),
+        # per cached stage: reused or computed, its key, and the code (hash, version) that computed it
+        "stages": {label: _stage_json(r) for label, r in getattr(result, "stages", {}).items()},
         "slices": slices,
         "hsmm_convergence": {"rhat_threshold": rhat_threshold(), "slices": convergence},
     }
@@ -412,15 +439,17 @@ def write_report(result: Any, config: Any, *, seed: int, figures: bool = True) -
         convergence_table_markdown(result.posteriors),
         "",
     ]
-    md += ["## Stages", "", "| stage | time (s) |", "|---|---|"]
-    md += [f"| {k} | {v:.1f} |" for k, v in result.timings.items()]
+    md += ["## Stages", "", _stages_intro(), "", "| stage | time (s) | artifact | code hash | bayeskino |",
+           "|---|---|---|---|---|"]  # fmt: skip
+    records = getattr(result, "stages", {})
+    md += [f"| {k} | {v:.1f} | {_stage_cells(records.get(k))} |" for k, v in result.timings.items()]
     md += ["", "## Slices", "", "| slice | used HSMM states | primitive types | variants |", "|---|---|---|---|"]
     md += [
         f"| {s} | {v['num_used_states']} | {len(v['library_types'])} | {v['num_variants']} |" for s, v in slices.items()
     ]
     if fig_paths:
         md += ["", "## Figures", ""] + [f"![{p}]({p})" for p in fig_paths]
-    md += ["", f"Reused stages: {', '.join(result.reused) or 'none'}.", ""]
+    md += ["", f"Reused stages: {', '.join(result.reused) or 'none'}.", ""]  # details: the Stages table
     report = strict_json(report)
     _atomic_write(run_dir / "report.json", json.dumps(report, indent=2, allow_nan=False))
     _atomic_write(run_dir / "report.md", "\n".join(md))

@@ -13,7 +13,7 @@ from bayeskino.cli._usage import load_demo_set, usage_error
 from bayeskino.errors import BayeskinoError, ConfigError
 
 if TYPE_CHECKING:
-    from bayeskino.pipeline import PipelineConfig
+    from bayeskino.pipeline import PipelineConfig, PipelineResult
 
 #: Configuration fields -> the ``bayeskino run`` options that set them (for error messages).
 RUN_OPTIONS = {
@@ -73,6 +73,23 @@ def run_config(
     )
 
 
+def stages_line(result: PipelineResult) -> str:
+    """The run's one line on its cached stages: which were reused, and from which code.
+
+    ``stages: reused demos, hsmm-pick (code 1a2b..., bayeskino 0.1.0); computed library-pick (...)``;
+    ``--fresh`` recomputes the reused ones.
+    """
+    groups: dict[bool, dict[tuple[str, str], list[str]]] = {True: {}, False: {}}
+    for label, rec in result.stages.items():
+        groups[rec.reused].setdefault((rec.code_hash, rec.version), []).append(label)
+    parts = []
+    for reused, word in ((True, "reused"), (False, "computed")):
+        for (code, version), labels in groups[reused].items():
+            parts.append(f"{word} {', '.join(labels)} (code {code}, bayeskino {version})")
+    tail = " (--fresh recomputes them)" if groups[True] else ""
+    return f"stages: {'; '.join(parts) or 'none cached'}{tail}"
+
+
 @app.command("run")
 def run_command(
     demos: Path | None = typer.Option(
@@ -85,7 +102,10 @@ def run_command(
     name: str = typer.Option("default", "--name", help="Run name."),
     seed: int = typer.Option(0, "--seed", help="Seed of the whole run."),
     quick: bool = typer.Option(False, "--quick", help="Small profile that finishes in about a minute."),
-    force: bool = typer.Option(False, "--force", help="Recompute every stage."),
+    fresh: bool = typer.Option(
+        False, "--fresh", help="Recompute every stage instead of reusing the cached ones of an earlier run."
+    ),
+    force: bool = typer.Option(False, "--force", help="Same as --fresh."),
     trials: int | None = typer.Option(None, "--trials", help="Number of evaluation trials (default 100)."),
     executor: str = typer.Option("local", "--executor", help="local, local:N, inline or dask://HOST:PORT."),
     methods: str | None = typer.Option(
@@ -109,7 +129,7 @@ def run_command(
             figures=not no_figures, segmentation=segmentation,
         )  # fmt: skip
         demo_set = load_demo_set(demos, command="run") if demos is not None else None
-        result = pipeline.run(demo_set, config, seed=seed, out_dir=out, force=force)
+        result = pipeline.run(demo_set, config, seed=seed, out_dir=out, force=fresh or force)
     except BayeskinoError as exc:
         raise usage_error(exc, RUN_OPTIONS) from None
     if result.trials is not None:
@@ -121,4 +141,5 @@ def run_command(
         )
     for line in convergence_warnings(result.posteriors):
         typer.echo(f"warning: {line}")
+    typer.echo(stages_line(result))
     typer.echo(f"report: {result.run_dir / 'report.md'}  (total {result.timings.get('total', float('nan')):.0f} s)")

@@ -15,6 +15,18 @@ CACHE = Path(__file__).parent / "_cache"
 SMOKE_CACHE = Path(os.environ.get("BAYESKINO_SMOKE_CACHE", Path(__file__).parents[1] / "runs" / "ci-smoke"))
 
 
+def cached_path(name: str, stages: tuple[str, ...], *parts: Any, folder: Path = CACHE) -> Path:
+    """Where a figure script caches a computation: ``folder / f"{name}-{key}.npz"``.
+
+    The key (:func:`bayeskino.pipeline.cache_key`) hashes ``parts`` (settings, seeds) and the code of
+    ``stages`` (``"demos"``, ``"hsmm"``, ``"library"``), as the pipeline's stage keys do, so an edit
+    of the sampler or the CNMP makes the scripts recompute instead of drawing older code's results.
+    """
+    from bayeskino.pipeline import cache_key
+
+    return folder / f"{name}-{cache_key(stages, name, *parts)}.npz"
+
+
 def pipeline_result(*, smoke: bool, trials: int = 20) -> Any:
     """The pipeline run of the figures: the quick profile in smoke mode, the default otherwise.
 

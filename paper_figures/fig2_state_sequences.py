@@ -2,8 +2,9 @@
 
 Usage: ``python paper_figures/fig2_state_sequences.py --out DIR [--quick]``. One panel file per
 task slice (``fig2_<slice>.png``, plus PDF unless ``--quick``), with the ground-truth phases as a
-strip along the bottom. Fits the HSMM here (or loads ``_cache/hsmm_<slice>.npz`` when present);
-``--quick`` draws the quick pipeline run's fits instead (shared with the tests' smoke run).
+strip along the bottom. Fits the HSMM here (or loads ``_cache/hsmm_<slice>-<key>.npz``, keyed by
+the data, the settings and the sampler's code, when present); ``--quick`` draws the quick
+pipeline run's fits instead (shared with the tests' smoke run).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 sys.path.insert(0, str(Path(__file__).parent))
 
 import matplotlib.pyplot as plt
-from _common import CACHE, pipeline_result
+from _common import CACHE, cached_path, pipeline_result
 
 from bayeskino.containers.hsmm import HSMMConfig, HSMMPosterior
 from bayeskino.demos import make_bartender_demos
@@ -27,10 +28,11 @@ from bayeskino.viz.hsmm import plot_state_sequences
 
 
 def posterior_for(demos, name: str, *, seed: int = 0) -> HSMMPosterior:
-    """The default HSMM fit of one slice of ``demos`` (cached in ``_cache/hsmm_<slice>.npz``)."""
+    """The default HSMM fit of one slice of ``demos`` (cached in ``_cache/hsmm_<slice>-<key>.npz``)."""
     from bayeskino import hsmm
+    from bayeskino.io import content_hash
 
-    path = CACHE / f"hsmm_{name}.npz"
+    path = cached_path(f"hsmm_{name}", ("hsmm",), content_hash(demos), HSMMConfig(), seed)
     if path.is_file():
         return load(path, HSMMPosterior)
     post = hsmm.fit(demos, HSMMConfig(), key=seed, slice_name=name)

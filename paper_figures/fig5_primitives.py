@@ -2,7 +2,8 @@
 
 Usage: ``python paper_figures/fig5_primitives.py --out DIR [--smoke]``. The libraries are built
 from the ground-truth segmentation of the synthetic demos (so the figure shows the primitives
-stage alone) and cached in ``paper_figures/_cache/fig5`` (git-ignored). End-effector paths are
+stage alone) and cached in ``paper_figures/_cache/fig5`` (git-ignored; keyed by the settings and
+the code, :func:`bayeskino.pipeline.cache_key`). End-effector paths are
 the tool-frame positions by FK (:mod:`bayeskino.chain`), each variant started at the mean start
 posture of its type's instances.
 """
@@ -36,7 +37,8 @@ def main(out_dir: str | os.PathLike[str], *, smoke: bool) -> list[Path]:
     from bayeskino.chain import ee_pose, gen3_spec
     from bayeskino.containers import CNMPConfig, PrimitiveLibrary
     from bayeskino.demos import make_bartender_demos
-    from bayeskino.io import load, save
+    from bayeskino.io import content_hash, load, save
+    from bayeskino.pipeline import cache_key
     from bayeskino.primitives import build_library, extract, posterior_from_labels
     from bayeskino.viz.primitives import PrimitivePanel, plot_primitives
 
@@ -49,8 +51,10 @@ def main(out_dir: str | os.PathLike[str], *, smoke: bool) -> list[Path]:
     cache = CACHE / ("smoke" if smoke else "full")
     cache.mkdir(parents=True, exist_ok=True)
     libraries: dict[str, PrimitiveLibrary] = {}
+    demos_hash = content_hash(demos)
     for sl in sorted({p[1] for p in PANELS}):
-        path = cache / f"library_{sl}.npz"
+        # keyed like the pipeline's stages: an edit of the CNMP code trains the libraries anew
+        path = cache / f"library_{sl}-{cache_key(('library',), 'fig5', demos_hash, sl, config, 0)}.npz"
         if path.is_file():
             libraries[sl] = load(path, PrimitiveLibrary)
         else:

@@ -13,24 +13,26 @@ from bayeskino.errors import ValidationError
 __all__ = ["TrialResult", "TrialResults", "wilson_interval"]
 
 
-def wilson_interval(successes: int, n: int, *, z: float = 1.959963984540054) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (default 95 %).
+def wilson_interval(successes: int, n: int, *, confidence_level: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion, through ``scipy.stats.binomtest``.
 
     Args:
         successes: number of successes k.
         n: number of trials (> 0).
-        z: normal quantile of the two-sided level.
+        confidence_level: two-sided level of the interval.
 
     Returns:
         (lower, upper) bounds in [0, 1].
+
+    Raises:
+        ValidationError: ``n <= 0`` or ``successes`` outside ``[0, n]``.
     """
     if n <= 0 or not 0 <= successes <= n:
         raise ValidationError(f"wilson_interval: needs 0 <= successes <= n and n > 0, got {successes}/{n}.")
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return float(max(0.0, centre - half)), float(min(1.0, centre + half))
+    from scipy.stats import binomtest  # scipy.stats costs ~0.3 s: not at ``import bayeskino``
+
+    ci = binomtest(int(successes), int(n)).proportion_ci(confidence_level=confidence_level, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 @dataclass(frozen=True, slots=True)

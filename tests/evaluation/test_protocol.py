@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.stats import binomtest
 
 from bayeskino.containers.evaluation import wilson_interval
 from bayeskino.errors import ValidationError
@@ -12,12 +11,20 @@ from bayeskino.evaluation.metrics import band_amplitude, band_power_ratio, dtw_t
 from bayeskino.evaluation.protocol import trial_draws
 
 
-@pytest.mark.parametrize(("k", "n"), [(91, 100), (99, 100), (100, 100), (0, 10), (5, 7)])
-def test_wilson_matches_scipy(k: int, n: int) -> None:
-    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+@pytest.mark.parametrize(
+    ("k", "n", "low", "high"),
+    [(81, 263, 0.2553, 0.3662), (15, 148, 0.0624, 0.1605), (0, 20, 0.0, 0.1611), (1, 29, 0.0061, 0.1718)],
+)
+def test_wilson_matches_published_values(k: int, n: int, low: float, high: float) -> None:
+    """Newcombe (1998), Stat. Med. 17:857, worked examples, method 3 (Wilson score without continuity correction, 95 %).
+
+    wilson_interval calls scipy, so comparing it with scipy proves nothing; published values catch a
+    wrong method (e.g. "exact" Clopper-Pearson or the Wald interval) or a wrong default level."""
     lo, hi = wilson_interval(k, n)
-    assert lo == pytest.approx(ci.low, abs=1e-9)
-    assert hi == pytest.approx(ci.high, abs=1e-9)
+    assert lo == pytest.approx(low, abs=5e-5)
+    assert hi == pytest.approx(high, abs=5e-5)
+    lo99, hi99 = wilson_interval(k, n, confidence_level=0.99)
+    assert lo99 <= lo and hi99 >= hi
 
 
 def test_wilson_rejects_bad_counts() -> None:

@@ -322,7 +322,15 @@ def _unit(v: np.ndarray, what: str) -> np.ndarray:
 
 
 def _gaussian_smooth(v: np.ndarray, t: np.ndarray, sigma: float) -> np.ndarray:
-    """Zero-phase Gaussian smoothing along time of (F, ...) samples; ``sigma`` in seconds."""
+    """Zero-phase Gaussian smoothing along time of (F, ...) samples; ``sigma`` in seconds.
+
+    ``scipy.ndimage.gaussian_filter1d`` with the kernel cut at ceil(3 sigma / dt) samples. The ends
+    are padded by point reflection (2 v[0] - v[k]), which keeps linear trends unbiased there and
+    which no ``scipy.ndimage`` boundary mode offers, so the padding is done here and the filter
+    sees only padded samples.
+    """
+    from scipy.ndimage import gaussian_filter1d
+
     if sigma <= 0:
         return v
     dt = float(np.median(np.diff(t)))
@@ -330,14 +338,9 @@ def _gaussian_smooth(v: np.ndarray, t: np.ndarray, sigma: float) -> np.ndarray:
     if half < 1:
         return v
     half = min(half, v.shape[0] - 1)
-    x = np.arange(-half, half + 1) * dt
-    kern = np.exp(-0.5 * (x / sigma) ** 2)
-    kern /= kern.sum()
-    # Point reflection at the ends keeps linear trends unbiased there.
     padded = np.concatenate([2 * v[:1] - v[half:0:-1], v, 2 * v[-1:] - v[-2 : -half - 2 : -1]], axis=0)
-    flat = padded.reshape(padded.shape[0], -1)
-    out = np.stack([np.convolve(flat[:, c], kern, mode="valid") for c in range(flat.shape[1])], axis=1)
-    return out.reshape(v.shape)
+    out = gaussian_filter1d(np.asarray(padded, float), sigma / dt, axis=0, radius=half, mode="nearest")
+    return out[half : half + v.shape[0]]
 
 
 def _check_keypoints(kp: ArmKeypoints) -> int:

@@ -116,12 +116,18 @@ def _stops(speed: np.ndarray, stop_speed: float, n_stop: int) -> list[tuple[int,
 
 
 def _moving_average(x: np.ndarray, width: int) -> np.ndarray:
-    """Centred moving average of a (T,) signal over ``width`` samples (shorter windows at the ends)."""
-    width = min(width, x.size - 1 + x.size % 2)  # odd and no longer than x (np.convolve "same")
+    """Centred moving average of a (T,) signal over ``width`` samples (shorter windows at the ends).
+
+    ``scipy.ndimage.uniform_filter1d`` with zeros outside, divided by the same filter of ones: each
+    output is the mean of the samples its window covers.
+    """
+    from scipy.ndimage import uniform_filter1d
+
+    width = min(width, x.size - 1 + x.size % 2)  # odd and no longer than x
     if width <= 1:
         return x
-    kern = np.ones(width)
-    return np.convolve(x, kern, mode="same") / np.convolve(np.ones_like(x), kern, mode="same")
+    x = np.asarray(x, float)
+    return uniform_filter1d(x, width, mode="constant") / uniform_filter1d(np.ones_like(x), width, mode="constant")
 
 
 def tool_path(spec: RobotSpec, demo: Demonstration, *, smoothing: float = 0.1) -> tuple[np.ndarray, np.ndarray]:

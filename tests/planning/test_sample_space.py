@@ -132,3 +132,26 @@ def test_path_log_prob(reach):
     expect = np.log(sp.p_variant[0, 2]) + np.log(sp.p_next[1, 0, c1])
     assert path_log_prob(sp, np.array([c0, c1]), draw=1) == pytest.approx(expect)
     assert path_log_prob(sp, np.array([c1]), draw=1) == -np.inf  # 7 is not a start state
+
+
+def test_scores_are_renormalised_over_each_type_s_variants(reach):
+    """Eq. (2) with the sum over the variants j of type k: the space does not depend on the scores' scale per type.
+
+    The toy libraries' scores sum to 1 per type to rounding, so the renormalisation never acted in
+    the other tests; ``PrimitiveLibrary`` accepts per-type sums within 1e-6 of 1, so the scores here
+    are scaled per type by 1 + 9e-7, 1 - 9e-7 and 1 + 4.5e-7. Bugs it catches: no renormalisation
+    (rows then miss 1 by ~1e-7), and the paper's index slip, a sum over all types (rows of 1/3).
+    """
+    import dataclasses
+
+    post, lib = reach
+    factor = {s: 1.0 + f for s, f in zip(lib.states, (9e-7, -9e-7, 4.5e-7), strict=True)}
+    scaled = dataclasses.replace(
+        lib, variants=tuple(dataclasses.replace(v, score=v.score * factor[v.state]) for v in lib.variants)
+    )
+    sums = np.array([sum(v.score for v in scaled.variants_of(s)) for s in scaled.states])
+    assert np.all(np.abs(sums - 1.0) > 4e-7)
+    ref = build_sample_space(post, lib, p_min=0.0, num_draws=None, seed=0)
+    got = build_sample_space(post, scaled, p_min=0.0, num_draws=None, seed=0)
+    np.testing.assert_allclose(got.p_next.sum(-1), 1.0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got.p_next, ref.p_next, rtol=1e-12, atol=1e-15)

@@ -145,8 +145,6 @@ def test_chained_sequences_have_known_boundaries() -> None:
 )
 def test_hsmm_segments_chained_shapes() -> None:
     hsmm = pytest.importorskip("bayeskino.hsmm")
-    if not hasattr(hsmm, "fit_arrays"):
-        pytest.skip("bayeskino.hsmm.fit_arrays is not written yet")
     from bayeskino.containers import HSMMConfig
 
     feats, labels = chained_sequences(SHAPES[:3])

@@ -60,11 +60,11 @@ table = hsmm.summary(post)
 table.head(12)
 
 # %%
-from bayeskino.hsmm.arviz import posterior_variables
-from bayeskino.viz.hsmm import plot_trace_rank
+import arviz as az
 
-variables, _, _ = posterior_variables(post)
-fig = plot_trace_rank({k: v for k, v in variables.items() if v.ndim == 2})
+scalars = [v for v in ("log_likelihood", "num_segments", "num_used_states") if v in idata.posterior]
+az.plot_trace(idata, var_names=scalars, compact=False)
+az.plot_rank(idata, var_names=scalars)
 
 # %% [markdown]
 # Posterior predictive durations of each used state (in seconds), which the timing stage uses:

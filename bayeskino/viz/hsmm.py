@@ -1,13 +1,14 @@
-"""Figures of the segmentation: state sequences over joint angles (Fig. 2), trace and rank plots.
+"""Figures of the segmentation: state sequences over joint angles (Fig. 2).
 
-Functions take containers and numpy arrays only (no JAX, no arviz): rank plots are computed here
-from the pooled ranks of the draws, as in Vehtari et al. (2021).
+Functions take containers and numpy arrays only (no JAX, no arviz). Trace and rank plots of the
+sampler are arviz's own (``arviz.plot_trace`` / ``arviz.plot_rank`` of ``hsmm.to_inference_data``;
+see ``paper_figures/fig_hsmm_diagnostics.py``).
 """
 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -16,7 +17,7 @@ from matplotlib.figure import Figure
 
 from bayeskino.containers.hsmm import HSMMPosterior
 
-__all__ = ["plot_state_sequence", "plot_state_sequences", "plot_trace_rank", "state_colors"]
+__all__ = ["plot_state_sequence", "plot_state_sequences", "state_colors"]
 
 
 def state_colors(num_states: int) -> np.ndarray:
@@ -99,47 +100,5 @@ def plot_state_sequences(
         axes[i, 0].set_title(f"demonstration {i}", fontsize=8, loc="left")
     axes[-1, 0].set_xlabel("time (s)")
     fig.suptitle(title or f"{posterior.slice_name}: {posterior.used_states.size} states", fontsize=10)
-    fig.tight_layout()
-    return fig
-
-
-def _ranks(x: np.ndarray) -> np.ndarray:
-    flat = x.ravel()
-    order = np.argsort(flat, kind="stable")
-    r = np.empty(flat.size)
-    r[order] = np.arange(flat.size)
-    return r.reshape(x.shape)
-
-
-def plot_trace_rank(variables: Mapping[str, np.ndarray], *, bins: int = 20) -> Figure:
-    """Trace (left) and rank histograms per chain (right) of scalar (chain, draw) quantities.
-
-    Args:
-        variables: name -> (C, D) draws (label-invariant or relabelled scalars).
-        bins: rank histogram bins.
-
-    Returns:
-        The figure; uniform rank histograms in every chain indicate mixing.
-    """
-    names = list(variables)
-    fig, axes = plt.subplots(len(names), 2, figsize=(9, 1.9 * len(names) + 0.4), squeeze=False)
-    for row, name in enumerate(names):
-        x = np.asarray(variables[name], float)
-        c = x.shape[0]
-        for ci in range(c):
-            axes[row, 0].plot(x[ci], lw=0.7, alpha=0.8, label=f"chain {ci}")
-        axes[row, 0].set_ylabel(name, fontsize=8)
-        r = _ranks(x)
-        edges = np.linspace(0, r.size, bins + 1)
-        for ci in range(c):
-            h, _ = np.histogram(r[ci], bins=edges)
-            axes[row, 1].step(np.arange(bins), h + ci * 0.0, where="mid", lw=1.0, label=f"chain {ci}")
-        axes[row, 1].axhline(x.shape[1] / bins, color="k", lw=0.7, ls="--")
-        axes[row, 1].set_yticks([])
-    axes[0, 0].set_title("trace", fontsize=9)
-    axes[0, 1].set_title("rank histogram per chain", fontsize=9)
-    axes[-1, 0].set_xlabel("draw")
-    axes[-1, 1].set_xlabel("rank bin")
-    axes[0, 0].legend(fontsize=6, loc="upper right")
     fig.tight_layout()
     return fig

@@ -1,8 +1,9 @@
 """Leave-one-demonstration-out checks on the synthetic bartender demos (all three slices).
 
-One batched cross-validation run per slice (5 folds × its types) serves three checks:
+One batched cross-validation run per slice (5 folds × its types) serves two checks:
 calibrated coverage of the 90/95 % intervals, generalisation beyond the straight line on the
-non-straight types, and exact conditioning on held-out endpoints.
+non-straight types. A cheap toy check that a held-out demonstration leaks into neither its fold's
+training nor its calibration.
 """
 
 from __future__ import annotations
@@ -69,8 +70,32 @@ def test_beats_the_straight_line_on_nonstraight_types(slice_cv, bartender):
         assert cv.rmse(s) < 0.8 * line, (name, cv.rmse(s), line)
 
 
-def test_heldout_endpoint_exact(slice_cv):
-    for cv in slice_cv.values():
-        for s in cv.states:
-            assert cv.endpoint_error(s) < 0.01
-            assert all(np.all(h.mean[0] == 0) for h in cv.of(s))
+def test_a_heldout_demonstration_reaches_neither_its_fold_s_training_nor_its_calibration():
+    """Changing the held-out demonstration's shape (not its endpoint) leaves its own fold's prediction unchanged.
+
+    The mean ends at the held-out endpoint by construction (e·s(t) + window·residual), so checking
+    that end proves nothing; what can go wrong is leakage. Bugs it catches: the held-out
+    demonstration in its fold's training set, DTW reference or verification set, and a
+    calibration pooled over all folds instead of per fold (each would move the fold's mean or σ).
+    The other folds, which do train on the changed demonstration, must move.
+    """
+    import dataclasses
+
+    from primitives_helpers import FAST, toy_instances
+
+    config = dataclasses.replace(FAST, steps=40, eval_every=10)
+    inst = toy_instances(5, seed=4, state=0) + toy_instances(5, seed=5, state=1)
+    bump = (4.0 * inst[0].phase * (1.0 - inst[0].phase))[:, None]  # exactly 0 at both ends
+    bumped = [dataclasses.replace(i, dq=i.dq + 0.5 * bump) if i.demo == 0 else i for i in inst]
+    a = cross_validate(inst, config, seed=0, progress=False)
+    b = cross_validate(bumped, config, seed=0, progress=False)
+    assert [(h.demo, h.state) for h in a.held_out] == [(h.demo, h.state) for h in b.held_out]
+    for ha, hb in zip(a.held_out, b.held_out, strict=True):
+        if ha.demo == 0:
+            np.testing.assert_allclose(hb.mean, ha.mean, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(hb.std_cal, ha.std_cal, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(
+                hb.target_uniform - ha.target_uniform, np.broadcast_to(0.5 * bump, ha.target_uniform.shape), atol=1e-12
+            )  # it did change
+        else:
+            assert np.abs(hb.mean - ha.mean).max() > 1e-3, (ha.demo, ha.state)

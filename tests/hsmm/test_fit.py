@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import itertools
 
 import numpy as np
 import pytest
@@ -93,15 +92,34 @@ def test_posterior_layout_and_invariants(small_fit):
     np.testing.assert_allclose(np.diagonal(post.transition, axis1=2, axis2=3), 0.0, atol=1e-6)
     assert [s.shape for s in post.state_draws] == [(c, d, x.shape[0]) for x in seqs]
     assert post.log_likelihood.shape == (c, d, len(seqs))
-    # reference: renumbered by first appearance, segments tile every sequence
+    # reference: renumbered by first appearance
     assert int(post.reference_states[0][0]) == 0
-    for n, r in enumerate(post.reference_states):
-        segs = [s for s in post.reference if s.demo == n]
-        assert segs[0].start == 0 and segs[-1].stop == r.size
-        assert all(a.stop == b.start for a, b in itertools.pairwise(segs))
-        assert all(np.all(r[s.start : s.stop] == s.state) for s in segs)
     assert set(post.finishing_states()) <= set(post.used_states)
     assert set(post.start_states()) <= set(post.used_states)
+
+
+def test_reference_segments_recover_the_planted_change_points(small_fit):
+    """The reference's segments start at every planted change point, and each planted state is one reference state.
+
+    Segments of 20 samples and D_max = 12 make the fit bridge each planted segment with a
+    one-frame state, so the check is on the planted boundaries and the majority labels, not on
+    the number of segments. Bugs it catches: segments cut one frame off (``np.diff`` without
+    the +1), the reference taken from a poor draw, and sequences renumbered separately (the same
+    planted state then gets different reference labels in the two sequences).
+    """
+    _seqs, labels, post = small_fit
+    mapping: dict[int, set[int]] = {}
+    for n, z in enumerate(labels):
+        starts = {s.start for s in post.reference if s.demo == n}
+        planted_starts = set(np.flatnonzero(np.diff(z)) + 1)
+        assert planted_starts <= starts, (n, sorted(planted_starts), sorted(starts))
+        r = post.reference_states[n]
+        for state in np.unique(z):
+            values, counts = np.unique(r[z == state], return_counts=True)
+            assert counts.max() >= 0.85 * counts.sum(), (n, state, values, counts)
+            mapping.setdefault(int(state), set()).add(int(values[np.argmax(counts)]))
+    assert all(len(v) == 1 for v in mapping.values()), mapping  # the same label in every sequence
+    assert len({next(iter(v)) for v in mapping.values()}) == 3, mapping  # and three different ones
 
 
 def test_relabelled_draws_agree_with_reference(small_fit):

@@ -72,19 +72,30 @@ def toy_model():
     return train({0: inst[:6]}, FAST, seed=0, verification={0: inst[6:]}), inst
 
 
-def test_conditioned_mean_hits_endpoint_and_starts_at_zero(toy_model):
-    trained, _ = toy_model
-    rng = np.random.default_rng(3)
-    ends = rng.uniform(-1, 1, (10, 3))
-    mean, std = predict_arrays(trained, [0] * 10, [np.array([[1.0, *e]]) for e in ends])
-    assert np.all(mean[:, 0] == 0.0)
-    assert np.max(np.abs(mean[:, -1] - ends)) < 0.01
+def test_the_window_not_the_pin_makes_the_ends_exact_for_any_network():
+    """Off the pinned grid ends the mean starts at 0 and ends at the endpoint whatever the weights.
+
+    ``predict_arrays`` overwrites the grid's first and last points with 0 and the endpoint, so a
+    trained model checked there proves nothing. Here an (almost) untrained network with inflated
+    weights carries a large residual in the middle, and the queries 1e-6 from the ends are not
+    pinned: only s(t) and the window w(t) can bring the mean to its ends. Bugs it catches: a window
+    not 0 at t = 1 (e.g. 1 - |1 - t|^p), a minimum-jerk profile with s(1) != 1 (a wrong
+    coefficient), the endpoint read from the wrong context row or unscaled by obs/target scale.
+    """
+    inst = toy_instances(8, seed=1, joints=3)
+    trained = train({0: inst[:6]}, replace(FAST, steps=2, eval_every=1), seed=0)
+    with torch.no_grad():
+        for p in trained.net.parameters():
+            p.mul_(3.0)
+    ends = np.random.default_rng(3).uniform(-1, 1, (10, 3))
+    ctx = [np.array([[0.5, *(0.3 - e)], [1.0, *e]]) for e in ends]  # the endpoint is not the first row
+    q = np.array([1e-6, 0.5, 1 - 1e-6])
+    mean, std = predict_arrays(trained, [0] * 10, ctx, query=q)
+    residual = np.abs(mean[:, 1] - ends * min_jerk(0.5)).max()
+    assert residual > 0.05  # the network does contribute in the middle
+    assert np.abs(mean[:, 0]).max() < 1e-4 * residual
+    assert np.abs(mean[:, -1] - ends).max() < 1e-4 * residual
     assert np.all(std > 0)
-    # off the grid too, without the exact pinning: the window alone brings it within 0.01 rad
-    q = np.array([0.0, 1e-4, 0.5, 1 - 1e-4])
-    m2, _ = predict_arrays(trained, [0] * 10, [np.array([[1.0, *e]]) for e in ends], query=q)
-    assert np.max(np.abs(m2[:, 1])) < 0.01
-    assert np.max(np.abs(m2[:, -1] - ends)) < 0.01
 
 
 def test_learns_the_shape_beyond_the_line(toy_model):

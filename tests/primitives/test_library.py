@@ -43,8 +43,7 @@ def test_library_structure(place_library, bartender):
         for v in lib.variants_of(s):
             assert v.dq.shape == (150, 7)
             assert np.all(v.dq[0] == 0)
-            np.testing.assert_array_equal(v.dq[-1], v.endpoint)
-    # the endpoints were drawn around the observed ones
+    # the endpoint distribution is the observed endpoints' mean (and a shrunk covariance)
     inst = extract(bartender, posterior_from_labels(bartender, "place"))
     for k, s in enumerate(lib.states):
         obs = np.stack([i.dq[-1] for i in inst if i.state == s])
@@ -52,6 +51,26 @@ def test_library_structure(place_library, bartender):
     assert all(lib.variance_scale > 0)
     assert {"3/raw_cov90", "3/cal_cov90", "3/n_verify"} <= set(lib.calibration)
     assert lib.num_instances.tolist() == [5] * 5
+
+
+@pytest.mark.statistical
+def test_variant_endpoints_are_draws_of_the_endpoint_distribution(place_library):
+    """The 5 x 12 variant endpoints' squared Mahalanobis distances sum to a chi2(5 * 12 * 7) value.
+
+    (A variant ending at its endpoint is exact by construction and proves nothing.) Two-sided at
+    0.1 %, so a correct sampler fails one seed in 1000 (seed 0 here). Bugs it catches (tried):
+    endpoints drawn with the standard deviations for the variances, with the covariance's diagonal
+    only, or with one seed reused for every type (the same standardised draws).
+    """
+    from scipy.stats import chi2
+
+    lib = place_library
+    e = lib.endpoints()  # (K, n_e, J)
+    d = e - lib.endpoint_mean[:, None, :]
+    m2 = np.einsum("knj,kji,kni->kn", d, np.linalg.inv(lib.endpoint_cov), d)
+    dof = m2.size * e.shape[-1]
+    assert chi2.ppf(0.0005, dof) < m2.sum() < chi2.ppf(0.9995, dof), (m2.sum(), dof)
+    assert all(not np.allclose(m2[0], m2[k]) for k in range(1, m2.shape[0]))
 
 
 def test_saved_library_reloads_and_predicts_identically(place_library, tmp_path):
@@ -102,8 +121,29 @@ def test_predict_with_extra_observations(place_library):
     p = predict(lib, s, ctx)
     assert np.max(np.abs(p.mean[-1] - e)) < 0.01 and np.all(p.mean[0] == 0)
     assert np.all(p.std > 0)
-    raw = predict(lib, s, e, calibrated=False)
-    np.testing.assert_allclose(predict(lib, s, e).std, raw.std * np.sqrt(lib.variance_scale[3]))
+
+
+def test_calibration_brings_the_verification_coverage_to_nominal(place_library):
+    """Pooled over the types' verification instances, calibrated 90/95 % coverage is nominal, raw is not.
+
+    (Comparing predict's calibrated σ with raw σ · sqrt(scale) restated the formula.) The report's
+    coverages are computed from the verification z-scores; the pooled scale is fitted to them, so
+    the pooled calibrated coverage must land within 3 points of nominal while the raw few-demo model
+    is overconfident. Bugs it catches: the scale inverted or applied to σ instead of σ², a scale
+    fitted to the training instances instead of the verification ones, coverage of the wrong level.
+    """
+    lib = place_library
+    n = np.array([lib.calibration[f"{s}/n_verify"] for s in lib.states])
+    assert n.sum() >= 5
+    assert np.all(lib.variance_scale == lib.variance_scale[0])  # "pooled": one scale for the library
+    assert lib.variance_scale[0] > 1.0  # the raw model is overconfident: calibration widens
+    for level in (90, 95):
+        cal = np.average([lib.calibration[f"{s}/cal_cov{level}"] for s in lib.states], weights=n)
+        raw = np.average([lib.calibration[f"{s}/raw_cov{level}"] for s in lib.states], weights=n)
+        assert abs(cal - level / 100) <= 0.03, (level, cal)
+        assert raw < cal, (level, raw, cal)
+    e = lib.endpoint_mean[3]
+    assert np.all(predict(lib, lib.states[3], e).std > predict(lib, lib.states[3], e, calibrated=False).std)
 
 
 def _shake_metrics(dq: np.ndarray, duration: float, dt: float, joint: int) -> tuple[float, float]:

@@ -60,12 +60,46 @@ def test_quick_pipeline_writes_report_and_figures(quick_run) -> None:
 
 
 @pytest.mark.slow
-def test_rerun_reuses_every_stage(quick_run) -> None:
+def test_two_fresh_runs_with_the_same_seed_agree_and_another_seed_differs(tmp_path: Path) -> None:
+    """Reproducibility: two runs from empty stage folders, same seed, same numbers; a new seed, new draws.
+
+    (Comparing a rerun that reloads the first run's artifacts with that run proves only that the
+    cache reloads.) Bugs it catches: an unseeded random stream in any stage (numpy's global state,
+    torch's default generator, a time- or id-based key), state left behind by the first run in the
+    process (a consumed global generator), and a seed that does not reach a stage (the other seed
+    would then give the same HSMM draws and variants).
+    """
     from bayeskino.pipeline import run
 
-    again = run(None, dataclasses.replace(quick_config(), figures=False), seed=0, out_dir=SMOKE_DIR, progress=False)
-    assert {"demos", "hsmm-pick", "hsmm-place", "hsmm-reset", "library-pick", "trials"} <= set(again.reused)
-    assert [r.success for r in again.trials.results] == [r.success for r in quick_run.trials.results]
+    cfg = dataclasses.replace(quick_config(), figures=False)
+
+    def fresh(name: str, seed: int, **kw):
+        folder = tmp_path / name
+        result = run(kw.pop("demos", None), cfg, seed=seed, out_dir=folder, progress=False,
+                     cache_dir=folder / "stages", **kw)  # fmt: skip
+        assert result.reused == ()
+        return result
+
+    a, b = fresh("a", 0), fresh("b", 0)
+    for sl in ("pick", "place", "reset"):
+        pa, pb = a.posteriors[sl], b.posteriors[sl]
+        for da, db in zip(pa.state_draws, pb.state_draws, strict=True):
+            np.testing.assert_array_equal(da, db)
+        np.testing.assert_array_equal(pa.transition, pb.transition)
+        np.testing.assert_array_equal(a.libraries[sl].endpoints(), b.libraries[sl].endpoints())
+        for va, vb in zip(a.libraries[sl].variants, b.libraries[sl].variants, strict=True):
+            np.testing.assert_array_equal(va.dq, vb.dq)
+        np.testing.assert_array_equal(a.spaces[sl].p_next, b.spaces[sl].p_next)
+    outcome = [(r.trial, r.method, r.success, r.failure, r.tree_size) for r in a.trials.results]
+    assert outcome == [(r.trial, r.method, r.success, r.failure, r.tree_size) for r in b.trials.results]
+    # the same demonstrations under another seed: other HSMM draws and other variants
+    c = fresh("c", 1, demos=a.demos, evaluate=False)
+    assert any(
+        not np.array_equal(x, y)
+        for sl in ("pick", "place", "reset")
+        for x, y in zip(a.posteriors[sl].state_draws, c.posteriors[sl].state_draws, strict=True)
+    )
+    assert not np.array_equal(a.libraries["place"].endpoints(), c.libraries["place"].endpoints())
 
 
 @pytest.mark.slow

@@ -60,14 +60,16 @@ def test_quick_pipeline_writes_report_and_figures(quick_run) -> None:
 
 
 @pytest.mark.slow
-def test_two_fresh_runs_with_the_same_seed_agree_and_another_seed_differs(tmp_path: Path) -> None:
-    """Reproducibility: two runs from empty stage folders, same seed, same numbers; a new seed, new draws.
+def test_a_fresh_run_with_the_same_seed_agrees_and_another_seed_differs(quick_run, tmp_path: Path) -> None:
+    """Reproducibility: a run from an empty stage folder, same seed, same numbers; a new seed, new draws.
 
-    (Comparing a rerun that reloads the first run's artifacts with that run proves only that the
-    cache reloads.) Bugs it catches: an unseeded random stream in any stage (numpy's global state,
-    torch's default generator, a time- or id-based key), state left behind by the first run in the
-    process (a consumed global generator), and a seed that does not reach a stage (the other seed
-    would then give the same HSMM draws and variants).
+    The reference is the module's quick run, computed in this session or stored under stage keys
+    that hash this very code (``bayeskino.pipeline.STAGE_SOURCES``), so either way the fresh run
+    recomputes what another computation produced. (Comparing a rerun that reloads the first run's
+    artifacts with that run proves only that the cache reloads.) Bugs it catches: an unseeded random
+    stream in any stage (numpy's global state, torch's default generator, a time- or id-based key),
+    state left behind by an earlier run in the process (a consumed global generator), and a seed
+    that does not reach a stage (the other seed would then give the same HSMM draws and variants).
     """
     from bayeskino.pipeline import run
 
@@ -80,7 +82,7 @@ def test_two_fresh_runs_with_the_same_seed_agree_and_another_seed_differs(tmp_pa
         assert result.reused == ()
         return result
 
-    a, b = fresh("a", 0), fresh("b", 0)
+    a, b = quick_run, fresh("b", 0)
     for sl in ("pick", "place", "reset"):
         pa, pb = a.posteriors[sl], b.posteriors[sl]
         for da, db in zip(pa.state_draws, pb.state_draws, strict=True):

@@ -140,3 +140,32 @@ def test_postprocess_runs_on_success_only_and_its_checks_count(setup):
     assert post.nodes == plain.nodes[:1] and post.num_motion_checks == plain.num_motion_checks + 5
     failed = _grow(setup, CircleWorld(EASY), seed=0, strategies=replace(paper, postprocess=first_only), n_max=1)
     assert failed.status is PlanStatus.TIMEOUT and len(calls) == 1
+
+
+def test_the_evaluations_faithful_rows_plan_as_the_papers_loop_and_bayeskino_does_not(setup):
+    # catches: an extension (informed choice, deformation, repair, shortcut) leaking into the
+    # evaluation's faithful Algorithm 1 rows through default_methods or a PlannerConfig default, and
+    # a bayeskino row that silently lost its extensions (then it would plan as the paper's loop) or
+    # spends more than Algorithm 1's budget N_max over its restarts
+    from bayeskino.evaluation.run import default_methods
+
+    sp, lib = setup
+    world = CircleWorld(EASY)
+    methods = {m.name: m for m in default_methods(CFG)}
+    for name in ("algorithm1", "algorithm1_published"):
+        m = methods[name]
+        assert (m.attempts, m.alternate) == (1, None)
+        for seed in range(4):
+            p = plan(PlanningProblem(Q0, GOAL, 0.08), sp, lib, is_valid=world.is_valid,
+                     check_motion=world.check_motion, ee_position=ee_position, config=m.planner, seed=seed)  # fmt: skip
+            g = _grow(setup, world, seed=seed, n_max=m.planner.max_iterations)
+            assert g.status is p.status and g.nodes == p.nodes.tolist(), (name, seed)
+    b = methods["bayeskino"]
+    assert b.attempts * b.planner.max_iterations == CFG.max_iterations
+    differs = False
+    for seed in range(4):
+        p = plan(PlanningProblem(Q0, GOAL, 0.08), sp, lib, is_valid=world.is_valid, check_motion=world.check_motion,
+                 ee_position=ee_position, config=b.planner, seed=seed, clearance=world.clearance)  # fmt: skip
+        g = _grow(setup, world, seed=seed, n_max=b.planner.max_iterations)
+        differs |= g.nodes != p.nodes.tolist() or g.num_iterations != p.num_iterations
+    assert differs

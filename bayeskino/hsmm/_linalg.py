@@ -5,13 +5,13 @@ block until the chunks are done (``ParallelBatchMap`` in ``jaxlib/cpu/lapack_ker
 as many batched LAPACK calls run at once as the pool has threads (two on a 2-core machine, where
 the thunk executor runs independent calls side by side), every pool thread waits for chunks
 queued behind it and the process hangs with all threads idle. The AR sampler with
-``ar_order=2`` on 14 features hung this way in its first sweep block (``_sample_ar`` factors the
+``ar_order=2`` on 14 features hung this way in its first sweep block (``AREmission.sample`` factors the
 noise scale and inverts ``K_n`` independently); jax 0.9.2 does not hang but its sweep is 30 %
 slower. These wrappers issue one LAPACK call per matrix inside a ``lax.map`` (a loop, one matrix
 at a time), so no call has a batch to split.
 
 Used where independent batched calls can meet: the AR emissions and their posterior
-(:mod:`.gibbs`, :mod:`.ar_paired`), the segmental emissions and the collapsed evidence of the
+(:mod:`.emissions.ar`, :mod:`.ar_paired`), the segmental emissions and the collapsed evidence of the
 split-merge moves. The Gaussian sampler path (its emission densities and inverse-Wishart draws)
 keeps the batched calls: they form one chain of dependencies, and there the loop cost 50 %
 (0.050 -> 0.075 s per sweep on the anchor data). Under ``vmap`` (``chain_method="vectorized"``)

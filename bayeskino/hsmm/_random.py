@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-__all__ = ["log_gamma_sample"]
+__all__ = ["gamma_sample", "log_dirichlet", "log_gamma_sample"]
 
 Array = jax.Array
 
@@ -35,3 +35,14 @@ def log_gamma_sample(key: Array, shape: Array, *, rounds: int = 12) -> Array:
     log_g = jnp.log(d) + jnp.log(v3_acc)
     ub = jax.random.uniform(k_b, a.shape, dt, minval=tiny)
     return log_g + jnp.log(ub) / a
+
+
+def gamma_sample(key: Array, shape: Array) -> Array:
+    """Gamma(shape, 1) draws, elementwise: ``exp`` of :func:`log_gamma_sample`."""
+    return jnp.exp(log_gamma_sample(key, shape))
+
+
+def log_dirichlet(key: Array, alpha: Array) -> Array:
+    """Log of a Dirichlet draw along the last axis, stable for tiny concentrations (same shape as alpha)."""
+    g = log_gamma_sample(key, alpha)
+    return g - jax.nn.logsumexp(g, axis=-1, keepdims=True)

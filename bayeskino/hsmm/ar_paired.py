@@ -7,7 +7,7 @@ model of its own position and velocity::
     y_{t,f} = a_{k,f}^T x_{t,j} + e_{t,f},   e_{t,f} ~ N(0, s2_{k,f}),   f in {j, J + j},
     x_{t,j} = [y_{t-1,j}, y_{t-1,J+j}, ..., y_{t-p,j}, y_{t-p,J+j}, 1]     (P = 2p + 1),
 
-i.e. the full AR of :mod:`.gibbs` with the coefficient matrix restricted to 2x2 blocks per
+i.e. the full AR of :mod:`.emissions.ar` with the coefficient matrix restricted to 2x2 blocks per
 joint (plus the intercept) and a diagonal innovation covariance. With p = 1 a state is a
 second-order linear system per joint, ``qd_t = a qd_{t-1} + c q_{t-1} + b``: a damped spring
 towards its own goal ``-b / c`` (or a constant drift), so a state holds one movement to one
@@ -18,9 +18,9 @@ state (~ F^2 parameters) that a rest at a goal is not worth a state of its own.
 
 Prior, per output dimension f: ``s2 ~ IG(a0, b0)``, ``a | s2 ~ N(m0, s2 / lambda I)`` with m0 = 1
 on the dimension's own first lag (a random walk) and 0 elsewhere; ``a0, b0`` as the diagonal
-full AR (:meth:`HSMMGibbs._ar_noise_prior`). Conjugate: with the per-joint statistics
+full AR (:func:`.emissions.ar.ar_noise_prior`). Conjugate: with the per-joint statistics
 ``K_n = lambda I + sum x x^T``, ``m_n = K_n^{-1} (lambda m0 + sum x y)``, ``b_n = b0 + (sum y^2 +
-lambda m0^T m0 - m_n^T K_n m_n) / 2``, ``a_n = a0 + n / 2``. As in :mod:`.gibbs`, the statistics
+lambda m0^T m0 - m_n^T K_n m_n) / 2``, ``a_n = a0 + n / 2``. As in :mod:`.emissions.ar`, the statistics
 are taken of ``y - m_ref^T x`` with ``m_ref`` the pooled least-squares fit (exact for any
 reference; it keeps the tiny innovations resolvable in float32).
 

@@ -1,4 +1,9 @@
-"""Gibbs updates of the HDP concentrations α, γ (and the sticky κ) under Gamma / Beta hyperpriors.
+"""Table counts of the HDP and Gibbs updates of its concentrations α, γ (and the sticky κ).
+
+The transition update of the Gibbs sweep draws the table counts ``m_ij ~ CRT(n_ij, α β_j + κ
+δ_ij)`` (:func:`crt`), applies the sticky override of Fox et al. and, where the config gives
+hyperpriors, resamples the concentrations (:func:`update_concentrations`); ``β ~ Dir(γ / L +
+m_.j)`` then sees the overridden counts.
 
 Fixed concentrations decide how many states the data may buy; the anchors of the field resample
 them (Teh et al. 2006, "Hierarchical Dirichlet processes", JASA, section 5.4 and appendix; Fox
@@ -21,11 +26,12 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from jax.scipy.special import gammaln
+from jax.scipy.special import digamma, gammaln, polygamma
 
+from bayeskino.containers.hsmm import HSMMConfig
 from bayeskino.hsmm._random import log_gamma_sample
 
-__all__ = ["sample_alpha", "sample_gamma", "sample_rho"]
+__all__ = ["crt", "sample_alpha", "sample_gamma", "sample_rho", "update_concentrations"]
 
 Array = jax.Array
 
@@ -34,6 +40,83 @@ _ALPHA_ITERATIONS = 5
 #: Metropolis steps on log γ per sweep, and their proposal scale.
 _GAMMA_STEPS = 6
 _GAMMA_STEP_SCALE = 0.5
+#: Bernoulli terms of a CRT draw computed exactly; larger counts add a moment-matched normal.
+_CRT_EXACT = 256
+
+
+def crt(key: Array, n: Array, c: Array) -> Array:
+    """Chinese-restaurant table counts ``sum_{k<n} Bernoulli(c / (c + k))``, elementwise.
+
+    Args:
+        key: PRNG key.
+        n: integer customer counts (any shape).
+        c: concentrations (same shape, > 0).
+
+    Returns:
+        Table counts, ``c``'s dtype and shape: exact for the first :data:`_CRT_EXACT` customers,
+        plus a rounded moment-matched normal for the rest.
+    """
+    ks = jnp.arange(_CRT_EXACT, dtype=c.dtype)
+    k1, k2 = jax.random.split(key)
+    u = jax.random.uniform(k1, (*n.shape, _CRT_EXACT), c.dtype)
+    p = c[..., None] / (c[..., None] + ks)
+    exact = jnp.sum((u < p) & (ks < n[..., None]), axis=-1).astype(c.dtype)
+    # Tail k = CAP..n-1: mean c (psi(c + n) - psi(c + CAP)), variance mean - c^2 (psi1(c+CAP) - psi1(c+n)).
+    nf = n.astype(c.dtype)
+    cap = jnp.asarray(_CRT_EXACT, c.dtype)
+    big = nf > cap
+    nn = jnp.where(big, nf, cap + 1.0)
+    mu = c * (digamma(c + nn) - digamma(c + cap))
+    var = jnp.maximum(mu - c * c * (polygamma(1, c + cap) - polygamma(1, c + nn)), 0.0)
+    tail = jnp.round(jnp.maximum(mu + jnp.sqrt(var) * jax.random.normal(k2, n.shape, c.dtype), 0.0))
+    return exact + jnp.where(big, tail, 0.0)
+
+
+def update_concentrations(
+    key: Array,
+    alpha: Array,
+    gamma: Array,
+    kappa: Array,
+    beta: Array,
+    m: Array,
+    full_counts: Array,
+    k_ovr: Array,
+    config: HSMMConfig,
+) -> tuple[Array, Array, Array, Array]:
+    """Sticky override of the table counts and the concentrations under their hyperpriors.
+
+    Args:
+        key: PRNG key of the concentration draws; ``k_ovr`` the key of the override.
+        alpha, gamma, kappa: () current concentrations.
+        beta: (L,) global state weights.
+        m: (L, L) table counts (:func:`crt`).
+        full_counts: (L, L) transition counts with the self-transitions.
+        config: the model configuration (``kappa``, ``alpha_prior``, ``kappa_prior``, ``gamma_prior``).
+
+    Returns:
+        ``(alpha, gamma, kappa, m_bar)``, ``m_bar`` the (L, L) table counts after the override
+        (what ``beta`` sees). Concentrations without a hyperprior in the config stay as they are.
+    """
+    cfg = config
+    k_a, k_r, k_g = jax.random.split(key, 3)
+    total = jnp.sum(m)
+    row_counts = jnp.sum(full_counts, axis=1)
+    if cfg.kappa > 0:
+        rho = kappa / (alpha + kappa)
+        md = jnp.diagonal(m)
+        w = jnp.minimum(jax.random.binomial(k_ovr, md, rho / (rho + beta * (1.0 - rho))).astype(m.dtype), md)
+        m = m - jnp.diag(w)
+        both = alpha + kappa
+        if cfg.alpha_prior is not None:
+            both = sample_alpha(k_a, both, row_counts, total, *cfg.alpha_prior)
+        if cfg.kappa_prior is not None:
+            rho = sample_rho(k_r, jnp.sum(w), total, *cfg.kappa_prior)
+        alpha, kappa = (1.0 - rho) * both, rho * both
+    elif cfg.alpha_prior is not None:
+        alpha = sample_alpha(k_a, alpha, row_counts, total, *cfg.alpha_prior)
+    if cfg.gamma_prior is not None:
+        gamma = sample_gamma(k_g, gamma, jnp.sum(m, axis=0), *cfg.gamma_prior)
+    return alpha, gamma, kappa, m
 
 
 def _gamma_draw(key: Array, shape: Array, rate: Array) -> Array:

@@ -10,22 +10,42 @@ methods over a (L, P) parameter array:
 * :class:`GeometricDuration`: ``P(d) ∝ (1 - p) p^(d-1)``, params ``(p,)``; ``p`` is the
   self-transition probability of the full transition row, so geometric + kappa is the sticky
   HDP-HMM.
+
+Each family also owns its part of the blocked Gibbs sweep (:mod:`.gibbs`), so the kernel never
+switches on family names and a new family is one new class plus its entry in ``_FAMILIES``:
+
+* :meth:`AbstractDuration.gibbs_update`: the duration parameters given a segmentation. The
+  explicit families (:class:`ExplicitDuration`) first impute the full duration of each censored
+  last segment from ``p(d | d >= observed)``, then draw Poisson rates from their Gamma
+  conditional, or NB ``r`` exactly on its grid and ``p`` from its Beta conditional, each proposal
+  corrected for the D_max truncation by an independence Metropolis-Hastings step (acceptance
+  ``(Z(old) / Z(new))^n``);
+* :meth:`AbstractDuration.self_transition_counts`: the self-transitions the Dirichlet row update
+  sees. An explicit-duration HSMM removes them from the rows and restores them as auxiliary
+  counts ``z_i ~ NegBin(n_i, 1 - pi_ii)``; geometric durations count the self-transitions of
+  the segments (the sticky HDP-HMM);
+* :meth:`AbstractDuration.correct_rows`: geometric only, an MH truncation correction of the new
+  rows (whose diagonal is ``p``); the identity otherwise.
 """
 
 from __future__ import annotations
 
 import abc
-from typing import ClassVar, final
+from typing import TYPE_CHECKING, ClassVar, final
 
 import jax
 import jax.numpy as jnp
 from jax.scipy.special import gammaln
 
 from bayeskino.containers.hsmm import HSMMConfig
-from bayeskino.hsmm._random import log_gamma_sample
+from bayeskino.hsmm._random import gamma_sample, log_gamma_sample
+
+if TYPE_CHECKING:
+    from bayeskino.hsmm.messages import HSMMSample
 
 __all__ = [
     "AbstractDuration",
+    "ExplicitDuration",
     "GeometricDuration",
     "NegBinDuration",
     "PoissonDuration",
@@ -58,9 +78,134 @@ class AbstractDuration(abc.ABC):
         """(L,) untruncated mean duration in samples."""
         raise NotImplementedError
 
+    # ------------------------------------------------------------------ the family's Gibbs updates
+    def tie_to_rows(self, params: Array, log_rows: Array) -> Array:
+        """(L, P) parameters consistent with the (L, L) log transition rows (identity unless tied)."""
+        return params
+
+    @abc.abstractmethod
+    def gibbs_update(
+        self,
+        keys: tuple[Array, Array, Array],
+        params: Array,
+        segs: HSMMSample,
+        onehot: Array,
+        is_last: Array,
+        seg_valid: Array,
+        config: HSMMConfig,
+    ) -> Array:
+        """Draw (L, P) parameters given a segmentation (conjugate or MH-corrected).
+
+        Args:
+            keys: ``(k_impute, k_draw, k_mh)`` PRNG keys.
+            params: (L, P) current parameters.
+            segs: the segmentation (per sequence, (N, S) segment slots).
+            onehot: (N, S, L) one-hot state of every valid segment slot (zeros elsewhere).
+            is_last: (N, S) the last segment of its sequence.
+            seg_valid: (N, S) slots holding a segment.
+            config: the model configuration.
+
+        Returns:
+            (L, P) new parameters.
+        """
+
+    def self_transition_counts(
+        self, key: Array, log_rows: Array, counts: Array, segs: HSMMSample, onehot: Array
+    ) -> Array:
+        """(L,) self-transition counts for the row update: auxiliary ``z_i ~ NegBin(n_exit_i, 1 - pi_ii)``.
+
+        Args:
+            key: PRNG key.
+            log_rows: (L, L) current log full transition rows.
+            counts: (L, L) segment-to-segment transition counts (zero diagonal).
+            segs: the segmentation.
+            onehot: (N, S, L) one-hot states of the segment slots.
+        """
+        dt = onehot.dtype
+        # Self-transitions rejected before each observed exit: z_i ~ NegBin(n_exit_i, 1 - pi_ii).
+        n_exit = jnp.sum(counts, axis=1)
+        p_self = jnp.exp(jnp.diagonal(log_rows))
+        odds = jnp.minimum(p_self / jnp.maximum(1.0 - p_self, 1e-30), 1e6)
+        k1, k2 = jax.random.split(key)
+        lam = gamma_sample(k1, jnp.maximum(n_exit, 1e-6)) * odds
+        return jnp.where(n_exit > 0, jax.random.poisson(k2, lam).astype(dt), 0.0)
+
+    def correct_rows(
+        self,
+        key: Array,
+        old_rows: Array,
+        new_rows: Array,
+        params: Array,
+        segs: HSMMSample,
+        onehot: Array,
+        is_last: Array,
+        config: HSMMConfig,
+    ) -> tuple[Array, Array]:
+        """``(log_rows (L, L), params (L, P))`` after the family's correction of the newly drawn rows.
+
+        The identity for families whose durations do not live in the rows.
+        """
+        return new_rows, params
+
+
+class ExplicitDuration(AbstractDuration):
+    """A family with its own duration parameters: censored last segments imputed, then a conjugate step."""
+
+    def gibbs_update(  # noqa: D102
+        self,
+        keys: tuple[Array, Array, Array],
+        params: Array,
+        segs: HSMMSample,
+        onehot: Array,
+        is_last: Array,
+        seg_valid: Array,
+        config: HSMMConfig,
+    ) -> Array:
+        k_imp, k_dur, k_mh = keys
+        dt, d_max = onehot.dtype, config.max_duration
+        log_pmf, _, log_norm = duration_tables(self, params, d_max)
+        lengths = segs.seg_length
+        if config.censored:
+            # Impute the full duration of each censored last segment: p(d | d >= observed).
+            last_idx = jnp.maximum(segs.num_segments - 1, 0)
+            last_state = jnp.take_along_axis(jnp.maximum(segs.seg_state, 0), last_idx[:, None], 1)[:, 0]
+            last_len = jnp.take_along_axis(lengths, last_idx[:, None], 1)[:, 0]
+            d = jnp.arange(1, d_max + 1)
+            w = jnp.where(d[None, :] >= last_len[:, None], log_pmf[last_state], -jnp.inf)
+            full = jax.random.categorical(k_imp, w, axis=-1).astype(jnp.int32) + 1
+            lengths = jnp.where(is_last, full[:, None], lengths)
+        k = (lengths - 1).astype(dt) * seg_valid
+        n_i = jnp.sum(onehot, axis=(0, 1))
+        s_i = jnp.einsum("nsl,ns->l", onehot, k)
+        return self.complete_update(k_dur, k_mh, params, log_norm, k, n_i, s_i, onehot, config)
+
+    @abc.abstractmethod
+    def complete_update(
+        self,
+        key: Array,
+        k_mh: Array,
+        params: Array,
+        log_norm: Array,
+        k: Array,
+        n_i: Array,
+        s_i: Array,
+        onehot: Array,
+        config: HSMMConfig,
+    ) -> Array:
+        """(L, P) parameters given complete durations.
+
+        Args:
+            key: PRNG key of the proposal; ``k_mh`` the key of the truncation MH step.
+            params: (L, P) current parameters; ``log_norm`` (L,) their truncated mass.
+            k: (N, S) ``d - 1`` of every segment slot (0 where empty).
+            n_i: (L,) segments per state; ``s_i`` (L,) their summed ``d - 1``.
+            onehot: (N, S, L) one-hot states of the segment slots.
+            config: the model configuration.
+        """
+
 
 @final
-class PoissonDuration(AbstractDuration):
+class PoissonDuration(ExplicitDuration):
     """Shifted Poisson: ``d - 1 ~ Poisson(rate)``."""
 
     name = "poisson"
@@ -84,9 +229,33 @@ class PoissonDuration(AbstractDuration):
     def mean(self, params: Array) -> Array:  # noqa: D102
         return 1.0 + params[:, 0]
 
+    def complete_update(  # noqa: D102
+        self,
+        key: Array,
+        k_mh: Array,
+        params: Array,
+        log_norm: Array,
+        k: Array,
+        n_i: Array,
+        s_i: Array,
+        onehot: Array,
+        config: HSMMConfig,
+    ) -> Array:
+        # Gamma(a + sum k, b + n) proposal, accepted with the truncation correction (Z(old) / Z(new))^n.
+        dt = onehot.dtype
+        k1, _, _ = jax.random.split(key, 3)
+        a = config.duration_shape + s_i
+        b = config.duration_rate + n_i
+        prop = (gamma_sample(k1, a) / b)[:, None]
+        prop = jnp.maximum(prop, jnp.asarray(1e-6, dt))
+        _, _, log_norm_new = duration_tables(self, prop, config.max_duration)
+        log_acc = n_i * (log_norm - log_norm_new)
+        accept = jnp.log(jax.random.uniform(k_mh, n_i.shape, dt)) < log_acc
+        return jnp.where(accept[:, None], prop, params)
+
 
 @final
-class NegBinDuration(AbstractDuration):
+class NegBinDuration(ExplicitDuration):
     """Shifted negative binomial: ``d - 1 ~ NegBin(r, p)`` with mean ``r p / (1 - p)``."""
 
     name = "negbin"
@@ -117,6 +286,51 @@ class NegBinDuration(AbstractDuration):
         r, p = params[:, 0], params[:, 1]
         return 1.0 + r * p / (1.0 - p)
 
+    def complete_update(  # noqa: D102
+        self,
+        key: Array,
+        k_mh: Array,
+        params: Array,
+        log_norm: Array,
+        k: Array,
+        n_i: Array,
+        s_i: Array,
+        onehot: Array,
+        config: HSMMConfig,
+    ) -> Array:
+        # r exactly on its grid given p, then p by MH-corrected Beta proposal.
+        dt, d_max = onehot.dtype, config.max_duration
+        _, k2, k3 = jax.random.split(key, 3)
+        r_grid = jnp.arange(1, config.nb_r_max + 1, dtype=dt)  # (R,)
+        p = params[:, 1]
+        lg = gammaln(k[..., None] + r_grid)  # (N, S, R)
+        sum_lg = jnp.einsum("nsl,nsr->lr", onehot, lg)
+        dgrid = jnp.arange(1, d_max + 1)
+        grid_params = jnp.stack(
+            [
+                jnp.broadcast_to(r_grid[None, :], (p.shape[0], r_grid.shape[0])),
+                jnp.broadcast_to(p[:, None], (p.shape[0], r_grid.shape[0])),
+            ],
+            axis=-1,
+        ).reshape(-1, 2)
+        log_z_grid = jax.nn.logsumexp(self.log_pmf(grid_params, dgrid), axis=1).reshape(p.shape[0], -1)
+        loglik_r = (
+            sum_lg
+            - n_i[:, None] * gammaln(r_grid)[None, :]
+            + n_i[:, None] * r_grid[None, :] * jnp.log1p(-p)[:, None]
+            - n_i[:, None] * log_z_grid
+        )
+        r_idx = jax.random.categorical(k2, loglik_r, axis=-1)
+        r = r_grid[r_idx]
+        g = log_gamma_sample(k3, jnp.stack([config.nb_prob_a + s_i, config.nb_prob_b + n_i * r]))
+        prop_p = jax.nn.sigmoid(g[0] - g[1])  # Beta(a, b) = Ga / (Ga + Gb)
+        prop_p = jnp.clip(prop_p, 1e-6, 1.0 - 1e-6)
+        _, _, log_norm_old = duration_tables(self, jnp.stack([r, p], axis=1), d_max)
+        _, _, log_norm_new = duration_tables(self, jnp.stack([r, prop_p], axis=1), d_max)
+        log_acc = n_i * (log_norm_old - log_norm_new)
+        accept = jnp.log(jax.random.uniform(k_mh, n_i.shape, dt)) < log_acc
+        return jnp.stack([r, jnp.where(accept, prop_p, p)], axis=1)
+
 
 @final
 class GeometricDuration(AbstractDuration):
@@ -140,6 +354,60 @@ class GeometricDuration(AbstractDuration):
 
     def mean(self, params: Array) -> Array:  # noqa: D102
         return 1.0 / (1.0 - params[:, 0])
+
+    def tie_to_rows(self, params: Array, log_rows: Array) -> Array:  # noqa: D102
+        return jnp.exp(jnp.diagonal(log_rows))[:, None]
+
+    def gibbs_update(  # noqa: D102
+        self,
+        keys: tuple[Array, Array, Array],
+        params: Array,
+        segs: HSMMSample,
+        onehot: Array,
+        is_last: Array,
+        seg_valid: Array,
+        config: HSMMConfig,
+    ) -> Array:
+        return params  # p is the rows' diagonal: drawn with the rows, then corrected (correct_rows)
+
+    def self_transition_counts(  # noqa: D102
+        self, key: Array, log_rows: Array, counts: Array, segs: HSMMSample, onehot: Array
+    ) -> Array:
+        # The rows include the self-transitions (sticky HDP-HMM): d - 1 of every segment.
+        return jnp.einsum("nsl,ns->l", onehot, (segs.seg_length - 1).astype(onehot.dtype))
+
+    def correct_rows(  # noqa: D102
+        self,
+        key: Array,
+        old_rows: Array,
+        new_rows: Array,
+        params: Array,
+        segs: HSMMSample,
+        onehot: Array,
+        is_last: Array,
+        config: HSMMConfig,
+    ) -> tuple[Array, Array]:
+        # Accept each proposed row with the truncation correction of the geometric durations.
+        d_max, dt = config.max_duration, onehot.dtype
+        complete = (~is_last) if config.censored else jnp.ones_like(is_last)
+        n_complete = jnp.einsum("nsl,ns->l", onehot, complete.astype(dt))
+        censored_len = jnp.where(is_last, segs.seg_length, 0).astype(dt)
+
+        def corr(log_rows: Array) -> Array:
+            log_p = jnp.diagonal(log_rows)
+            log_z = jnp.log(-jnp.expm1(d_max * log_p))  # log(1 - p^D)
+            out = -n_complete * log_z
+            if config.censored:
+                # Censored segment: survival (p^(d-1) - p^D) / Z against p^(d-1) in the proposal.
+                rest = jnp.maximum(d_max - censored_len + 1.0, 1.0)  # (N, S)
+                tail = jnp.log(-jnp.expm1(rest[..., None] * log_p[None, None]))  # (N, S, L)
+                out = out + jnp.einsum("nsl,nsl->l", onehot * is_last[..., None], tail - log_z[None, None])
+            return out
+
+        log_acc = corr(new_rows) - corr(old_rows)
+        accept = jnp.log(jax.random.uniform(key, log_acc.shape, dt)) < log_acc
+        rows = jnp.where(accept[:, None], new_rows, old_rows)
+        return rows, jnp.exp(jnp.diagonal(rows))[:, None]
 
 
 _FAMILIES: dict[str, AbstractDuration] = {

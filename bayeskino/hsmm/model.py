@@ -8,7 +8,7 @@ observations (``numpyro.infer.Predictive`` gives prior predictive draws).
 Sites: ``beta (L,)``, ``rows (L, L)`` (full rows; the HSMM removes the diagonal), ``initial (L,)``,
 ``rate (L,)`` (Poisson) -- geometric durations use the rows' diagonal --, ``mean (L, F)`` and
 ``cov (L, F, F)`` (full) or ``var (L, F)`` (diag). With ``config.ar_order = p > 0`` (autoregressive
-emissions, see :mod:`.gibbs`) ``mean`` is replaced by ``ar_z (L, F, P)``, standard normal, and the
+emissions, see :mod:`.emissions.ar`) ``mean`` is replaced by ``ar_z (L, F, P)``, standard normal, and the
 deterministic ``ar = M0 + Sigma^{1/2} ar_z / sqrt(lambda)`` (``A | Sigma ~ MN(M0, Sigma, I / lambda)``);
 ``cov`` / ``var`` are then the innovation covariances. Simulated AR sequences start from p frames
 drawn from N(0, I) (standardised units; the fitted model conditions on them).
@@ -28,7 +28,8 @@ from jax import lax
 from bayeskino.containers.hsmm import HSMMConfig
 from bayeskino.errors import ConfigError
 from bayeskino.hsmm.durations import duration_family, duration_tables
-from bayeskino.hsmm.gibbs import ar_emission_log_likelihoods, ar_prior_mean, emission_log_likelihoods, lagged_regressors
+from bayeskino.hsmm.emissions.ar import ar_emission_log_likelihoods, ar_prior_mean, lagged_regressors
+from bayeskino.hsmm.emissions.gaussian import emission_log_likelihoods
 from bayeskino.hsmm.messages import hsmm_log_likelihood, hsmm_sample
 
 __all__ = ["hsmm_model", "model_parameters", "run_nuts"]

@@ -131,7 +131,7 @@ def test_mniw_draws_match_closed_form_posterior(x64):
 def test_ar_emission_log_likelihoods_match_scipy(x64):
     import jax.numpy as jnp
 
-    from bayeskino.hsmm.gibbs import ar_emission_log_likelihoods, lagged_regressors
+    from bayeskino.hsmm.emissions.ar import ar_emission_log_likelihoods, lagged_regressors
 
     rng = np.random.default_rng(5)
     x = rng.normal(size=(2, 9, 3))
@@ -190,7 +190,7 @@ def test_prior_predictive_ar_hsmm_follows_its_own_dynamics(emission):
     import jax.numpy as jnp
     from numpyro.infer import Predictive
 
-    from bayeskino.hsmm.gibbs import lagged_regressors
+    from bayeskino.hsmm.emissions.ar import lagged_regressors
     from bayeskino.hsmm.model import hsmm_model
 
     # lambda = 1 keeps prior draws of A near the random walk (coefficient sd ~0.1): with the default

@@ -51,7 +51,7 @@ def _sbc_ranks(keys, config, n_seq, t, *, burn, draws, thin, of_state, of_truth,
     tables = duration_tables(prior_kernel.family, truth.duration, config.max_duration)
     p = {
         "log_initial": truth.log_initial,
-        "log_transition": _hsmm_transition(truth.log_rows, False),
+        "log_transition": _hsmm_transition(truth.log_rows),
         "mean": truth.mean,
         "cov": truth.cov,
     }
@@ -121,7 +121,7 @@ def _ordered_stats(params):
 
     order = jnp.argsort(params.mean[:, 0])
     beta = jnp.exp(params.log_beta)[order]
-    tr = jnp.exp(_hsmm_transition(params.log_rows, False))[order][:, order]
+    tr = jnp.exp(_hsmm_transition(params.log_rows))[order][:, order]
     ring = jnp.stack([tr[i, (i + 1) % order.size] for i in range(order.size)])
     return jnp.concatenate([beta, ring, params.hyper[:2]])
 

@@ -31,7 +31,7 @@ def test_kernel_segmentation_draws_follow_the_tempered_posterior(x64, zeta):
     kernel = HSMMGibbs(x, jnp.asarray([t]), cfg)
     state = kernel._init_impl(jax.random.key(5), None)
     params = state.params
-    log_tr = np.asarray(_hsmm_transition(params.log_rows, False))
+    log_tr = np.asarray(_hsmm_transition(params.log_rows))
     log_pmf, log_surv, _ = (np.asarray(a) for a in duration_tables(kernel.family, params.duration, d_max))
     ll = zeta * np.asarray(kernel.emission_log_likelihoods(params))[0]
     segs, lj = enumerate_all(np.asarray(params.log_initial), log_tr, log_pmf, log_surv, ll, censored=True)

@@ -25,16 +25,22 @@ switches on family names and a new family is one new class plus its entry in ``_
   counts ``z_i ~ NegBin(n_i, 1 - pi_ii)``; geometric durations count the self-transitions of
   the segments (the sticky HDP-HMM);
 * :meth:`AbstractDuration.correct_rows`: geometric only, an MH truncation correction of the new
-  rows (whose diagonal is ``p``); the identity otherwise.
+  rows (whose diagonal is ``p``); the identity otherwise;
+* :meth:`AbstractDuration.collapsed_log_marginal` (numpy): the conjugate marginal of complete
+  durations with the parameters integrated out, the duration term of the split-merge score
+  (:mod:`.moves`).
 """
 
 from __future__ import annotations
 
 import abc
+import math
 from typing import TYPE_CHECKING, ClassVar, final
 
 import jax
 import jax.numpy as jnp
+import numpy as np
+import scipy.special
 from jax.scipy.special import gammaln
 
 from bayeskino.containers.hsmm import HSMMConfig
@@ -147,6 +153,23 @@ class AbstractDuration(abc.ABC):
         """
         return new_rows, params
 
+    @abc.abstractmethod
+    def collapsed_log_marginal(
+        self, state: np.ndarray, k: np.ndarray, num_states: int, config: HSMMConfig
+    ) -> np.ndarray:
+        """(L,) log marginal of complete durations per state, parameters integrated out (numpy, nats).
+
+        Args:
+            state: (S,) state of every complete segment.
+            k: (S,) its duration less one, ``d - 1``.
+            num_states: L.
+            config: the model configuration (the prior).
+
+        Returns:
+            (L,) per-state log marginals (the truncation to D_max ignored); meaningful where a
+            state has segments.
+        """
+
 
 class ExplicitDuration(AbstractDuration):
     """A family with its own duration parameters: censored last segments imputed, then a conjugate step."""
@@ -253,6 +276,17 @@ class PoissonDuration(ExplicitDuration):
         accept = jnp.log(jax.random.uniform(k_mh, n_i.shape, dt)) < log_acc
         return jnp.where(accept[:, None], prop, params)
 
+    def collapsed_log_marginal(  # noqa: D102
+        self, state: np.ndarray, k: np.ndarray, num_states: int, config: HSMMConfig
+    ) -> np.ndarray:
+        # Gamma-Poisson.
+        n_i = np.bincount(state, minlength=num_states).astype(float)
+        s_i = np.bincount(state, weights=k, minlength=num_states)
+        a, b = config.duration_shape, config.duration_rate
+        lk = np.bincount(state, weights=scipy.special.gammaln(k + 1.0), minlength=num_states)
+        lg = scipy.special.gammaln
+        return a * math.log(b) - lg(a) + lg(a + s_i) - (a + s_i) * np.log(b + n_i) - lk
+
 
 @final
 class NegBinDuration(ExplicitDuration):
@@ -331,6 +365,21 @@ class NegBinDuration(ExplicitDuration):
         accept = jnp.log(jax.random.uniform(k_mh, n_i.shape, dt)) < log_acc
         return jnp.stack([r, jnp.where(accept, prop_p, p)], axis=1)
 
+    def collapsed_log_marginal(  # noqa: D102
+        self, state: np.ndarray, k: np.ndarray, num_states: int, config: HSMMConfig
+    ) -> np.ndarray:
+        # Beta-NegBin, averaged over the uniform r grid.
+        lgam, betaln = scipy.special.gammaln, scipy.special.betaln
+        num = num_states
+        n_i = np.bincount(state, minlength=num).astype(float)
+        s_i = np.bincount(state, weights=k, minlength=num)
+        r = np.arange(1, config.nb_r_max + 1, dtype=float)
+        lg = lgam(k[:, None] + r[None]) - lgam(r)[None] - lgam(k + 1.0)[:, None]  # (S, R)
+        sum_lg = np.stack([np.bincount(state, weights=lg[:, j], minlength=num) for j in range(r.size)], axis=1)
+        a, b = config.nb_prob_a, config.nb_prob_b
+        per_r = sum_lg + betaln(a + s_i[:, None], b + n_i[:, None] * r[None]) - betaln(a, b)
+        return scipy.special.logsumexp(per_r, axis=1) - math.log(r.size)
+
 
 @final
 class GeometricDuration(AbstractDuration):
@@ -408,6 +457,14 @@ class GeometricDuration(AbstractDuration):
         accept = jnp.log(jax.random.uniform(key, log_acc.shape, dt)) < log_acc
         rows = jnp.where(accept[:, None], new_rows, old_rows)
         return rows, jnp.exp(jnp.diagonal(rows))[:, None]
+
+    def collapsed_log_marginal(  # noqa: D102
+        self, state: np.ndarray, k: np.ndarray, num_states: int, config: HSMMConfig
+    ) -> np.ndarray:
+        # Beta(1, 1)-geometric.
+        n_i = np.bincount(state, minlength=num_states).astype(float)
+        s_i = np.bincount(state, weights=k, minlength=num_states)
+        return scipy.special.betaln(1.0 + s_i, 1.0 + n_i)
 
 
 _FAMILIES: dict[str, AbstractDuration] = {

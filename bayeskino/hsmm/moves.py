@@ -9,7 +9,8 @@ two states or split of one state while the score rises:
 * emissions: the exact NIW (NIG) marginal ``HSMMGibbs._collapsed_emission`` of each state's
   frames (statistics from ``HSMMGibbs._emission_stats``, so any emission model of the kernel
   with additive statistics works);
-* durations: the conjugate marginal of the complete segments (Gamma-Poisson; Beta-NegBin
+* durations: the duration family's conjugate marginal of the complete segments
+  (``collapsed_log_marginal``: Gamma-Poisson; Beta-NegBin
   averaged over the ``r`` grid; Beta(1, 1)-geometric); a segment longer than D_max makes the
   labelling impossible, otherwise the truncation and the censored last segments are ignored;
 * transitions and initial states: Dirichlet-multinomial marginals of the segment-to-segment
@@ -33,7 +34,7 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.special import betaln, gammaln, logsumexp
+from scipy.special import gammaln
 
 __all__ = ["MoveResult", "SplitMerge", "changepoint_labels", "kmeans_labels"]
 
@@ -226,23 +227,9 @@ class SplitMerge:
         return seq[start], st[start], np.add.reduceat(length, start)
 
     def _duration_marginal(self, s: np.ndarray, k: np.ndarray) -> float:
-        cfg, num = self.config, self.num
-        n_i = np.bincount(s, minlength=num).astype(float)
-        s_i = np.bincount(s, weights=k, minlength=num)
-        used = n_i > 0
-        if cfg.duration == "poisson":
-            a, b = cfg.duration_shape, cfg.duration_rate
-            lk = np.bincount(s, weights=gammaln(k + 1.0), minlength=num)
-            per = a * math.log(b) - gammaln(a) + gammaln(a + s_i) - (a + s_i) * np.log(b + n_i) - lk
-        elif cfg.duration == "negbin":
-            r = np.arange(1, cfg.nb_r_max + 1, dtype=float)
-            lg = gammaln(k[:, None] + r[None]) - gammaln(r)[None] - gammaln(k + 1.0)[:, None]  # (S, R)
-            sum_lg = np.stack([np.bincount(s, weights=lg[:, j], minlength=num) for j in range(r.size)], axis=1)
-            a, b = cfg.nb_prob_a, cfg.nb_prob_b
-            per_r = sum_lg + betaln(a + s_i[:, None], b + n_i[:, None] * r[None]) - betaln(a, b)
-            per = logsumexp(per_r, axis=1) - math.log(r.size)
-        else:
-            per = betaln(1.0 + s_i, 1.0 + n_i)
+        """Summed conjugate marginal of complete durations ``k = d - 1`` of states ``s`` (the family's)."""
+        used = np.bincount(s, minlength=self.num) > 0
+        per = self.kernel.family.collapsed_log_marginal(s, k, self.num, self.config)
         return float(np.sum(per[used]))
 
     def score(self, labels: np.ndarray) -> float:

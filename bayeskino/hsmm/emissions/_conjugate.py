@@ -6,7 +6,7 @@ import math
 
 import jax
 import jax.numpy as jnp
-from jax.scipy.special import gammaln
+from jax.scipy.special import gammaln, multigammaln
 
 from bayeskino.hsmm import _linalg
 from bayeskino.hsmm._random import gamma_sample
@@ -60,12 +60,10 @@ def iw_evidence(count: Array, nu0: float, psi_s: float, psi_n: Array) -> Array:
     f = psi_n.shape[-1]
     nu_n = nu0 + count
     logdet_n = 2.0 * jnp.sum(jnp.log(jnp.diagonal(_linalg.cholesky(psi_n), axis1=1, axis2=2)), axis=1)
-    i = jnp.arange(f, dtype=psi_n.dtype)
-    mvlgamma = lambda v: jnp.sum(gammaln(0.5 * (v[:, None] - i[None, :])), axis=1)  # noqa: E731
     return (
         -0.5 * count * f * math.log(math.pi)
-        + mvlgamma(nu_n)
-        - mvlgamma(jnp.full_like(nu_n, nu0))
+        + multigammaln(0.5 * nu_n, f)
+        - multigammaln(jnp.full_like(nu_n, 0.5 * nu0), f)
         + 0.5 * nu0 * f * math.log(psi_s)
         - 0.5 * nu_n * logdet_n
     )

@@ -60,16 +60,18 @@ def test_quick_pipeline_writes_report_and_figures(quick_run) -> None:
 
 
 @pytest.mark.slow
-def test_a_fresh_run_with_the_same_seed_agrees_and_another_seed_differs(quick_run, tmp_path: Path) -> None:
-    """Reproducibility: a run from an empty stage folder, same seed, same numbers; a new seed, new draws.
+def test_a_fresh_run_with_the_same_seed_reproduces_every_stage(quick_run, tmp_path: Path) -> None:
+    """Reproducibility: a run from an empty stage folder, same seed, same numbers in every stage.
 
     The reference is the module's quick run, computed in this session or stored under stage keys
     that hash this very code (``bayeskino.pipeline.STAGE_SOURCES``), so either way the fresh run
     recomputes what another computation produced. (Comparing a rerun that reloads the first run's
     artifacts with that run proves only that the cache reloads.) Bugs it catches: an unseeded random
     stream in any stage (numpy's global state, torch's default generator, a time- or id-based key),
-    state left behind by an earlier run in the process (a consumed global generator), and a seed
-    that does not reach a stage (the other seed would then give the same HSMM draws and variants).
+    state left behind by an earlier run in the process (a consumed global generator). That the run
+    seed reaches each stage is checked where it is cheap: the stage keys carry their seeds
+    (tests/test_stage_cache.py) and each stage's own tests draw differently under another key (a
+    third pipeline run here cost 150 s of the suite's critical path).
     """
     from bayeskino.pipeline import run
 
@@ -94,14 +96,6 @@ def test_a_fresh_run_with_the_same_seed_agrees_and_another_seed_differs(quick_ru
         np.testing.assert_array_equal(a.spaces[sl].p_next, b.spaces[sl].p_next)
     outcome = [(r.trial, r.method, r.success, r.failure, r.tree_size) for r in a.trials.results]
     assert outcome == [(r.trial, r.method, r.success, r.failure, r.tree_size) for r in b.trials.results]
-    # the same demonstrations under another seed: other HSMM draws and other variants
-    c = fresh("c", 1, demos=a.demos, evaluate=False)
-    assert any(
-        not np.array_equal(x, y)
-        for sl in ("pick", "place", "reset")
-        for x, y in zip(a.posteriors[sl].state_draws, c.posteriors[sl].state_draws, strict=True)
-    )
-    assert not np.array_equal(a.libraries["place"].endpoints(), c.libraries["place"].endpoints())
 
 
 @pytest.mark.slow

@@ -53,6 +53,14 @@ def _changed(before: dict[str, str], after: dict[str, str]) -> set[str]:
     return {k for k in before if before[k] != after[k]}
 
 
+def test_every_stage_key_carries_the_run_seed() -> None:
+    # catches: a run seed that does not reach a stage (its key, and with it the seed the stage is
+    # computed with, would be the same under another run seed, and the cache would serve it)
+    cfg = PipelineConfig.quick()
+    a, b = stage_keys(cfg, seed=0), stage_keys(cfg, seed=1)
+    assert all(a[k] != b[k] for k in a), {k for k in a if a[k] == b[k]}
+
+
 def test_the_copy_gives_the_same_keys_as_the_package(package_copy: Path) -> None:
     # catches: a key that hashes absolute paths or file times (then no two clones share a cache)
     cfg = PipelineConfig.quick()

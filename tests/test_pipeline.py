@@ -123,7 +123,7 @@ def test_same_seed_same_outcomes_with_local_processes_and_dask(quick_run) -> Non
     inline = outcomes("inline")
     assert outcomes("local:2") == inline
     with distributed.LocalCluster(
-        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=":0"
     ) as cluster:
         assert outcomes(cluster.scheduler_address.replace("tcp://", "dask://")) == inline
 

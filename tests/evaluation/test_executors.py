@@ -32,7 +32,7 @@ def test_inline_local_and_dask_agree() -> None:
     assert inline == local
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(
-        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=":0"
     ) as cl:
         address = cl.scheduler_address.replace("tcp://", "dask://")
         dask = map_tasks(_draw, ctx, tasks, executor=address)

@@ -76,15 +76,10 @@ def test_a_fresh_run_with_the_same_seed_reproduces_every_stage(quick_run, tmp_pa
     from bayeskino.pipeline import run
 
     cfg = dataclasses.replace(quick_config(), figures=False)
-
-    def fresh(name: str, seed: int, **kw):
-        folder = tmp_path / name
-        result = run(kw.pop("demos", None), cfg, seed=seed, out_dir=folder, progress=False,
-                     cache_dir=folder / "stages", **kw)  # fmt: skip
-        assert result.reused == ()
-        return result
-
-    a, b = quick_run, fresh("b", 0)
+    a = quick_run
+    folder = tmp_path / "b"
+    b = run(None, cfg, seed=0, out_dir=folder, progress=False, cache_dir=folder / "stages")
+    assert b.reused == ()
     for sl in ("pick", "place", "reset"):
         pa, pb = a.posteriors[sl], b.posteriors[sl]
         for da, db in zip(pa.state_draws, pb.state_draws, strict=True):

@@ -274,3 +274,12 @@ PLACE_TYPES = {
 }
 #: shake: 6 cycles over a 2 s mean duration -> 3 Hz
 PLACE_DURATIONS = {1: 60.0, 3: 60.0, 4: 100.0, 6: 60.0, 8: 60.0}
+
+
+def reach_space_and_library():
+    """The planning tests' reach slice: the sample space of a toy posterior and library (seeds 0, 1, 0)."""
+    from bayeskino.planning import build_sample_space
+
+    post = make_posterior("pick", REACH_T, REACH_REF, seed=0)
+    lib = make_library("pick", REACH_TYPES, seed=1)
+    return build_sample_space(post, lib, seed=0), lib

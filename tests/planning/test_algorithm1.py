@@ -7,10 +7,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from _toys import REACH_REF, REACH_T, REACH_TYPES, CircleWorld, ee_position, make_library, make_posterior
+from _toys import (
+    CircleWorld,
+    ee_position,
+    reach_space_and_library,
+)
 
 from bayeskino.containers import PlannerConfig, PlanningProblem, PlanStatus
-from bayeskino.planning import build_sample_space, max_iterations, plan
+from bayeskino.planning import max_iterations, plan
 from bayeskino.planning.algorithm1 import ChildPMF, GoalTest, TreeLimits, grow
 from bayeskino.planning.motions import variant_table
 from bayeskino.planning.strategies import Strategies, UniformNodes
@@ -23,9 +27,7 @@ CFG = PlannerConfig(max_iterations=600, time_limit_s=None, waypoint_step=0.05)
 
 @pytest.fixture(scope="module")
 def setup():
-    post = make_posterior("pick", REACH_T, REACH_REF, seed=0)
-    lib = make_library("pick", REACH_TYPES, seed=1)
-    return build_sample_space(post, lib, seed=0), lib
+    return reach_space_and_library()
 
 
 class Counting:

@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 from _toys import (
     Q_LIM,
-    REACH_REF,
-    REACH_T,
     REACH_TYPES,
     CircleWorld,
     ee_position,
     fcl_contact,
     make_library,
     make_posterior,
+    reach_space_and_library,
 )
 
 from bayeskino.containers import PlannerConfig, PlanningProblem, PlanStatus
@@ -36,9 +35,7 @@ CFG = PlannerConfig(max_iterations=600, time_limit_s=None, waypoint_step=0.05)
 
 @pytest.fixture(scope="module")
 def setup():
-    post = make_posterior("pick", REACH_T, REACH_REF, seed=0)
-    lib = make_library("pick", REACH_TYPES, seed=1)
-    return build_sample_space(post, lib, seed=0), lib
+    return reach_space_and_library()
 
 
 def _plan(setup, world, *, seed, config=CFG, problem=None, **kw):

@@ -343,20 +343,36 @@ def _run_mcmc(
     ``resume``, without warm-up). After each warm-up block ending within ``_MOVE_FRACTION`` of
     the warm-up, every chain's current labelling is improved by the greedy moves of
     :class:`~bayeskino.hsmm.moves.SplitMerge` and the parameters are redrawn from their Gibbs
-    conditional given the new labels. The moves are not reversible: they steer the warm-up
-    only; the rest of the warm-up and every collected sweep are the exact Gibbs sampler.
+    conditional given the new labels (the next block's first sweep takes those labels instead of
+    its FFBS draw, as the very first sweep takes the starting labels: one compiled program does
+    every step). The moves are not reversible: they steer the warm-up only; the rest of the
+    warm-up and every collected sweep are the exact Gibbs sampler.
 
     Returns:
         ``(draws, sampler_state)``: draws by :class:`GibbsDraw` field, (C, num_samples, ...);
         the final chain-stacked sampler state as numpy arrays (plus ``"moves"``: (C, 2)
         accepted merges and splits, and ``"moves_s"``: seconds spent in the moves).
     """
-    from bayeskino.hsmm.gibbs import GibbsState, _segments_from_states
-
     c, thin = config.num_chains, config.thinning
-    # The chains' keys and the k-means seed are derived as numpyro's MCMC derived them, so a fit
-    # without accepted moves reproduces the streams of earlier versions for the same key.
     k_moves = jax.random.fold_in(key, 0x5EED)
+
+    def one_block(args: tuple) -> tuple:
+        # ``count`` sweeps; the first uses ``given`` labels instead of its FFBS draw where ``use``
+        # holds (chain starts and split-merge labellings: one compiled program for all of them)
+        st, count, given, use = args
+        buf = jax.tree.map(lambda a: jnp.zeros((_BLOCK, *a.shape), a.dtype), st.draw)
+
+        def body(i: jax.Array, carry: tuple) -> tuple:
+            s, b = carry
+            s = kernel._sweep_impl(s, given, use & (i == 0))
+            return s, jax.tree.map(lambda bb, d: bb.at[i].set(d), b, s.draw)
+
+        return jax.lax.fori_loop(0, count, body, (st, buf))
+
+    block = jax.jit(_map_chains(config, one_block))
+    n, t_max, _ = xpad.shape
+    labels = np.zeros((c, n, t_max), np.int32)
+    use = np.zeros((c,), bool)
     if resume is not None:
         if not resume.sampler_state:
             raise ValidationError("resume: this posterior holds no sampler state (a NUTS fit?); fit it again.")
@@ -364,7 +380,6 @@ def _run_mcmc(
         state = _state_from_numpy(saved, c, dtype)
         num_warmup = 0
     else:
-        n, t_max, _ = xpad.shape
         seqs = [xpad[i, : lengths[i]] for i in range(n)]
         offset0 = None
         if config.uses_offsets:
@@ -375,7 +390,6 @@ def _run_mcmc(
             seqs = [s - o for s, o in zip(seqs, offset0, strict=True)]
         flat = np.concatenate(seqs)
         seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
-        labels = np.zeros((c, n, t_max), np.int32)
         first_cp = c - config.init_changepoints
         for ci, k in enumerate(_init_clusters(config, flat.shape[0], wide=split_merge)):
             if ci >= first_cp:
@@ -384,41 +398,24 @@ def _run_mcmc(
                 parts = np.split(kmeans_labels(flat, k, seed=seed + ci), np.cumsum(lengths)[:-1])
             for i, s in enumerate(parts):
                 labels[ci, i, : s.size] = s
-        keys = jax.random.split(key, c) if c > 1 else key[None]
-        chains = [kernel.init(keys[ci], 0, jnp.asarray(labels[ci]), (), {}) for ci in range(c)]
+        # Every chain starts with prior draws of the parameters (HSMMGibbs.start_state, its demonstration
+        # offsets at ``offset0``); the first warm-up sweep then draws them given the starting labels.
+        # (An eager, per-chain start compiled hundreds of small programs: about a minute per fit.)
+        state = jax.jit(_map_chains(config, kernel.start_state))(jax.random.split(key, c))
         if offset0 is not None:
-            chains = [
-                kernel.start_offsets(ch, jnp.asarray(offset0, dtype), jnp.asarray(labels[ci]))
-                for ci, ch in enumerate(chains)
-            ]
-        state = jax.tree.map(lambda *a: jnp.stack(a), *chains)
+            offset = jnp.broadcast_to(jnp.asarray(offset0, dtype), (c, *offset0.shape))
+            state = state._replace(params=state.params._replace(offset=offset))
+        use[:] = True
         num_warmup = config.num_warmup
 
-    def one_block(args: tuple) -> tuple:
-        st, count = args
-        buf = jax.tree.map(lambda a: jnp.zeros((_BLOCK, *a.shape), a.dtype), st.draw)
-
-        def body(i: jax.Array, carry: tuple) -> tuple:
-            s, b = carry
-            s = kernel._sweep_impl(s)
-            return s, jax.tree.map(lambda bb, d: bb.at[i].set(d), b, s.draw)
-
-        return jax.lax.fori_loop(0, count, body, (st, buf))
-
-    def one_update(args: tuple) -> object:
-        k, st, lab = args
-        segs = jax.vmap(_segments_from_states)(lab, kernel.lengths)
-        return GibbsState(kernel._update_params(k, st.params, lab, segs), st.draw, st.rng_key)
-
-    block = jax.jit(_map_chains(config, one_block))
-    update = jax.jit(_map_chains(config, one_update))
     mover = None
     moves = np.zeros((c, 2), np.int64)
     rng = np.random.default_rng(int(jax.random.randint(k_moves, (), 0, 2**31 - 1)))
-    done, rounds, move_s = 0, 0, 0.0
+    done, move_s = 0, 0.0
     while done < num_warmup:
         count = min(_BLOCK, num_warmup - done)
-        state, _ = block((state, jnp.full((c,), count, jnp.int32)))
+        state, _ = block((state, jnp.full((c,), count, jnp.int32), jnp.asarray(labels), jnp.asarray(use)))
+        use[:] = False
         done += count
         if split_merge and done <= _MOVE_FRACTION * num_warmup:
             if mover is None:
@@ -428,22 +425,23 @@ def _run_mcmc(
             jax.block_until_ready(state)
             t0 = time.perf_counter()
             cur = np.maximum(np.asarray(state.draw.states), 0).astype(np.int32)
-            new = cur.copy()
             offs = np.asarray(state.params.offset) if config.uses_offsets else None
             for ci in range(c):
                 res = mover.improve(cur[ci], rng, offset=None if offs is None else jnp.asarray(offs[ci]))
-                new[ci] = res.labels
+                labels[ci] = res.labels
                 moves[ci] += (res.merges, res.splits)
-            keys = jax.random.split(jax.random.fold_in(k_moves, rounds), c)
-            state = jax.block_until_ready(update((keys, state, jnp.asarray(new))))
+            use[:] = True  # the next block's first sweep draws the parameters given the moved labels
             move_s += time.perf_counter() - t0
-            rounds += 1
+    if use.any():  # no warm-up sweep took the starting labels (num_warmup = 0): one sweep, not kept
+        state, _ = block((state, jnp.ones((c,), jnp.int32), jnp.asarray(labels), jnp.asarray(use)))
+        use[:] = False
     total = num_samples * thin
     parts = []
     done = 0
     while done < total:
         count = min(_BLOCK, total - done)
-        state, buf = block((state, jnp.full((c,), count, jnp.int32)))
+        state, buf = block((state, jnp.full((c,), count, jnp.int32), jnp.asarray(labels), jnp.asarray(use)))
+        use[:] = False
         parts.append(jax.tree.map(lambda a, k=count: np.asarray(a[:, :k]), jax.device_get(buf)))
         done += count
     draws = {}

@@ -213,6 +213,18 @@ class HSMMGibbs(MCMCKernel):
         key, k_upd = jax.random.split(state.rng_key)
         return GibbsState(self._update_params(k_upd, params, labels, segs), state.draw, key)
 
+    def start_state(self, rng_key: Array) -> GibbsState:
+        """One chain's state before its first update given starting labels.
+
+        The transition, initial-state, duration and concentration parameters are prior draws (the
+        update given labels reads them); the emission parameters are placeholders (zero means and
+        coefficients, identity covariances), which that update draws from their conditional. Leaving
+        out the emission prior's draws keeps its compile (about 10 s) out of every fit.
+        """
+        k_prior, k_run = jax.random.split(rng_key)
+        params = self._prior_params(k_prior, emissions=False)
+        return GibbsState(params, self._empty_draw(params), k_run)
+
     def _init_impl(self, rng_key: Array, labels: Array | None) -> GibbsState:
         k_prior, k_upd, k_run = jax.random.split(rng_key, 3)
         params = self._prior_params(k_prior)
@@ -246,10 +258,11 @@ class HSMMGibbs(MCMCKernel):
             )
         return seg(params)
 
-    def _prior_params(self, key: Array, hyper: Array | None = None) -> GibbsParams:
+    def _prior_params(self, key: Array, hyper: Array | None = None, *, emissions: bool = True) -> GibbsParams:
         """A draw of every parameter from the prior.
 
         ``hyper``: the concentrations (alpha, gamma, kappa) to draw under; default the config's values.
+        ``emissions=False``: placeholders instead of emission draws (see :meth:`start_state`).
         """
         cfg, num, f, dt = self.config, self.config.max_states, self.num_features, self.dtype
         kb, kr, ki, kd, ke = jax.random.split(key, 5)
@@ -261,7 +274,12 @@ class HSMMGibbs(MCMCKernel):
         log_initial = log_dirichlet(ki, jnp.full((num,), cfg.init_concentration / num, dt))
         duration = self.family.sample_prior(kd, num, cfg, dt)
         duration = self.family.tie_to_rows(duration, log_rows)
-        mean, cov, ar = self._sample_emissions(ke, *self.emission.zero_stats())
+        if emissions:
+            mean, cov, ar = self._sample_emissions(ke, *self.emission.zero_stats())
+        else:
+            shapes = jax.eval_shape(self._sample_emissions, ke, *self.emission.zero_stats())
+            mean, cov, ar = (jnp.zeros(a.shape, a.dtype) for a in shapes)
+            cov = cov + jnp.eye(cov.shape[-1], dtype=cov.dtype)
         offset = jnp.zeros((self.x.shape[0], f), dt)
         return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper, offset)
 
@@ -379,15 +397,36 @@ class HSMMGibbs(MCMCKernel):
         lp_off = offsets.offset_log_prior(params.offset, cfg.offset_scale) if self.offsets else 0.0
         return lp_emis + lp_dur + lp_tr + lp_init + lp_off
 
-    def _sweep_impl(self, state: GibbsState) -> GibbsState:
+    def _sweep_impl(self, state: GibbsState, given: Array | None = None, use_given: Array | bool = False) -> GibbsState:
+        """One sweep: a segmentation drawn by FFBS, then every parameter given it.
+
+        ``given``: (N, T) labels to use instead of the FFBS draw where ``use_given`` (a traced
+        bool) holds, so that one compiled sweep also starts chains and applies the split-merge
+        moves' labellings (the draw of such a sweep has zero log-likelihoods; it is a warm-up sweep).
+        """
         cfg = self.config
         params = state.params
         key, k_ffbs, k_upd = jax.random.split(state.rng_key, 3)
         log_tr = _hsmm_transition(params.log_rows)
         tables = duration_tables(self.family, params.duration, cfg.max_duration)
-        smp, loglik = self.emission.sample_segmentation(
-            k_ffbs, params, params.log_initial, log_tr, tables[0], tables[1], censored=cfg.censored
-        )
+
+        def ffbs(_: None) -> tuple[HSMMSample, Array]:
+            return self.emission.sample_segmentation(
+                k_ffbs, params, params.log_initial, log_tr, tables[0], tables[1], censored=cfg.censored
+            )
+
+        if given is None:
+            smp, loglik = ffbs(None)
+        else:
+            shapes = jax.eval_shape(ffbs, None)
+
+            def from_given(_: None) -> tuple[HSMMSample, Array]:
+                smp = jax.vmap(_segments_from_states)(given, self.lengths)
+                return jax.tree.map(lambda a, s: a.astype(s.dtype), smp, shapes[0]), jnp.zeros(
+                    shapes[1].shape, shapes[1].dtype
+                )
+
+            smp, loglik = jax.lax.cond(use_given, from_given, ffbs, None)
         labels = jnp.maximum(smp.states, 0)
         stats = self._emission_stats(labels, params.offset)
         log_joint = self._log_joint(params, log_tr, tables, stats, smp)

@@ -41,6 +41,7 @@ __all__ = [
     "CoarseningEstimate",
     "coarsening_exponent",
     "integrated_autocorrelation_time",
+    "rule_kmeans_labels",
     "resolve_coarsening",
     "rule_clusters",
 ]
@@ -104,6 +105,35 @@ def integrated_autocorrelation_time(sequences: Sequence[np.ndarray]) -> float:
     return frames / effective if effective > 0 else float("nan")
 
 
+def rule_kmeans_labels(x: np.ndarray, k: int, *, seed: int, iterations: int = 25) -> np.ndarray:
+    """The rule's own k-means++ then Lloyd iterations: (M, F) points -> (M,) labels in 0..k-1 (numpy).
+
+    Kept, instead of :func:`bayeskino.hsmm.moves.kmeans_labels` (``scipy.cluster.vq.kmeans2``),
+    because ζ depends on which local optimum one seed's k-means finds and the rule was validated
+    (docs/segmenting.md, the default configuration's numbers) with this clustering. Measured with
+    the rule's k = 10, seed 0: kmeans2 moves ζ on the anchor data from 0.594 / 0.633 / 0.496
+    (seeds 0 / 1 / 2) to 0.592 / 0.564 / 0.523 (-11 % on seed 1) and on the real recordings from
+    0.064 / 0.053 to 0.062 / 0.049 (fender wiping / peeling). Neither clustering is better: over
+    k-means seeds 0-4 anchor seed 1 gives ζ 0.56-0.63 with either, so swapping the clustering
+    would move every fit's ζ without making the rule more right. Subsamples 4000 points for the
+    k-means++ seeding.
+    """
+    rng = np.random.default_rng(seed)
+    m = x.shape[0]
+    sub = x if m <= 4000 else x[rng.choice(m, 4000, replace=False)]
+    centres = sub[rng.integers(sub.shape[0])][None]
+    for _ in range(1, k):
+        d2 = ((sub[:, None, :] - centres[None]) ** 2).sum(-1).min(1)
+        p = d2 / d2.sum() if d2.sum() > 0 else None
+        centres = np.vstack([centres, sub[rng.choice(sub.shape[0], p=p)]])
+    for _ in range(iterations):
+        lab = ((x[:, None, :] - centres[None]) ** 2).sum(-1).argmin(1)
+        for j in range(k):
+            if np.any(lab == j):
+                centres[j] = x[lab == j].mean(0)
+    return ((x[:, None, :] - centres[None]) ** 2).sum(-1).argmin(1)
+
+
 def coarsening_exponent(
     sequences: Sequence[np.ndarray], num_clusters: int, *, seed: int = 0, whiten: bool = False
 ) -> CoarseningEstimate:
@@ -112,7 +142,7 @@ def coarsening_exponent(
     Args:
         sequences: N arrays (T_n, F) of standardised features.
         num_clusters: k of the k-means clustering (the fit uses max(10, L / 2)).
-        seed: k-means seed.
+        seed: k-means seed (:func:`rule_kmeans_labels`).
         whiten: decorrelate each cluster's residuals by its covariance first (the score of a
             Gaussian mean, Sigma^-1 (x - mu)). Measured as an alternative: it gives tau 4-10 on the
             bartender slices (zeta 0.1-0.25) and 4-10 states with accuracy 0.65-0.86, against 3-5
@@ -124,14 +154,12 @@ def coarsening_exponent(
     Raises:
         ValidationError: no sequences, or sequences of different feature counts.
     """
-    from bayeskino.hsmm.moves import kmeans_labels
-
     seqs = [np.asarray(s, np.float64) for s in sequences]
     if not seqs or any(s.ndim != 2 or s.shape[1] != seqs[0].shape[1] for s in seqs):
         raise ValidationError("coarsening_exponent: give one or more (T_n, F) arrays with the same F.")
     flat = np.concatenate(seqs)
     k = int(max(1, min(num_clusters, flat.shape[0])))
-    labels = kmeans_labels(flat, k, seed=seed)
+    labels = rule_kmeans_labels(flat, k, seed=seed)
     f = flat.shape[1]
     resid = np.zeros_like(flat)
     for j in range(k):

@@ -29,6 +29,7 @@ from __future__ import annotations
 import inspect
 import itertools
 import math
+import warnings
 from dataclasses import dataclass
 
 import jax
@@ -40,21 +41,17 @@ __all__ = ["MoveResult", "SplitMerge", "changepoint_labels", "kmeans_labels"]
 
 
 def kmeans_labels(x: np.ndarray, k: int, *, seed: int, iterations: int = 25) -> np.ndarray:
-    """k-means++ then Lloyd iterations: (M, F) points -> (M,) labels in 0..k-1 (numpy)."""
-    rng = np.random.default_rng(seed)
-    m = x.shape[0]
-    sub = x if m <= 4000 else x[rng.choice(m, 4000, replace=False)]
-    centres = sub[rng.integers(sub.shape[0])][None]
-    for _ in range(1, k):
-        d2 = ((sub[:, None, :] - centres[None]) ** 2).sum(-1).min(1)
-        p = d2 / d2.sum() if d2.sum() > 0 else None
-        centres = np.vstack([centres, sub[rng.choice(sub.shape[0], p=p)]])
-    for _ in range(iterations):
-        lab = ((x[:, None, :] - centres[None]) ** 2).sum(-1).argmin(1)
-        for j in range(k):
-            if np.any(lab == j):
-                centres[j] = x[lab == j].mean(0)
-    return ((x[:, None, :] - centres[None]) ** 2).sum(-1).argmin(1)
+    """k-means++ then Lloyd iterations (``scipy.cluster.vq.kmeans2``): (M, F) points -> (M,) labels in 0..k-1.
+
+    Every point takes its nearest final centre; a cluster left empty keeps its previous centre.
+    """
+    from scipy.cluster.vq import kmeans2, vq
+
+    x = np.asarray(x, np.float64)
+    with warnings.catch_warnings():  # "One of the clusters is empty": kept, as documented above
+        warnings.filterwarnings("ignore", message="One of the clusters is empty", category=UserWarning)
+        centres, _ = kmeans2(x, k, iter=iterations, minit="++", seed=seed)
+    return vq(x, centres, check_finite=False)[0].astype(np.int64)
 
 
 def changepoint_labels(

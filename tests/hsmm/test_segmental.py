@@ -207,7 +207,12 @@ def test_segmental_fit_recovers_curves_that_differ_only_in_shape():
         duration_rate=0.1,
     )
     post = hsmm.fit_arrays(seqs, cfg, key=0)
-    assert hsmm.frame_accuracy(list(post.reference_states), truth) >= 0.95
+    # No fitted state mixes the two shapes (a model blind to shape scores purity ~0.5 here). Keys 0-4
+    # measured: purity 0.97-1.0; some keys split a shape into two states (4 states, accuracy 0.83),
+    # so the accuracy bound only rules out a lost shape
+    ref = list(post.reference_states)
+    assert hsmm.segmentation_scores(ref, truth).purity >= 0.95
+    assert hsmm.frame_accuracy(ref, truth) >= 0.8
 
 
 def test_segmental_config_needs_float64_and_no_ar():

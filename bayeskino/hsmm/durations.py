@@ -62,6 +62,12 @@ __all__ = [
 Array = jax.Array
 
 
+#: Standard deviation of the random-walk MH step on the explicit families' transformed parameter
+#: (log rate, logit p): a wide step, for leaving a value the truncation makes improbable; the
+#: independence step does the mixing within the posterior's bulk.
+WALK_SCALE = 0.5
+
+
 class AbstractDuration(abc.ABC):
     """A duration family: an untruncated log pmf over d = 1, 2, ... and its prior."""
 
@@ -266,7 +272,7 @@ class PoissonDuration(ExplicitDuration):
     ) -> Array:
         # Gamma(a + sum k, b + n) proposal, accepted with the truncation correction (Z(old) / Z(new))^n.
         dt = onehot.dtype
-        k1, _, _ = jax.random.split(key, 3)
+        k1, k_walk, k_walk_u = jax.random.split(key, 3)
         a = config.duration_shape + s_i
         b = config.duration_rate + n_i
         prop = (gamma_sample(k1, a) / b)[:, None]
@@ -274,7 +280,22 @@ class PoissonDuration(ExplicitDuration):
         _, _, log_norm_new = duration_tables(self, prop, config.max_duration)
         log_acc = n_i * (log_norm - log_norm_new)
         accept = jnp.log(jax.random.uniform(k_mh, n_i.shape, dt)) < log_acc
-        return jnp.where(accept[:, None], prop, params)
+        rate = jnp.where(accept, prop[:, 0], params[:, 0])
+        log_norm = jnp.where(accept, log_norm_new, log_norm)
+        # Then a random-walk MH step on log(rate), which leaves the same truncated posterior invariant.
+        # The independence proposal ignores the truncation: from a rate far beyond D_max (a prior draw
+        # of a state that has just got its first segments) it is accepted with probability about
+        # Z(rate)^n, so such a state kept that rate for the whole fit; the walk brings it back.
+        walk = rate * jnp.exp(WALK_SCALE * jax.random.normal(k_walk, rate.shape, dt))
+        walk = jnp.maximum(walk, jnp.asarray(1e-6, dt))
+        _, _, log_norm_walk = duration_tables(self, walk[:, None], config.max_duration)
+
+        def log_target(r: Array, log_z: Array) -> Array:  # in log(rate), Jacobian included
+            return a * jnp.log(r) - b * r - n_i * log_z
+
+        log_acc = log_target(walk, log_norm_walk) - log_target(rate, log_norm)
+        accept = jnp.log(jax.random.uniform(k_walk_u, n_i.shape, dt)) < log_acc
+        return jnp.where(accept, walk, rate)[:, None]
 
     def collapsed_log_marginal(  # noqa: D102
         self, state: np.ndarray, k: np.ndarray, num_states: int, config: HSMMConfig
@@ -363,7 +384,22 @@ class NegBinDuration(ExplicitDuration):
         _, _, log_norm_new = duration_tables(self, jnp.stack([r, prop_p], axis=1), d_max)
         log_acc = n_i * (log_norm_old - log_norm_new)
         accept = jnp.log(jax.random.uniform(k_mh, n_i.shape, dt)) < log_acc
-        return jnp.stack([r, jnp.where(accept, prop_p, p)], axis=1)
+        p = jnp.where(accept, prop_p, p)
+        log_norm = jnp.where(accept, log_norm_new, log_norm_old)
+        # Then a random-walk MH step on logit(p) given r (see PoissonDuration: the independence
+        # proposal alone stays stuck at a p whose durations lie far beyond D_max).
+        k_walk, k_walk_u = jax.random.split(jax.random.fold_in(key, 1))
+        walk = jax.nn.sigmoid(jax.scipy.special.logit(p) + WALK_SCALE * jax.random.normal(k_walk, p.shape, dt))
+        walk = jnp.clip(walk, 1e-6, 1.0 - 1e-6)
+        _, _, log_norm_walk = duration_tables(self, jnp.stack([r, walk], axis=1), d_max)
+        a, b = config.nb_prob_a + s_i, config.nb_prob_b + n_i * r
+
+        def log_target(q: Array, log_z: Array) -> Array:  # in logit(p), Jacobian q (1 - q) included
+            return a * jnp.log(q) + b * jnp.log1p(-q) - n_i * log_z
+
+        log_acc = log_target(walk, log_norm_walk) - log_target(p, log_norm)
+        accept = jnp.log(jax.random.uniform(k_walk_u, n_i.shape, dt)) < log_acc
+        return jnp.stack([r, jnp.where(accept, walk, p)], axis=1)
 
     def collapsed_log_marginal(  # noqa: D102
         self, state: np.ndarray, k: np.ndarray, num_states: int, config: HSMMConfig

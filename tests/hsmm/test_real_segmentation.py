@@ -37,8 +37,10 @@ def test_peeling_phases_found():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="goal 0.80 with <= 6 states not met: the default gives 0.53 with 4 states (0.22 with 20 before the "
-    "coarsening). Demonstrations 1 and 2 wipe with other joint amplitudes at another posture, so in joint space "
+    reason="goal 0.80 with <= 6 states not met: the default gives 0.42 with 4 states (key 0, this test; keys 1-2 "
+    "0.53 / 3 and 0.37 / 5, the chains disagreeing: R-hat 4-11; 0.53 / 4 at key 0 with the random streams before "
+    "2026-12-21's sampler start; 0.22 with 20 before the coarsening). Demonstrations 1 and 2 wipe with other "
+    "joint amplitudes at another posture, so in joint space "
     "their strokes share states only partly even with demonstration offsets, and demonstration 0 (one 19 s "
     "phase, label 3) is longer than max_duration = 250 samples (10 s): its truth is not a segmentation the "
     "HSMM can represent. Issue 18",

@@ -172,11 +172,14 @@ def simulate_ar_hsmm(seed: int, num_seq: int = 4) -> tuple[list[np.ndarray], lis
 
 @pytest.mark.slow
 def test_ar_hsmm_recovers_simulated_states():
-    """Measured 0.97 (4 used states) at 40 + 20 sweeps; the Gaussian emission gets 0.39 (8 states) on it."""
+    """2 chains x (40 + 20) sweeps: 0.989-0.996 with 3 states on keys 0-4; the Gaussian emission gets 0.39 (8 states).
+
+    One chain gave 0.83-0.995 over keys 0-4 (a regime split over two states on some keys), too close to the bound.
+    """
     from bayeskino import hsmm
 
     seqs, labs = simulate_ar_hsmm(0)
-    cfg = HSMMConfig(max_states=8, max_duration=150, num_chains=1, num_warmup=40, num_samples=20, ar_order=1)
+    cfg = HSMMConfig(max_states=8, max_duration=150, num_chains=2, num_warmup=40, num_samples=20, ar_order=1)
     post = hsmm.fit_arrays(seqs, cfg, key=0)
     acc = hsmm.frame_accuracy(list(post.reference_states), labs)
     assert acc >= 0.9, acc

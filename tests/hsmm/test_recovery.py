@@ -89,9 +89,10 @@ def test_bartender_states_and_shake(bartender_fits):
     strict=True,
     reason="goal 0.95 not met. The default since issue 18 (coarsened likelihood with the autocorrelation rule, "
     "demonstration offsets, resampled concentrations, split-merge): this fixture (the quick pipeline, 1 chain x "
-    "(30 + 20) sweeps) 0.80/0.78/0.75 on pick/place/reset with 4/7/4 states (before: 0.58/0.66/0.47 with "
-    "8/10/9); 2 chains x (100 + 100) on demo seeds 0-2: pick 0.93-0.94 (3 states), place 0.75-0.87 (4-5), reset "
-    "0.84-0.93 (3), docs/segmenting.md. Placing mixes the carry and the move to the tray; the rest state "
+    "(30 + 20) sweeps) 0.67/0.79/0.79 on pick/place/reset with 9/6/4 states (0.80/0.78/0.75 with 4/7/4 under the "
+    "random streams before the sampler's start moved into the compiled sweep; before the default: 0.58/0.66/0.47 "
+    "with 8/10/9); 2 chains x (100 + 100) on demo seeds 0-4: pick 0.93-0.94 (3 states), place 0.75-0.91 (4-5), "
+    "reset 0.84-0.92 (3), docs/segmenting.md. Placing mixes the carry and the move to the tray; the rest state "
     "absorbs the slow end of the reset movement. Earlier, before the coarsening: full AR(1) emissions "
     "(ar_order=1) with the split-merge warm-up, re-measured: pick 0.95/0.97/0.71, place 0.72/0.70/0.68, reset "
     "0.72/0.55/0.76 (seeds 0/1/2), 2-5 states, the shake its own state. By the collapsed joint density "

@@ -202,17 +202,6 @@ class HSMMGibbs(MCMCKernel):
             return jax.jit(jax.vmap(self._init_impl))(rng_key, labels)
         return self._init_jit(rng_key, labels)
 
-    def start_offsets(self, state: GibbsState, offset: Array, labels: Array) -> GibbsState:
-        """Restart one chain's parameters from demonstration offsets (N, F) and labels (N, T).
-
-        The emission parameters are redrawn given the labels with the frames less ``offset``; the
-        rest of the sweep then refines the offsets (``config.demo_offsets``).
-        """
-        params = state.params._replace(offset=offset)
-        segs = jax.vmap(_segments_from_states)(labels, self.lengths)
-        key, k_upd = jax.random.split(state.rng_key)
-        return GibbsState(self._update_params(k_upd, params, labels, segs), state.draw, key)
-
     def start_state(self, rng_key: Array) -> GibbsState:
         """One chain's state before its first update given starting labels.
 

@@ -37,6 +37,12 @@ _RESTARTS = 8
 #: Times a failing slice of the ``bayeskino`` method may re-plan the slice before it (a slice that
 #: ends in a posture far from the demonstrated ones can leave the next slice unsolvable).
 _BACKTRACK = 2
+#: Bound on the peak joint displacement of the ``bayeskino`` method's collision-repair bump, rad
+#: (``PlannerConfig.repair_max_offset``, whose default is 0.3). An obstacle above the bottle
+#: that the forearm passes through late in the reach (seed 3's candidate 9, 4-7 cm deep) needs
+#: more than 0.3 rad; the bump still vanishes with its velocity and acceleration at both ends,
+#: and every repaired plan is re-checked densely and for the shake.
+_REPAIR_MAX_OFFSET = 0.6
 
 
 def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
@@ -49,7 +55,7 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
       (the task's dynamic feature), shortcut post-processing, 8 restarts of N_max/8
       iterations per slice (the same budget as Algorithm 1), all with collision
       repair (a colliding primitive bent around the obstacle by a smooth interior bump of at
-      most 0.3 rad and, where the end collides, an endpoint offset within the Mahalanobis
+      most 0.6 rad and, where the end collides, an endpoint offset within the Mahalanobis
       bound; :func:`bayeskino.planning.deform.repair`; where that fails, the primitive is
       moved in the null space of the tool position — the arm moves, the tool point keeps its
       path and its dynamics and may tilt: :func:`bayeskino.planning.deform.nullspace_repair`),
@@ -77,7 +83,7 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
         max_iterations=max(1, planner.max_iterations // _RESTARTS),
         time_limit_s=None,
     )
-    repairing = replace(improved, repair=True, repair_nullspace="position")
+    repairing = replace(improved, repair=True, repair_nullspace="position", repair_max_offset=_REPAIR_MAX_OFFSET)
     # trials stop on iteration counts, never on wall time, so outcomes do not depend on the machine
     faithful = replace(planner, time_limit_s=None)
     return (

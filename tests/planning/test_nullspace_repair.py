@@ -67,3 +67,30 @@ def test_nullspace_repair_gives_up_without_a_null_space():
         max_offset=0.8,
     )  # fmt: skip
     assert out is None
+
+
+def test_the_bayeskino_methods_bump_bends_the_forearm_off_an_obstacle_above_the_bottle():
+    # catches: the evaluation's bayeskino method back at PlannerConfig's 0.3 rad bump bound, which
+    # cannot bend the reach of seed 3's demonstration 2 off the obstacle above the bottle (the
+    # evaluation's candidate 9 of seed 3; the wrist enters it by 6 cm at phase 0.75): 5 pick:timeout
+    # in that seed's 100 trials with 0.3 rad, 2 with 0.6 (docs/evaluation.md)
+    from bayeskino.containers import PlannerConfig
+    from bayeskino.demos import make_bartender_demos
+    from bayeskino.evaluation import default_methods
+    from bayeskino.planning.deform import repair
+    from bayeskino.scenes import bartender_table
+
+    demos = make_bartender_demos(5, seed=int(np.random.SeedSequence(3).generate_state(8)[0]))  # bayeskino run --seed 3
+    a, b = demos.slices["pick"][2]
+    path = demos.demos[2].q[a:b]
+    scene = Scene((Obstacle.sphere([0.576, -0.218, 0.59], 0.054, name="above_bottle"),), bartender_table())
+    is_valid, _, _ = make_validity(gen3_spec(), scene, margin=0.01)
+    assert float(is_valid.clearance(path).min()) < -0.05
+    bound = {m.name: m for m in default_methods(PlannerConfig())}["bayeskino"].planner.repair_max_offset
+    phase = np.linspace(0.0, 1.0, len(path))
+    basis = bump_basis(phase, PlannerConfig().repair_bumps)
+    clearance = {}
+    for max_offset in (PlannerConfig().repair_max_offset, bound):
+        coef, _ = repair(path, basis, is_valid.clearance, target=0.01, max_offset=max_offset)
+        clearance[max_offset] = float(is_valid.clearance(densify(path + basis.T @ coef, 0.01)).min())
+    assert clearance[0.3] < -0.03 and clearance[bound] > 0.0, clearance

@@ -141,7 +141,8 @@ def test_chained_sequences_have_known_boundaries() -> None:
     "Gaussian emissions 0.45 before issue 18; the Gaussian default since (coarsening rule, offsets, resampled "
     "concentrations, L=20) 0.54 with 7 states, chains disagreeing (R-hat 2.3). Segmental-regression emissions "
     "(emission='segmental') 0.41, 8 states, truth 265 "
-    "nats below the fit. Issue 8",
+    "nats below the fit; the same with a fixed coarsening zeta = 0.15 (no rule for it yet) 0.937 with 3 states "
+    "(R-hat 12), but it cuts the bartender shake into half-oscillations (docs/segmenting.md). Issue 8",
 )
 def test_hsmm_segments_chained_shapes() -> None:
     hsmm = pytest.importorskip("bayeskino.hsmm")

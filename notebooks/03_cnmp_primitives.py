@@ -56,8 +56,10 @@ for s in lib.states:
 {k: round(float(v), 3) for k, v in lib.calibration.items() if "_cov" in k}
 
 # %% [markdown]
-# Scores: the default rule is a softmax of −L/τ over the variants of a type (the paper's
-# S = 1/L is the option `score="inverse"`, which refuses L ≤ 0). Each type's scores sum to 1.
+# Scores: the default rule is a softmax of −L/τ over the variants of a type, τ the standard
+# deviation of the type's losses (the spread rule: the best variant about e^4 times as likely as
+# the worst, whatever the units); the paper's S = 1/L is the option `score="inverse"`, which
+# refuses L ≤ 0. Each type's scores sum to 1.
 
 # %%
 for s in lib.states:

@@ -86,7 +86,8 @@ def build_library(
         seed: seeds the split, the training and the endpoint sampling.
         num_variants: n_e, variants per type (the paper uses 20).
         score: ``"softmax"`` (default), ``"inverse"`` (the paper's 1/L) or a rule instance.
-        temperature: τ of the softmax rule (default P·J, see :mod:`.variants`).
+        temperature: τ of the softmax rule (default: the standard deviation of each type's losses, see
+            :mod:`.variants`).
         on_few: what to do with types with fewer than ``config.min_instances`` instances:
             ``"raise"`` or ``"drop"`` (with a warning; listed in ``dropped_states``).
         progress: show a progress bar (default: only on a terminal).

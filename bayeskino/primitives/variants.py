@@ -21,9 +21,15 @@ any other y (a held-out demonstration, a sample) with the same formula.
 Score rules (the normalisation runs over the variants of a type, so each type's scores sum to
 1 and P(k, j | i) = Ŝ_{k,j} T(i, k) is a PMF — the paper's eq. (2) writes the sum over i):
 
-- ``"softmax"`` (default): Ŝ_j = softmax(−L_j/τ). The default τ is the number of scored
-  values P·J, so Ŝ_j ∝ exp(−mean per-point NLL), the geometric-mean density per point.
-  Well defined for any real L.
+- ``"softmax"`` (default): Ŝ_j = softmax(−L_j/τ). The default τ is the standard deviation of
+  the type's losses (the *spread rule*), so Ŝ_j ∝ exp(−z_j) with z_j the variant's loss in
+  standard deviations above the type's best: scale-free (the same spread of scores whatever the
+  number P·J of scored values or the units of σ), the best variant of a type about e^(range/sd) ≈
+  e^4 times as likely as the worst. The earlier default τ = P·J (Ŝ_j ∝ exp(−mean per-point
+  NLL)) left the scores of the built-in demonstrations within ±19 % of uniform (losses spread by
+  10-130 nats against τ ≈ 1,400), so the paper's score hardly steered the planner; pass
+  ``temperature=P·J`` for it. A type whose losses are all equal gets uniform scores. Well
+  defined for any real L.
 - ``"inverse"``: the paper's S_j = 1/L_j, normalised; raises :class:`ScoreError` when any
   L ≤ 0 (continuous densities make that usual).
 """
@@ -189,8 +195,8 @@ class SoftmaxScore(AbstractScore):
     """Ŝ_j = softmax(−L_j / τ) over the variants of a type.
 
     Attributes:
-        temperature: τ > 0; None means "per scored value", set by the caller to P·J (see the
-            module docstring), or 1 if it is not set.
+        temperature: τ > 0; None (default): the spread rule, τ = the standard deviation of the
+            losses scored together (see the module docstring).
     """
 
     temperature: float | None = None
@@ -202,7 +208,9 @@ class SoftmaxScore(AbstractScore):
 
     def raw(self, losses: np.ndarray) -> np.ndarray:
         """exp(−(L − min L)/τ) (shifted for numerical stability)."""
-        tau = 1.0 if self.temperature is None else float(self.temperature)
+        tau = float(losses.std()) if self.temperature is None else float(self.temperature)
+        if not tau > 0:  # equal losses (or one variant): nothing to prefer
+            return np.ones_like(losses)
         return np.exp(-(losses - losses.min()) / tau)
 
 
@@ -260,7 +268,7 @@ def make_variants(
         means: (n_e, P, J) CNMP means conditioned on each endpoint, rad.
         stds: (n_e, P, J) their (calibrated) σ, rad.
         endpoints: (n_e, J) the sampled endpoints, rad.
-        rule: the score rule; a softmax rule without a temperature uses τ = P·J.
+        rule: the score rule (a softmax rule without a temperature: the spread rule).
         smooth: Savitzky-Golay window (samples) applied to the means (:func:`smooth_paths`);
             0 keeps them as predicted.
 
@@ -269,8 +277,6 @@ def make_variants(
     """
     if smooth:
         means = smooth_paths(means, smooth)
-    if isinstance(rule, SoftmaxScore) and rule.temperature is None:
-        rule = SoftmaxScore(float(means.shape[1] * means.shape[2]))
     losses = np.array([variant_loss(s) for s in stds])
     scores = rule(losses)
     return tuple(

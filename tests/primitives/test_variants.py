@@ -71,6 +71,20 @@ def test_scores_sum_to_one_and_are_monotone():
     np.testing.assert_allclose(s, np.array([4, 2, 1]) / 7)
 
 
+def test_the_default_softmax_rule_is_scale_free_and_discriminates():
+    # catches: a default temperature tied to the number of scored values (τ = P·J, about 1,400 on the
+    # built-in demos), under which losses 10-130 nats apart all score within ±19 % of uniform
+    rng = np.random.default_rng(3)
+    losses = rng.normal(-2000.0, 60.0, size=20)
+    s = SoftmaxScore()(losses)
+    for a, b in ((1e-3, 0.0), (25.0, -7e4)):  # other units, other offsets: the same scores
+        np.testing.assert_allclose(SoftmaxScore()(a * losses + b), s, rtol=1e-9)
+    assert s.max() / s.min() > 20.0  # the best variant much more likely than the worst
+    np.testing.assert_allclose(s.max() / s.min(), np.exp(np.ptp(losses) / losses.std()), rtol=1e-9)
+    np.testing.assert_allclose(SoftmaxScore()(np.full(5, -3.0)), np.full(5, 0.2))  # nothing to prefer
+    np.testing.assert_allclose(SoftmaxScore()(np.array([7.0])), [1.0])
+
+
 def test_inverse_rule_refuses_nonpositive_losses():
     with pytest.raises(ScoreError, match="L > 0"):
         score_rule("inverse")(np.array([1.0, -0.5]))
@@ -92,8 +106,8 @@ def test_make_variants_per_type_scores():
     assert [v.index for v in vs] == list(range(6))
     assert sum(v.score for v in vs) == pytest.approx(1.0)
     losses = np.array([v.loss for v in vs])
-    # default temperature P·J = 20: Ŝ ∝ exp(-L/20)
-    expected = np.exp(-(losses - losses.min()) / 20)
+    # the spread rule: τ = sd of the type's losses, Ŝ ∝ exp(-(L - min L) / sd L)
+    expected = np.exp(-(losses - losses.min()) / losses.std())
     np.testing.assert_allclose([v.score for v in vs], expected / expected.sum())
     with pytest.raises(ScoreError):
         make_variants(4, means, stds, ends, InverseScore())  # these losses are negative

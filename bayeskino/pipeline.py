@@ -34,6 +34,7 @@ from bayeskino.containers.planning import PlannerConfig, SampleSpace
 from bayeskino.containers.primitives import CNMPConfig, PrimitiveLibrary
 from bayeskino.errors import ArtifactError, ConfigError
 from bayeskino.evaluation.run import EvaluationConfig
+from bayeskino.evaluation.trial import EvalContext
 from bayeskino.io import content_hash, load, save
 from bayeskino.report import _config_json
 
@@ -44,6 +45,7 @@ __all__ = [
     "PipelineResult",
     "StageRecord",
     "cache_key",
+    "evaluation_context",
     "run",
     "stage_code_hashes",
     "stage_keys",
@@ -563,19 +565,10 @@ def run(
     timings = dict(stages.timings)
     trials = None
     if evaluate:
-        from bayeskino.containers.robot import Scene
-        from bayeskino.demos.task import bartender_task, mean_start_posture
-        from bayeskino.evaluation.run import make_context, run_trials
-        from bayeskino.scenes import bartender_table
+        from bayeskino.evaluation.run import run_trials
 
-        geometry = bartender_task(spec)
-        goals = {k: np.mean(np.asarray(v), axis=0) for k, v in demos.goals.items()} or dict(geometry.goals)
-        start_q = mean_start_posture(demos, spec.continuous)
         t0 = time.perf_counter()
-        ctx = make_context(
-            demos, spec, Scene((), bartender_table(), "bartender"), posteriors, libraries, spaces,
-            config.evaluation, config.planner, start_q=start_q, goals=goals, seed=int(seeds[4]),
-        )  # fmt: skip
+        ctx, trials_seed = evaluation_context(demos, posteriors, libraries, spaces, config, seed=seed)
         failed: Counter[str] = Counter()
         with _progress(progress) as bar:
             task = bar.add_task("trials", total=config.evaluation.num_trials, detail="")
@@ -583,7 +576,7 @@ def run(
                 "trials",
                 keys["trials"],
                 lambda: run_trials(
-                    ctx, config.evaluation, seed=int(seeds[5]),
+                    ctx, config.evaluation, seed=trials_seed,
                     progress=lambda n: bar.update(task, completed=n, detail=_failures(failed)),
                     on_trial=lambda rows: failed.update(r.method for r in rows if not r.success),
                 ),
@@ -608,6 +601,42 @@ def run(
 
         write_report(result, config, seed=seed, figures=config.figures)
     return result
+
+
+def evaluation_context(
+    demos: DemoSet,
+    posteriors: Mapping[str, HSMMPosterior],
+    libraries: Mapping[str, PrimitiveLibrary],
+    spaces: Mapping[str, SampleSpace],
+    config: PipelineConfig,
+    *,
+    seed: int,
+) -> tuple[EvalContext, int]:
+    """The evaluation's context and trial seed of :func:`run` with ``seed``, from its stages' outputs.
+
+    The bartender table as the base scene, the demonstrations' mean goals and start posture, the
+    candidate obstacles and the trial seed derived from ``seed`` as :func:`run` derives them, so a
+    script that re-runs or instruments a run's trials (``benchmarks/bench_trial_profile.py``) gets
+    exactly its trials.
+
+    Returns:
+        ``(EvalContext, seed of run_trials)``.
+    """
+    from bayeskino.containers.robot import Scene
+    from bayeskino.demos.task import bartender_task, mean_start_posture
+    from bayeskino.evaluation.run import make_context
+    from bayeskino.kinematics import gen3_spec
+    from bayeskino.scenes import bartender_table
+
+    spec = gen3_spec()
+    seeds = np.random.SeedSequence(seed).generate_state(8)
+    goals = {k: np.mean(np.asarray(v), axis=0) for k, v in demos.goals.items()} or dict(bartender_task(spec).goals)
+    ctx = make_context(
+        demos, spec, Scene((), bartender_table(), "bartender"), posteriors, libraries, spaces,
+        config.evaluation, config.planner, start_q=mean_start_posture(demos, spec.continuous), goals=goals,
+        seed=int(seeds[4]),
+    )  # fmt: skip
+    return ctx, int(seeds[5])
 
 
 def _check_demos(demos: DemoSet, config: PipelineConfig, spec: Any) -> None:

@@ -71,7 +71,7 @@ def main() -> None:
     from bayeskino.evaluation.protocol import trial_scene
     from bayeskino.evaluation.trial import solve_with_fallback, task_solver
 
-    ctx, draws = context(args.seed)
+    ctx, draws = context(args.seed, methods="bayeskino,algorithm1")
     if args.temperature is not None:
         ctx = rescored(ctx, args.temperature)
     label = f"softmax τ = {args.temperature:g}" if args.temperature is not None else "as built"

@@ -29,8 +29,6 @@ from typing import Any
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
-import numpy as np
-
 CACHE = Path(__file__).resolve().parents[1] / "runs"  # git-ignored
 
 #: part -> [exclusive seconds, calls]
@@ -94,28 +92,18 @@ def instrument() -> None:
     trial._shake_metrics = timed("shake metrics (evaluation)", trial._shake_metrics)
 
 
-def context(seed: int):
-    """The evaluation context and trial draws of ``bayeskino run --seed seed --methods bayeskino``."""
+def context(seed: int, methods: str = "bayeskino"):
+    """The evaluation context and trial draws of ``bayeskino run --seed seed --methods methods``."""
     from bayeskino import pipeline
     from bayeskino.cli.run import run_config
-    from bayeskino.containers.robot import Scene
-    from bayeskino.demos.task import bartender_task, mean_start_posture
     from bayeskino.evaluation.protocol import trial_draws
-    from bayeskino.evaluation.run import make_context
-    from bayeskino.kinematics import gen3_spec
-    from bayeskino.scenes import bartender_table
 
-    config = run_config(name=f"profile{seed}", methods="bayeskino", figures=False)
+    config = run_config(name=f"profile{seed}", methods=methods, figures=False)
     result = pipeline.run(None, config, seed=seed, out_dir=CACHE / config.name, evaluate=False, progress=True)
-    spec, demos = gen3_spec(), result.demos
-    goals = {k: np.mean(np.asarray(v), axis=0) for k, v in demos.goals.items()} or dict(bartender_task(spec).goals)
-    seeds = np.random.SeedSequence(seed).generate_state(8)  # as pipeline.run derives the stages' seeds
-    ctx = make_context(
-        demos, spec, Scene((), bartender_table(), "bartender"), result.posteriors, result.libraries, result.spaces,
-        config.evaluation, config.planner, start_q=mean_start_posture(demos, spec.continuous), goals=goals,
-        seed=int(seeds[4]),
-    )  # fmt: skip
-    return ctx, trial_draws(len(ctx.candidates), config.evaluation.num_trials, seed=int(seeds[5]))
+    ctx, trials_seed = pipeline.evaluation_context(
+        result.demos, result.posteriors, result.libraries, result.spaces, config, seed=seed
+    )
+    return ctx, trial_draws(len(ctx.candidates), config.evaluation.num_trials, seed=trials_seed)
 
 
 def main() -> None:

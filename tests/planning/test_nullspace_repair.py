@@ -89,8 +89,9 @@ def test_the_bayeskino_methods_bump_bends_the_forearm_off_an_obstacle_above_the_
     bound = {m.name: m for m in default_methods(PlannerConfig())}["bayeskino"].planner.repair_max_offset
     phase = np.linspace(0.0, 1.0, len(path))
     basis = bump_basis(phase, PlannerConfig().repair_bumps)
+    default = PlannerConfig().repair_max_offset  # 0.3 rad
     clearance = {}
-    for max_offset in (PlannerConfig().repair_max_offset, bound):
+    for max_offset in (default, bound):
         coef, _ = repair(path, basis, is_valid.clearance, target=0.01, max_offset=max_offset)
         clearance[max_offset] = float(is_valid.clearance(densify(path + basis.T @ coef, 0.01)).min())
-    assert clearance[0.3] < -0.03 and clearance[bound] > 0.0, clearance
+    assert clearance[default] < -0.03 and clearance[bound] > 0.0, clearance

@@ -13,6 +13,7 @@ __all__ = [
     "BayeskinoError",
     "ConfigError",
     "DemoFileError",
+    "GoalCoveredError",
     "GoalMissedError",
     "GoalUnreachableError",
     "HSMMDurationWarning",
@@ -30,6 +31,7 @@ __all__ = [
     "SimulationError",
     "SliceOrderError",
     "SliceTooShortError",
+    "StartInCollisionError",
     "SlicingError",
     "TimingError",
     "ValidationError",
@@ -135,6 +137,14 @@ class GoalUnreachableError(PlanningError, ValidationError):
 
 class SceneFileError(ValidationError):
     """A scene file is empty or malformed."""
+
+
+class StartInCollisionError(InvalidStartError, SceneFileError):
+    """A given scene puts the task's start posture in collision (found before any planning)."""
+
+
+class GoalCoveredError(GoalUnreachableError, SceneFileError):
+    """An obstacle of a given scene covers one of the task's goal points (found before any planning)."""
 
 
 class TimingError(ValidationError):

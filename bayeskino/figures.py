@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from bayeskino.containers.demos import SLICE_GOALS, DemoSet
+from bayeskino.containers.demos import DemoSet
 from bayeskino.containers.evaluation import TrialResults
 
 __all__ = ["figure_demos", "figure_plans", "figure_success", "plans_caption", "write_run_figures"]
@@ -88,22 +88,20 @@ def figure_plans(
             with its six Fig. 7 snapshot times in ``<stem>_times.npy``: initial posture, during
             picking, three during shaking, during placing.
     """
-    from bayeskino.containers.robot import Scene
-    from bayeskino.demos.task import bartender_task, mean_start_posture
+    from bayeskino.demos.task import bartender_task
     from bayeskino.evaluation.protocol import trial_scene
     from bayeskino.evaluation.run import default_methods, shake_requirements
+    from bayeskino.evaluation.scene_trials import task_setup
     from bayeskino.evaluation.trial import solve_with_fallback, task_solver
-    from bayeskino.kinematics import ee_pose, gen3_spec
-    from bayeskino.scenes import bartender_table
+    from bayeskino.kinematics import ee_pose
     from bayeskino.viz.plans import PlanPanel, plot_plan_grid
 
-    spec = gen3_spec()
+    slices = tuple(spaces)
+    task = task_setup(demos, slices)
+    spec, goals, start_q = task.spec, dict(task.goals), task.start_q
     geometry = bartender_task(spec)
     named = {k: np.mean(np.asarray(v), axis=0) for k, v in demos.goals.items()} or dict(geometry.goals)
-    slices = tuple(spaces)
-    goals = {s: named[SLICE_GOALS[s]] for s in slices}
     crosses = np.stack([named["bottle"], geometry.shake, named["tray"], named["rest"]])
-    start_q = mean_start_posture(demos, spec.continuous)
     demo_paths = [ee_pose(spec, d.q)[:, :3, 3] for d in demos.demos]
     spec_m = next(m for m in default_methods(planner) if m.name == method)
     tol = float(trials.config.get("tolerance", 0.05))
@@ -113,12 +111,21 @@ def figure_plans(
     if posteriors is not None and "place" in posteriors:
         spaces, fallback, shake_states, _ = shake_requirements(demos, posteriors, spaces, shake_route)
     rows = trials.of(method)
-    chosen = [r for r in rows if r.success][:num_panels] or list(rows[:num_panels])
-    base = Scene((), bartender_table(), "bartender")
+    if trials.in_scenes:  # one panel per scene: its first success, else its first trial
+        by_scene = [[r for r in rows if r.scene == j] for j in range(len(trials.scenes))]
+        chosen = [next((r for r in rs if r.success), rs[0]) for rs in by_scene if rs][:num_panels]
+    else:
+        chosen = [r for r in rows if r.success][:num_panels] or list(rows[:num_panels])
     panels = []
     plans = []
     for k, r in enumerate(chosen):
-        scene = trial_scene(base, trials.candidate_obstacles, r.obstacles)
+        if r.scene >= 0:
+            scene = trials.scenes[r.scene]
+            label = f"scene {scene.name!r}, trial {r.trial}"
+        else:
+            scene = trial_scene(task.base_scene, trials.candidate_obstacles, r.obstacles)
+            label = f"trial {r.trial}"
+        spheres, meshes = _panel_obstacles(scene)
         solve, ee_position = task_solver(
             spec_m, spec, scene, start_q=start_q, goals=goals, libraries=libraries, tolerance=tol,
             margin=margin, check_step=check_step, slices=slices, seed=r.seed,
@@ -129,19 +136,47 @@ def figure_plans(
             PlanPanel(
                 [ee_position(p.q) for p in tp.plans],
                 demo_paths,
-                spheres=trials.candidate_obstacles[r.obstacles],
+                spheres=spheres,
+                meshes=meshes,
                 goals=crosses,
-                title=f"({'abcdefgh'[k]}) trial {r.trial}" + ("" if tp.success else " (failed)"),
+                title=f"({'abcdefgh'[k]}) {label}" + ("" if tp.success else " (failed)"),
                 plan_label=f"generated ({method})",
             )
         )
     title = f"Tool paths planned by the {method!r} method (blue), demonstrations (green), obstacles (red)"
-    fig = plot_plan_grid(panels, title=title, caption=plans_caption(rows, [r.trial for r in chosen], method))
+    if trials.in_scenes:
+        caption = (
+            f"Panels: one trial per scene (its first success, else its first trial), re-planned with its seed; "
+            f"{sum(not r.success for r in rows)} of {len(rows)} {method!r} trials failed in all."
+        )
+    else:
+        caption = plans_caption(rows, [r.trial for r in chosen], method)
+    fig = plot_plan_grid(panels, title=title, caption=caption)
     written = _save(fig, Path(out_dir), "fig6_plans", dpi=dpi, pdf=pdf)
     good = [tp for tp in plans if tp.success]
     if trajectory_out is not None and posteriors is not None and good:
         _save_fig7_trajectory(good[1] if len(good) > 1 else good[0], posteriors, shake_states, Path(trajectory_out))
     return written
+
+
+def _panel_obstacles(scene: Any) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+    """A scene's obstacles (not the table) for Fig. 6: (S, 4) spheres, and boxes and meshes as world triangles."""
+    from itertools import product
+
+    spheres, meshes = [], []
+    # a box's 8 corners (bit i of the index: the sign along axis i) and its 12 triangles
+    corners = np.array(list(product((-0.5, 0.5), repeat=3)))[:, ::-1]
+    box_faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                          [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])  # fmt: skip
+    for o in scene.obstacles:
+        rot, pos = np.asarray(o.pose)[:3, :3], np.asarray(o.pose)[:3, 3]
+        if o.kind == "sphere":
+            spheres.append([*pos, float(o.size[0])])
+        elif o.kind == "box":
+            meshes.append(((corners * np.asarray(o.size)) @ rot.T + pos, box_faces))
+        else:
+            meshes.append((np.asarray(o.vertices, float) @ rot.T + pos, np.asarray(o.faces, np.int64)))
+    return np.array(spheres, float).reshape(-1, 4), meshes
 
 
 def plans_caption(rows: Sequence[Any], drawn: Sequence[int], method: str) -> str:
@@ -224,9 +259,13 @@ def figure_success(trials: TrialResults, out_dir: str | os.PathLike[str], *, dpi
     from bayeskino.viz.success import plot_success_rates
 
     rates = [trials.success_rate(m) for m in trials.methods]
+    setting = "two random obstacles each"
+    if trials.in_scenes:
+        setting = f"{len(trials.scenes)} given scenes × {trials.config.get('seeds_per_scene', '?')} seeds"
     fig = plot_success_rates(
-        trials.methods, [v[0] for v in rates], [(v[1], v[2]) for v in rates], num_trials=trials.num_trials
-    )
+        trials.methods, [v[0] for v in rates], [(v[1], v[2]) for v in rates], num_trials=trials.num_trials,
+        reference=None if trials.in_scenes else 0.91, setting=setting,
+    )  # fmt: skip
     return _save(fig, Path(out_dir), "fig_success_rate", dpi=dpi, pdf=False)
 
 

@@ -20,7 +20,7 @@ import json
 import os
 import time
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO, TypeVar
@@ -28,12 +28,14 @@ from typing import Any, TextIO, TypeVar
 import numpy as np
 
 from bayeskino.containers.demos import SLICE_NAMES, DemoSet
-from bayeskino.containers.evaluation import TrialResults
+from bayeskino.containers.evaluation import TaskSetup, TrialResults
 from bayeskino.containers.hsmm import HSMMConfig, HSMMPosterior
 from bayeskino.containers.planning import PlannerConfig, SampleSpace
 from bayeskino.containers.primitives import CNMPConfig, PrimitiveLibrary
+from bayeskino.containers.robot import Scene
 from bayeskino.errors import ArtifactError, ConfigError
 from bayeskino.evaluation.run import EvaluationConfig
+from bayeskino.evaluation.scene_trials import check_scenes, read_scenes, task_setup
 from bayeskino.evaluation.trial import EvalContext
 from bayeskino.io import content_hash, load, save
 from bayeskino.report import _config_json
@@ -45,6 +47,7 @@ __all__ = [
     "PipelineResult",
     "StageRecord",
     "cache_key",
+    "evaluate_scenes",
     "evaluation_context",
     "run",
     "stage_code_hashes",
@@ -301,6 +304,8 @@ class PipelineResult:
         reused: stage artifacts that were loaded instead of computed.
         config: the configuration of the run.
         stages: per cached stage, whether it was reused and from which code (:class:`StageRecord`).
+        task: the robot, start posture, slice goals and workcell the trials plan from
+            (:func:`task_setup`), so a script can plan in its own scenes (:func:`evaluate_scenes`).
     """
 
     demos: DemoSet
@@ -313,6 +318,7 @@ class PipelineResult:
     reused: tuple[str, ...] = ()
     config: PipelineConfig | None = None
     stages: Mapping[str, StageRecord] = field(default_factory=dict)
+    task: TaskSetup | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -486,6 +492,7 @@ def run(
     progress: bool = True,
     evaluate: bool = True,
     cache_dir: str | os.PathLike[str] | None = None,
+    scenes: Sequence[Scene] | str | os.PathLike[str] | None = None,
 ) -> PipelineResult:
     """Run every stage of bayeskino on a set of demonstrations.
 
@@ -500,6 +507,10 @@ def run(
         evaluate: run the evaluation trials and write the report.
         cache_dir: folder of the stage artifacts (default ``<run folder>/stages``); runs that
             share it share their finished stages.
+        scenes: run the trials in these scenes (or the scene files of this folder, see
+            :func:`bayeskino.evaluation.scene_trials.load_scene_dir`) instead of the
+            candidate-obstacle protocol: every scene with ``config.evaluation.seeds_per_scene``
+            planner seeds. The scenes are checked before any stage runs.
 
     Returns:
         The :class:`PipelineResult`; the run folder holds every artifact, the figures,
@@ -508,6 +519,9 @@ def run(
     Raises:
         ArtifactError: the run folder is not writable.
         ValidationError: demonstrations without the configured task slices.
+        SceneFileError: a malformed scene file, or a scene that puts the start posture in
+            collision (:class:`~bayeskino.errors.StartInCollisionError`) or covers a goal
+            (:class:`~bayeskino.errors.GoalCoveredError`).
     """
     from bayeskino import demos as demos_stage
     from bayeskino.kinematics import gen3_spec
@@ -515,6 +529,7 @@ def run(
     spec = gen3_spec()
     if demos is not None:  # refuse unusable demonstrations before any folder is made
         _check_demos(demos, config, spec)
+    scene_set = read_scenes(scenes) if scenes is not None else None  # and malformed scene files
     run_dir = Path(out_dir) if out_dir is not None else Path("runs") / config.name
     _check_writable(run_dir)
     stage_dir = Path(cache_dir) if cache_dir is not None else run_dir / "stages"
@@ -532,6 +547,12 @@ def run(
             DemoSet,
         )
         _check_demos(demos, config, spec)
+    task_set = task_setup(demos, config.slices)
+    if scene_set is not None:  # a start in collision or a covered goal: before any fit
+        check_scenes(
+            scene_set[0], task_set, margin=config.evaluation.margin,
+            goal_clearance=config.evaluation.protocol.goal_clearance, sources=scene_set[1],
+        )  # fmt: skip
     posteriors: dict[str, HSMMPosterior] = {}
     libraries: dict[str, PrimitiveLibrary] = {}
     spaces: dict[str, SampleSpace] = {}
@@ -566,22 +587,32 @@ def run(
     trials = None
     if evaluate:
         from bayeskino.evaluation.run import run_trials
+        from bayeskino.evaluation.scene_trials import run_scene_trials, scenes_hash
 
         t0 = time.perf_counter()
-        ctx, trials_seed = evaluation_context(demos, posteriors, libraries, spaces, config, seed=seed)
+        ctx, trials_seed = evaluation_context(
+            demos, posteriors, libraries, spaces, config, seed=seed, scenes=scene_set[0] if scene_set else ()
+        )
         failed: Counter[str] = Counter()
+        per_scene = config.evaluation.seeds_per_scene
+        total = len(ctx.scenes) * per_scene if ctx.scenes else config.evaluation.num_trials
         with _progress(progress) as bar:
-            task = bar.add_task("trials", total=config.evaluation.num_trials, detail="")
-            trials = stages.get(
-                "trials",
-                keys["trials"],
-                lambda: run_trials(
-                    ctx, config.evaluation, seed=trials_seed,
-                    progress=lambda n: bar.update(task, completed=n, detail=_failures(failed)),
-                    on_trial=lambda rows: failed.update(r.method for r in rows if not r.success),
-                ),
-                TrialResults,
-            )  # fmt: skip
+            task = bar.add_task("trials", total=total, detail="")
+            kwargs: dict[str, Any] = dict(
+                seed=trials_seed,
+                progress=lambda n: bar.update(task, completed=n, detail=_failures(failed)),
+                on_trial=lambda rows: failed.update(r.method for r in rows if not r.success),
+            )
+            if ctx.scenes:
+                trials = stages.get(
+                    "trials", _key("scene-trials", keys["trials"], scenes_hash(ctx.scenes)),
+                    lambda: run_scene_trials(ctx, config.evaluation, seeds_per_scene=per_scene, **kwargs),
+                    TrialResults,
+                )  # fmt: skip
+            else:
+                trials = stages.get(
+                    "trials", keys["trials"], lambda: run_trials(ctx, config.evaluation, **kwargs), TrialResults
+                )
         timings["trials"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     result = PipelineResult(
@@ -595,6 +626,7 @@ def run(
         reused=tuple(stages.reused),
         config=config,
         stages=dict(stages.records),
+        task=task_set,
     )
     if evaluate:
         from bayeskino.report import write_report
@@ -611,32 +643,86 @@ def evaluation_context(
     config: PipelineConfig,
     *,
     seed: int,
+    scenes: Sequence[Scene] = (),
 ) -> tuple[EvalContext, int]:
     """The evaluation's context and trial seed of :func:`run` with ``seed``, from its stages' outputs.
 
-    The bartender table as the base scene, the demonstrations' mean goals and start posture, the
-    candidate obstacles and the trial seed derived from ``seed`` as :func:`run` derives them, so a
-    script that re-runs or instruments a run's trials (``benchmarks/bench_trial_profile.py``) gets
+    The bartender table as the base scene, the demonstrations' mean goals and start posture
+    (:func:`~bayeskino.evaluation.scene_trials.task_setup`), the candidate obstacles (none with
+    ``scenes``) and the trial seed derived from ``seed`` as :func:`run` derives them, so a script
+    that re-runs or instruments a run's trials (``benchmarks/bench_trial_profile.py``) gets
     exactly its trials.
 
     Returns:
         ``(EvalContext, seed of run_trials)``.
     """
-    from bayeskino.containers.robot import Scene
-    from bayeskino.demos.task import bartender_task, mean_start_posture
     from bayeskino.evaluation.run import make_context
-    from bayeskino.kinematics import gen3_spec
-    from bayeskino.scenes import bartender_table
 
-    spec = gen3_spec()
+    task = task_setup(demos, tuple(spaces))
     seeds = np.random.SeedSequence(seed).generate_state(8)
-    goals = {k: np.mean(np.asarray(v), axis=0) for k, v in demos.goals.items()} or dict(bartender_task(spec).goals)
     ctx = make_context(
-        demos, spec, Scene((), bartender_table(), "bartender"), posteriors, libraries, spaces,
-        config.evaluation, config.planner, start_q=mean_start_posture(demos, spec.continuous), goals=goals,
-        seed=int(seeds[4]),
+        demos, task.spec, task.base_scene, posteriors, libraries, spaces, config.evaluation, config.planner,
+        start_q=task.start_q, goals=task.goals, seed=int(seeds[4]), scenes=scenes,
     )  # fmt: skip
     return ctx, int(seeds[5])
+
+
+def evaluate_scenes(
+    result: PipelineResult,
+    scenes: Sequence[Scene] | str | os.PathLike[str],
+    *,
+    seed: int = 0,
+    seeds_per_scene: int | None = None,
+    methods: Sequence[str] | None = None,
+    executor: str | None = None,
+    progress: bool = True,
+) -> TrialResults:
+    """Evaluate every method of a finished run in your own scenes: trials = scenes × seeds.
+
+    Needs only the :class:`PipelineResult` (``run(..., evaluate=False)`` is enough): its
+    demonstrations, posteriors, libraries, sample spaces and configuration. The scenes are
+    checked first (see :func:`run`'s ``scenes``).
+
+    Args:
+        result: a finished :func:`run`.
+        scenes: scenes, or a folder of scene files (``*.json``, ``*.toml``; or one file).
+        seed: the evaluation seed (the trials' planner seeds derive from it as in :func:`run`).
+        seeds_per_scene: planner seeds per scene (default ``config.evaluation.seeds_per_scene``).
+        methods: the methods to run (default: the run's).
+        executor: ``local``, ``local:N``, ``inline`` or ``dask://HOST:PORT`` (default: the run's).
+        progress: show a progress bar.
+
+    Returns:
+        :class:`~bayeskino.containers.TrialResults` with ``scenes`` set (``report.trial_table_markdown``
+        and ``report.scene_table_markdown`` tabulate it).
+
+    Raises:
+        SceneFileError: a malformed scene file, a start in collision, a covered goal.
+        ConfigError: an unknown method name or ``seeds_per_scene < 1``.
+    """
+    from bayeskino.evaluation.scene_trials import run_scene_trials
+
+    config = result.config or PipelineConfig()
+    evaluation = config.evaluation
+    if methods is not None:
+        evaluation = dataclasses.replace(evaluation, methods=tuple(methods))
+    if seeds_per_scene is not None:
+        evaluation = dataclasses.replace(evaluation, seeds_per_scene=int(seeds_per_scene))
+    config = dataclasses.replace(config, evaluation=evaluation)
+    task = result.task or task_setup(result.demos, tuple(result.spaces))
+    loaded, sources = read_scenes(scenes)
+    check_scenes(
+        loaded, task, margin=evaluation.margin, goal_clearance=evaluation.protocol.goal_clearance, sources=sources
+    )
+    ctx, trials_seed = evaluation_context(
+        result.demos, result.posteriors, result.libraries, result.spaces, config, seed=seed, scenes=loaded
+    )
+    with _progress(progress) as bar:
+        bar_task = bar.add_task("trials", total=len(loaded) * evaluation.seeds_per_scene, detail="")
+        return run_scene_trials(
+            ctx, evaluation, seeds_per_scene=evaluation.seeds_per_scene, seed=trials_seed, executor=executor,
+            progress=lambda n: bar.update(bar_task, completed=n),
+        )  # fmt: skip
 
 
 def _check_demos(demos: DemoSet, config: PipelineConfig, spec: Any) -> None:

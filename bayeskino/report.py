@@ -25,6 +25,8 @@ __all__ = [
     "obstacle_summary",
     "obstacle_table_markdown",
     "rhat_threshold",
+    "scene_summary",
+    "scene_table_markdown",
     "strict_json",
     "trial_table_markdown",
     "write_report",
@@ -304,6 +306,50 @@ def obstacle_table_markdown(trials: TrialResults, methods: tuple[str, ...] | Non
     return "\n".join(lines)
 
 
+def scene_summary(trials: TrialResults) -> list[dict[str, Any]]:
+    """Per given scene (``bayeskino run --scenes``): its obstacles and how each method fared in its trials.
+
+    Returns:
+        One dict per scene, in order: ``index``, ``name``, ``obstacles`` (count per kind, the
+        table not counted), ``trials`` (its seeds), and per method ``{"successes": k, "rate": k /
+        trials, "failures": {cause: count}}`` under ``methods``.
+    """
+    out: list[dict[str, Any]] = []
+    by_method = {m: trials.of(m) for m in trials.methods}
+    for j, scene in enumerate(trials.scenes):
+        methods = {}
+        for m, rs in by_method.items():
+            mine = [r for r in rs if r.scene == j]
+            k = sum(r.success for r in mine)
+            methods[m] = {
+                "successes": k,
+                "rate": k / len(mine) if mine else float("nan"),
+                "failures": dict(Counter(r.failure for r in mine if not r.success)),
+            }
+        n = sum(r.scene == j for r in by_method[trials.methods[0]]) if trials.methods else 0
+        kinds = dict(Counter(o.kind for o in scene.obstacles))
+        out.append({"index": j, "name": scene.name, "obstacles": kinds, "trials": n, "methods": methods})
+    return out
+
+
+def scene_table_markdown(trials: TrialResults, methods: tuple[str, ...] | None = None) -> str:
+    """Success by given scene, one row per scene, as Markdown (``methods``: default all)."""
+    methods = tuple(trials.methods) if methods is None else methods
+    lines = [
+        "| scene | obstacles | seeds | " + " | ".join(f"{m} success" for m in methods) + " |",
+        "|---|---|---|" + "---|" * len(methods),
+    ]
+    for row in scene_summary(trials):
+        cells = []
+        for m in methods:
+            r = row["methods"][m]
+            top = max(r["failures"].items(), key=lambda kv: kv[1])[0] if r["failures"] else ""
+            cells.append(f"{r['successes']}/{row['trials']}" + (f" ({top})" if top else ""))
+        kinds = ", ".join(f"{k} ×{v}" for k, v in row["obstacles"].items())
+        lines.append(f"| {row['name']} | {kinds or 'none'} | {row['trials']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(text)
@@ -394,11 +440,13 @@ def write_report(result: Any, config: Any, *, seed: int, figures: bool = True) -
             "methods": summary,
             "candidate_obstacles": result.trials.candidate_obstacles.tolist(),
             "obstacles": obstacle_summary(result.trials),
+            "scenes": scene_summary(result.trials),
             "per_trial": [
                 {
                     "trial": r.trial,
                     "method": r.method,
                     "obstacles": r.obstacles.tolist(),
+                    "scene": r.scene,
                     "success": r.success,
                     "failure": r.failure,
                     "time_s": r.time_s,
@@ -410,23 +458,41 @@ def write_report(result: Any, config: Any, *, seed: int, figures: bool = True) -
         s = summary[head]
         md += [
             f"**Success rate ({head}): {s['successes']}/{s['trials']} = {100 * s['success_rate']:.1f} %** "
-            f"(95 % Wilson interval {100 * s['wilson95'][0]:.1f}–{100 * s['wilson95'][1]:.1f} %; "
-            "the paper reports 91 % over 100 runs).",
-            "",
-            f"{result.trials.num_trials} trials, two random obstacles each out of "
-            f"{len(result.trials.candidate_obstacles)} candidates made to interfere with the demonstrations "
-            "(protocol: docs/evaluation.md).",
-            "",
-            trial_table_markdown(result.trials),
-            "",
-            "## Obstacles",
-            "",
-            "Success in the trials that used each candidate (each trial uses two, so a rate is marginal over "
-            "the partner). Where the replay fails, the candidate blocks the demonstrated motion.",
-            "",
-            obstacle_table_markdown(result.trials),
+            f"(95 % Wilson interval {100 * s['wilson95'][0]:.1f}–{100 * s['wilson95'][1]:.1f} %"
+            + ("; the paper reports 91 % over 100 runs)." if not result.trials.in_scenes else ")."),
             "",
         ]
+        if result.trials.in_scenes:
+            per = result.trials.config.get("seeds_per_scene", "?")
+            md += [
+                f"{result.trials.num_trials} trials: {len(result.trials.scenes)} given scenes × {per} planner seeds "
+                "(`bayeskino run --scenes`).",
+                "",
+                trial_table_markdown(result.trials),
+                "",
+                "## Scenes",
+                "",
+                "Successes per scene out of its seeds (in brackets the most frequent failure).",
+                "",
+                scene_table_markdown(result.trials),
+                "",
+            ]
+        else:
+            md += [
+                f"{result.trials.num_trials} trials, two random obstacles each out of "
+                f"{len(result.trials.candidate_obstacles)} candidates made to interfere with the demonstrations "
+                "(protocol: docs/evaluation.md).",
+                "",
+                trial_table_markdown(result.trials),
+                "",
+                "## Obstacles",
+                "",
+                "Success in the trials that used each candidate (each trial uses two, so a rate is marginal over "
+                "the partner). Where the replay fails, the candidate blocks the demonstrated motion.",
+                "",
+                obstacle_table_markdown(result.trials),
+                "",
+            ]
     md += [
         "## HSMM convergence",
         "",

@@ -290,8 +290,9 @@ def test_fresh_recomputes_every_stage(monkeypatch, tmp_path: Path, flag) -> None
 
     seen = {}
 
-    def fake_run(demos, config, *, seed, out_dir, force):
+    def fake_run(demos, config, *, seed, out_dir, force, scenes):
         seen["force"] = force
+        assert scenes is None  # no --scenes: the candidate-obstacle protocol
         return SimpleNamespace(trials=None, posteriors={}, stages={}, run_dir=tmp_path, timings={"total": 1.0})
 
     monkeypatch.setattr(pipeline, "run", fake_run)

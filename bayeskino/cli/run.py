@@ -22,6 +22,7 @@ RUN_OPTIONS = {
     "methods": "--methods",
     "executor": "--executor",
     "segmentation": "--segmentation",
+    "seeds_per_scene": "--seeds-per-scene",
 }
 
 
@@ -35,6 +36,7 @@ def run_config(
     iterations: int | None = None,
     figures: bool = True,
     segmentation: str = "hsmm",
+    seeds_per_scene: int | None = None,
 ) -> PipelineConfig:
     """The :class:`~bayeskino.pipeline.PipelineConfig` that ``bayeskino run``'s options describe.
 
@@ -49,9 +51,10 @@ def run_config(
         figures: draw the figures.
         segmentation: ``hsmm`` (fit one HSMM per slice) or ``truth`` (the demonstrations' ground-truth
             phases, to measure what the segmentation costs the planner).
+        seeds_per_scene: planner seeds per scene of ``--scenes``, or None for the profile's.
 
     Raises:
-        ConfigError: an empty method list, an unknown method, ``iterations < 1``.
+        ConfigError: an empty method list, an unknown method, ``iterations < 1``, ``seeds_per_scene < 1``.
     """
     from bayeskino import pipeline
 
@@ -60,6 +63,8 @@ def run_config(
     evaluation = dataclasses.replace(config.evaluation, executor=executor)
     if trials is not None:
         evaluation = dataclasses.replace(evaluation, num_trials=trials)
+    if seeds_per_scene is not None:
+        evaluation = dataclasses.replace(evaluation, seeds_per_scene=seeds_per_scene)
     if methods is not None:
         names = tuple(m.strip() for m in methods.split(",") if m.strip())
         if not names:
@@ -118,6 +123,15 @@ def run_command(
     segmentation: str = typer.Option(
         "hsmm", "--segmentation", help="hsmm (fit one HSMM per slice) or truth (the demos' ground-truth phases)."
     ),
+    scenes: Path | None = typer.Option(
+        None,
+        "--scenes",
+        help="Folder of scene files (*.json, *.toml: spheres, boxes, meshes) to evaluate every method in, "
+        "instead of the random candidate obstacles; trials = scenes x --seeds-per-scene.",
+    ),
+    seeds_per_scene: int | None = typer.Option(
+        None, "--seeds-per-scene", help="Planner seeds per scene of --scenes (default 5)."
+    ),
 ) -> None:
     """Demonstrations → HSMM per slice → CNMP libraries → sample spaces → trials → report."""
     from bayeskino import pipeline
@@ -126,17 +140,18 @@ def run_command(
     try:
         config = run_config(
             name=name, quick=quick, trials=trials, executor=executor, methods=methods, iterations=iterations,
-            figures=not no_figures, segmentation=segmentation,
+            figures=not no_figures, segmentation=segmentation, seeds_per_scene=seeds_per_scene,
         )  # fmt: skip
         demo_set = load_demo_set(demos, command="run") if demos is not None else None
-        result = pipeline.run(demo_set, config, seed=seed, out_dir=out, force=fresh or force)
+        result = pipeline.run(demo_set, config, seed=seed, out_dir=out, force=fresh or force, scenes=scenes)
     except BayeskinoError as exc:
         raise usage_error(exc, RUN_OPTIONS) from None
     if result.trials is not None:
         head = result.trials.methods[0]
         rate, lo, hi = result.trials.success_rate(head)
+        where = f" in {len(result.trials.scenes)} scenes" if result.trials.in_scenes else ""
         typer.echo(
-            f"{head}: success {100 * rate:.1f} % over {result.trials.num_trials} trials "
+            f"{head}: success {100 * rate:.1f} % over {result.trials.num_trials} trials{where} "
             f"(95 % Wilson {100 * lo:.1f}-{100 * hi:.1f} %)"
         )
     for line in convergence_warnings(result.posteriors):

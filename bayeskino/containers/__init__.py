@@ -8,6 +8,7 @@ from bayeskino.containers.demos import SLICE_NAMES as SLICE_NAMES
 from bayeskino.containers.demos import Demonstration as Demonstration
 from bayeskino.containers.demos import DemoSet as DemoSet
 from bayeskino.containers.demos import TaskGeometry as TaskGeometry
+from bayeskino.containers.evaluation import TaskSetup as TaskSetup
 from bayeskino.containers.evaluation import TrialResult as TrialResult
 from bayeskino.containers.evaluation import TrialResults as TrialResults
 from bayeskino.containers.hsmm import HSMMConfig as HSMMConfig
@@ -59,6 +60,7 @@ __all__ = [
     "TaskGeometry",
     "TaskPlan",
     "TrialResult",
+    "TaskSetup",
     "TrialResults",
     "Variant",
 ]

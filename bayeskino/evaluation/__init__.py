@@ -18,6 +18,9 @@ from bayeskino.evaluation.run import default_methods as default_methods
 from bayeskino.evaluation.run import find_shake_states as find_shake_states
 from bayeskino.evaluation.run import make_context as make_context
 from bayeskino.evaluation.run import run_trials as run_trials
+from bayeskino.evaluation.scene_trials import check_scene as check_scene
+from bayeskino.evaluation.scene_trials import load_scene_dir as load_scene_dir
+from bayeskino.evaluation.scene_trials import run_scene_trials as run_scene_trials
 from bayeskino.evaluation.trial import EvalContext as EvalContext
 from bayeskino.evaluation.trial import MethodSpec as MethodSpec
 from bayeskino.evaluation.trial import run_trial as run_trial
@@ -29,13 +32,16 @@ __all__ = [
     "ObstacleProtocol",
     "band_amplitude",
     "band_power_ratio",
+    "check_scene",
     "default_methods",
     "dtw_to_nearest",
     "find_shake_states",
+    "load_scene_dir",
     "make_candidate_obstacles",
     "make_context",
     "map_tasks",
     "parse_executor",
+    "run_scene_trials",
     "run_trial",
     "run_trials",
     "spectral_peak",

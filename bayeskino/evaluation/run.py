@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -26,6 +26,7 @@ __all__ = [
     "make_context",
     "run_trials",
     "shake_requirements",
+    "trials_config",
 ]
 
 
@@ -120,6 +121,8 @@ class EvaluationConfig:
             second state's route is the shake cut into three segments, and the informed choice
             spreads the trees over both routes), yet it solved two of the four trials that
             "strongest" failed — the fallback keeps every success of "strongest" and adds those.
+        seeds_per_scene: planner seeds per given scene when the trials run in the user's scenes
+            (``bayeskino run --scenes DIR``; :mod:`bayeskino.evaluation.scene_trials`).
     """
 
     num_trials: int = 100
@@ -131,8 +134,11 @@ class EvaluationConfig:
     methods: tuple[str, ...] = ()
     executor: str = "local"
     shake_route: str = "strongest_then_any"
+    seeds_per_scene: int = 5
 
     def __post_init__(self) -> None:
+        if self.seeds_per_scene < 1:
+            raise ConfigError(f"EvaluationConfig.seeds_per_scene must be >= 1, got {self.seeds_per_scene}.")
         if self.shake_route not in _SHAKE_ROUTES:
             raise ConfigError(f"EvaluationConfig.shake_route must be one of {_SHAKE_ROUTES}, got {self.shake_route!r}.")
         if self.num_trials < 1:
@@ -228,6 +234,7 @@ def make_context(
     start_q: np.ndarray,
     goals: Mapping[str, np.ndarray],
     seed: int,
+    scenes: Sequence[Scene] = (),
 ) -> EvalContext:
     """Assemble the picklable :class:`EvalContext` and draw the candidate obstacles.
 
@@ -241,11 +248,16 @@ def make_context(
         start_q: (J,) start posture, rad.
         goals: slice -> (3,) goal point, or goal name (bottle/tray/rest) -> point.
         seed: seed of the candidate obstacles.
+        scenes: given scenes to run the trials in instead (:mod:`bayeskino.evaluation.scene_trials`):
+            then no candidates are drawn (``candidates`` is (0, 4)).
     """
     slices = tuple(s for s in ("pick", "place", "reset") if s in spaces) or tuple(spaces)
     slice_goals = {s: np.asarray(goals[s] if s in goals else goals[SLICE_GOALS[s]], float) for s in slices}
 
-    candidates = make_candidate_obstacles(demos, spec, config.protocol, seed=seed)
+    if scenes:
+        candidates = np.zeros((0, 4))
+    else:
+        candidates = make_candidate_obstacles(demos, spec, config.protocol, seed=seed)
     first, fallback, shake_states, amp = shake_requirements(demos, posteriors, spaces, config.shake_route)
     methods = default_methods(planner)
     if config.methods:  # names checked by EvaluationConfig
@@ -271,7 +283,19 @@ def make_context(
         margin=config.margin,
         check_step=config.check_step,
         recheck_step=config.recheck_step,
+        scenes=tuple(scenes),
     )
+
+
+def trials_config(ctx: EvalContext, config: EvaluationConfig) -> dict[str, float | int | str]:
+    """The scalar settings a :class:`TrialResults` records (tolerance, margin, steps, shaking states)."""
+    return {
+        "tolerance": config.tolerance,
+        "margin": config.margin,
+        "check_step": config.check_step,
+        "recheck_step": config.recheck_step,
+        "shake_states": list(ctx.shake_states),
+    }
 
 
 def run_trials(
@@ -309,11 +333,5 @@ def run_trials(
         num_trials=config.num_trials,
         seed=int(seed),
         candidate_obstacles=ctx.candidates,
-        config={
-            "tolerance": config.tolerance,
-            "margin": config.margin,
-            "check_step": config.check_step,
-            "recheck_step": config.recheck_step,
-            "shake_states": list(ctx.shake_states),
-        },
+        config=trials_config(ctx, config),
     )

@@ -26,7 +26,7 @@ from bayeskino.evaluation.protocol import trial_scene
 from bayeskino.interfaces import densify
 from bayeskino.kinematics import fk
 
-__all__ = ["EvalContext", "MethodSpec", "run_trial", "solve_with_fallback", "task_solver"]
+__all__ = ["EvalContext", "MethodSpec", "run_scene_trial", "run_trial", "solve_with_fallback", "task_solver"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,6 +85,8 @@ class EvalContext:
         margin: collision margin while planning, m.
         check_step: densification step while planning, rad.
         recheck_step: step of the independent dense re-check, rad.
+        scenes: given scenes to run trials in (:func:`run_scene_trial`), or () for the
+            candidate-obstacle protocol (:func:`run_trial`).
     """
 
     spec: RobotSpec
@@ -107,6 +109,7 @@ class EvalContext:
     check_step: float = 0.02
     recheck_step: float = 0.005
     fallback_spaces: Mapping[str, SampleSpace] | None = None
+    scenes: tuple[Scene, ...] = ()
 
     @property
     def demo_ee(self) -> list[np.ndarray]:
@@ -388,7 +391,7 @@ def _run_rrtconnect(ctx: EvalContext, method: MethodSpec, scene: Scene, seed: in
 
 
 def run_trial(ctx: EvalContext, task: tuple[int, np.ndarray, int]) -> list[TrialResult]:
-    """Run every method of ``ctx.methods`` on one trial.
+    """Run every method of ``ctx.methods`` on one trial of the candidate-obstacle protocol.
 
     Args:
         ctx: the shared evaluation context.
@@ -399,6 +402,29 @@ def run_trial(ctx: EvalContext, task: tuple[int, np.ndarray, int]) -> list[Trial
     """
     trial, indices, seed = task
     scene = trial_scene(ctx.base_scene, ctx.candidates, indices, name=f"trial{trial}")
+    return _run_methods(ctx, scene, trial=trial, seed=seed, obstacles=np.asarray(indices), scene_index=-1)
+
+
+def run_scene_trial(ctx: EvalContext, task: tuple[int, int, int]) -> list[TrialResult]:
+    """Run every method of ``ctx.methods`` in one of the given scenes ``ctx.scenes``.
+
+    Args:
+        ctx: the shared evaluation context (with ``scenes``).
+        task: ``(trial index, scene index, seed)``.
+
+    Returns:
+        One :class:`TrialResult` per method, in ``ctx.methods`` order (``scene`` set, no
+        candidate obstacles).
+    """
+    trial, index, seed = task
+    return _run_methods(
+        ctx, ctx.scenes[index], trial=trial, seed=seed, obstacles=np.zeros(0, np.int64), scene_index=int(index)
+    )
+
+
+def _run_methods(
+    ctx: EvalContext, scene: Scene, *, trial: int, seed: int, obstacles: np.ndarray, scene_index: int
+) -> list[TrialResult]:
     results = []
     for method in ctx.methods:
         try:
@@ -418,7 +444,7 @@ def run_trial(ctx: EvalContext, task: tuple[int, np.ndarray, int]) -> list[Trial
                 trial=int(trial),
                 method=method.name,
                 seed=int(seed),
-                obstacles=np.asarray(indices),
+                obstacles=obstacles,
                 success=out.get("failure", "") == "",
                 failure=out.get("failure", ""),
                 time_s=float(out.get("time_s", np.nan)),
@@ -431,6 +457,7 @@ def run_trial(ctx: EvalContext, task: tuple[int, np.ndarray, int]) -> list[Trial
                 shake_amplitude_ratio=float(out.get("shake_amplitude_ratio", np.nan)),
                 dtw_to_demo=float(out.get("dtw_to_demo", np.nan)),
                 duration_s=float(out.get("duration_s", np.nan)),
+                scene=scene_index,
             )
         )
     return results

@@ -17,7 +17,7 @@ from bayeskino.containers.robot import Obstacle, Scene
 from bayeskino.errors import ValidationError
 from bayeskino.robot.collision import capsules_in_world, default_self_pairs, resolve_spec
 
-__all__ = ["FCLCollisionChecker"]
+__all__ = ["FCLCollisionChecker", "obstacle_object"]
 
 
 def _obstacle_geometry(o: Obstacle) -> fcl.CollisionGeometry:
@@ -31,6 +31,12 @@ def _obstacle_geometry(o: Obstacle) -> fcl.CollisionGeometry:
     mesh.addSubModel(np.asarray(o.vertices, dtype=float), np.asarray(o.faces, dtype=np.int32))
     mesh.endModel()
     return mesh
+
+
+def obstacle_object(o: Obstacle) -> fcl.CollisionObject:
+    """An obstacle as a placed ``fcl.CollisionObject`` (sphere, box or BVH mesh at its pose)."""
+    pose = np.asarray(o.pose, float)
+    return fcl.CollisionObject(_obstacle_geometry(o), fcl.Transform(pose[:3, :3], pose[:3, 3]))
 
 
 def _capsule_frames(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

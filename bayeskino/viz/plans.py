@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from bayeskino.errors import ValidationError
 
@@ -31,6 +32,8 @@ class PlanPanel:
         plan_paths: generated end-effector paths, each (T, 3) m (one per slice, or one overall).
         demo_paths: demonstrated end-effector paths, each (T, 3) m.
         spheres: (S, 4) obstacle spheres as (x, y, z, radius), m.
+        meshes: other obstacles (boxes, meshes) as world-frame triangle meshes: one
+            ``(vertices (V, 3) m, faces (F, 3) int)`` pair each.
         goals: (G, 3) goal points, m (pick, shake, place, reset...).
         title: panel title.
         plan_label: legend label of the generated paths (e.g. ``"generated (bayeskino)"``).
@@ -39,6 +42,7 @@ class PlanPanel:
     plan_paths: Sequence[np.ndarray]
     demo_paths: Sequence[np.ndarray] = ()
     spheres: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    meshes: Sequence[tuple[np.ndarray, np.ndarray]] = ()
     goals: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     title: str = ""
     plan_label: str = "generated"
@@ -80,6 +84,15 @@ def plot_plans(ax: Axes, panel: PlanPanel) -> Axes:
     spheres = np.asarray(panel.spheres, float).reshape(-1, 4)
     for s in spheres:
         _sphere(ax, s[:3], float(s[3]))
+    mesh_points = []
+    for i, (v, f) in enumerate(panel.meshes):
+        v, f = np.asarray(v, float), np.asarray(f, np.int64)
+        if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or (f.size and f.max() >= len(v)):
+            raise ValidationError(f"meshes[{i}] must be (V, 3) vertices and (F, 3) vertex indices.")
+        ax.add_collection3d(  # type: ignore[attr-defined]
+            Poly3DCollection(v[f], facecolor=OBSTACLE_COLOR, alpha=0.35, edgecolor="none")
+        )
+        mesh_points.append(v)
     goals = np.asarray(panel.goals, float).reshape(-1, 3)
     if goals.size:
         ax.scatter(goals[:, 0], goals[:, 1], goals[:, 2], marker="x", s=60, color="k", label="goals")  # type: ignore[misc]
@@ -91,6 +104,7 @@ def plot_plans(ax: Axes, panel: PlanPanel) -> Axes:
     pts = [np.asarray(p, float) for p in (*panel.demo_paths, *panel.plan_paths)] + [goals]
     if spheres.size:
         pts.append(np.concatenate([spheres[:, :3] - spheres[:, 3:], spheres[:, :3] + spheres[:, 3:]]))
+    pts += mesh_points
     allp = np.concatenate([p for p in pts if p.size])
     lo, hi = allp.min(0), allp.max(0)
     c, r = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 1e-3)

@@ -20,6 +20,7 @@ def plot_success_rates(
     *,
     num_trials: int,
     reference: float | None = 0.91,
+    setting: str = "two random obstacles each",
 ) -> Figure:
     """A bar per method (the first in blue), its 95 % interval as error bars, the legend beside the axes.
 
@@ -29,6 +30,7 @@ def plot_success_rates(
         intervals: (M,) ``(low, high)`` interval ends in [0, 1].
         num_trials: trials per method (for the title).
         reference: a success rate to draw as a dashed line (the paper's 91 %), or None.
+        setting: what the trials were, after the count in the title.
 
     Returns:
         The matplotlib figure; nothing is drawn over the bars but their own labels.
@@ -52,9 +54,7 @@ def plot_success_rates(
     ax.set_xticks(x, list(methods), rotation=20, ha="right")
     ax.set_ylabel("success over trials (%)")
     ax.set_ylim(0, 112)
-    ax.set_title(
-        f"Success rate per method: {num_trials} trials, two random obstacles each\n(bars: 95 % Wilson intervals)"
-    )
+    ax.set_title(f"Success rate per method: {num_trials} trials, {setting}\n(bars: 95 % Wilson intervals)")
     if reference is not None:
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)  # beside the axes, not on a bar
     fig.tight_layout()

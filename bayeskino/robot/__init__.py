@@ -1,8 +1,9 @@
-"""The Kinova Gen3 (or any serial arm): pytorch-kinematics FK/IK, analytic and FCL collision checking.
+"""The Kinova Gen3, the Franka Panda or any serial arm: pytorch-kinematics FK/IK, analytic and FCL collision checking.
 
 Numpy in, numpy out. ``Robot`` wraps a pytorch-kinematics chain; the hot paths (collision,
 the planner's validity callables) use the numpy kernels of :mod:`bayeskino.kinematics`, tested equal.
-``Robot`` and ``load_robot`` are imported on first use: they bring in torch and
+``Robot``, ``load_robot`` and ``read_urdf`` (a URDF read by ``urdf_parser_py``, the parser
+pytorch-kinematics ships) are imported on first use: they bring in torch and
 pytorch-kinematics (seconds per process), which the numpy checkers never need — the
 evaluation's worker processes only build validity callables.
 """
@@ -11,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from bayeskino.kinematics import IKResult as IKResult
 from bayeskino.kinematics import gen3_spec as gen3_spec
+from bayeskino.kinematics import panda_spec as panda_spec
 from bayeskino.robot.collision import GEN3_SELF_PAIRS as GEN3_SELF_PAIRS
 from bayeskino.robot.collision import CollisionChecker as CollisionChecker
 from bayeskino.robot.collision import default_self_pairs as default_self_pairs
@@ -18,6 +20,7 @@ from bayeskino.robot.fcl_check import FCLCollisionChecker as FCLCollisionChecker
 from bayeskino.robot.validity import make_validity as make_validity
 
 if TYPE_CHECKING:  # for type checkers and the API docs; at run time see __getattr__ below
+    from bayeskino.robot.description import read_urdf as read_urdf
     from bayeskino.robot.kinematics import Robot as Robot
     from bayeskino.robot.kinematics import load_robot as load_robot
 
@@ -31,6 +34,8 @@ __all__ = [
     "gen3_spec",
     "load_robot",
     "make_validity",
+    "panda_spec",
+    "read_urdf",
 ]
 
 
@@ -39,4 +44,8 @@ def __getattr__(name: str) -> Any:
         from bayeskino.robot import kinematics
 
         return getattr(kinematics, name)
+    if name == "read_urdf":
+        from bayeskino.robot import description
+
+        return description.read_urdf
     raise AttributeError(f"module 'bayeskino.robot' has no attribute {name!r}")

@@ -2,89 +2,60 @@
 
 from __future__ import annotations
 
-import contextlib
-import io
-import xml.etree.ElementTree as ET
-
 import numpy as np
-import pytorch_kinematics as pk
 import torch
 
 from bayeskino import kinematics as npkin
 from bayeskino.containers.robot import RobotSpec
 from bayeskino.errors import RobotError, ValidationError
 from bayeskino.kinematics import IKResult
+from bayeskino.robot.description import build_chain, check_same_kinematics, read_tree_pk
 
 __all__ = ["Robot", "load_robot"]
-
-
-def _kinematic_urdf(spec: RobotSpec) -> str:
-    """The URDF without collision elements and bayeskino extensions (pk needs only kinematics)."""
-    root = ET.fromstring(spec.urdf)
-    for link in root.iter("link"):
-        for col in link.findall("collision"):
-            link.remove(col)
-    for joint in root.iter("joint"):
-        for child in list(joint):
-            if child.tag.startswith("{"):
-                joint.remove(child)
-    return ET.tostring(root, encoding="unicode")
 
 
 class Robot:
     """A serial arm: its :class:`RobotSpec` plus a pytorch-kinematics chain built from its URDF.
 
-    ``fk`` runs pytorch-kinematics (float64, exact fixed offsets); ``fk_fast`` runs the
-    vectorised numpy kernel of :mod:`bayeskino.kinematics` (tested equal to 1e-9), which the
-    collision checker and the planner's validity callables use. IK is the numpy damped least
-    squares of :func:`bayeskino.kinematics.ik`.
+    The URDF (``spec.urdf``) is read again by ``urdf_parser_py``, the parser pytorch-kinematics
+    ships, which must read the same chain as the spec's numpy reader
+    (:func:`~bayeskino.robot.description.check_same_kinematics`); the chain is then built in
+    float64 with pytorch-kinematics' public constructors
+    (:func:`~bayeskino.robot.description.build_chain`). ``fk`` runs pytorch-kinematics;
+    ``fk_fast`` runs the vectorised numpy kernel of :mod:`bayeskino.kinematics` (tested equal
+    to 1e-9 on both shipped arms), which the collision checker and the planner's validity
+    callables use. IK is the numpy damped least squares of :func:`bayeskino.kinematics.ik`.
     """
 
     def __init__(self, spec: RobotSpec, *, device: str = "cpu") -> None:
-        """Build the chain of ``spec`` on ``device`` (see :func:`load_robot`)."""
+        """Build the chain of ``spec`` on ``device`` (see :func:`load_robot`).
+
+        Raises:
+            RobotError: ``urdf_parser_py`` cannot read ``spec.urdf``, or reads another chain
+                than ``spec`` holds.
+        """
         self.spec = spec
         self.device = torch.device(device)
-        # pk's URDF parser writes to stderr about unknown attributes; keep libraries quiet.
-        with contextlib.redirect_stderr(io.StringIO()):
-            try:
-                chain = pk.build_serial_chain_from_urdf(_kinematic_urdf(spec).encode(), spec.link_names[-1])
-            except Exception as exc:  # pk raises bare exceptions of several kinds
-                raise RobotError(f"pytorch-kinematics cannot build the chain of {spec.name!r}: {exc}") from exc
-        chain = chain.to(dtype=torch.float64, device=self.device)
+        tree = read_tree_pk(spec.urdf)
+        # The extensions (capsules, accelerations) come from the reader both share; compare the chain only.
+        check_same_kinematics(
+            spec, npkin.spec_from_tree(tree, spec.urdf, ee_link=spec.ee_link, default_acceleration=1.0)
+        )
+        chain = build_chain(tree, spec.link_names[-1], device=self.device)
         if tuple(chain.get_joint_parameter_names()) != spec.joint_names:
             raise RobotError(f"pk joint order {chain.get_joint_parameter_names()} differs from {spec.joint_names}.")
-        self._frame_index = torch.tensor([chain.frame_to_idx[n] for n in spec.link_names], device=self.device)
-        self._exact_offsets(chain)
+        self._frame_index = chain.get_frame_indices(*spec.link_names)
         self.chain = chain
-
-    def _exact_offsets(self, chain: pk.SerialChain) -> None:
-        """Replace pk's float32-built fixed offsets by the exact float64 ones of the spec.
-
-        pk builds the offsets in float32 (cos(pi/2) = -4.4e-8 there), which costs 1.7e-7 m;
-        after checking that both parsers read the same chain, use the exact values.
-        """
-        exact = chain._static_offsets.clone()
-        nj = self.spec.num_joints
-        for li, name in enumerate(self.spec.link_names):
-            if li == 0:
-                off = np.eye(4)
-            elif li <= nj:
-                off = self.spec.joint_origins[li - 1]
-            else:
-                off = self.spec.fixed_origins[li - nj - 1]
-            exact[chain.frame_to_idx[name]] = torch.tensor(np.array(off), dtype=torch.float64)
-        err = float((exact - chain._static_offsets).abs().max())
-        if err > 1e-5:
-            raise RobotError(f"pk and bayeskino.kinematics read different joint origins (max difference {err:.2e}).")
-        axes = chain.axes.detach().cpu().numpy()
-        if not np.allclose(axes, self.spec.joint_axes, atol=1e-6):
-            raise RobotError("pk and bayeskino.kinematics read different joint axes.")
-        chain._static_offsets = exact.to(self.device)
 
     @classmethod
     def gen3(cls, *, device: str = "cpu") -> Robot:
         """The shipped Kinova Gen3 (``tool_frame`` = Robotiq 2F-85 TCP as end effector)."""
         return cls(npkin.gen3_spec(), device=device)
+
+    @classmethod
+    def panda(cls, *, device: str = "cpu") -> Robot:
+        """The shipped Franka Emika Panda (``panda_hand_tcp`` = Franka Hand TCP as end effector)."""
+        return cls(npkin.panda_spec(), device=device)
 
     @property
     def num_joints(self) -> int:
@@ -189,6 +160,20 @@ class Robot:
         return npkin.ik(self.spec, target_pose, seed=seed, q_init=q_init, **options)  # type: ignore[arg-type]
 
 
-def load_robot(spec: RobotSpec, *, device: str = "cpu") -> Robot:
-    """Build a :class:`Robot` (pytorch-kinematics chain) for ``spec`` on ``device``."""
-    return Robot(spec, device=device)
+def load_robot(spec: RobotSpec | str, *, device: str = "cpu") -> Robot:
+    """Build a :class:`Robot` (pytorch-kinematics chain) on ``device``.
+
+    Args:
+        spec: a :class:`RobotSpec` (e.g. from :func:`bayeskino.kinematics.parse_urdf` or
+            :func:`bayeskino.robot.read_urdf`), or the name of a shipped robot, ``"gen3"`` or
+            ``"panda"``.
+        device: torch device of the chain.
+
+    Returns:
+        The robot.
+
+    Raises:
+        RobotError: an unknown robot name, or a URDF that pytorch-kinematics' parser reads
+            differently (see :class:`Robot`).
+    """
+    return Robot(npkin.shipped_spec(spec) if isinstance(spec, str) else spec, device=device)

@@ -15,6 +15,7 @@ nav:
   - The pipeline: pipeline.md
   - Segmenting your own recordings: segmenting.md
   - Conventions: conventions.md
+  - Robots and your own arm: robots.md
   - Evaluation protocol: evaluation.md
   - The paper's equations: equations.md
   - Performance: performance.md

@@ -8,6 +8,7 @@ from typing import Literal
 import numpy as np
 
 from bayeskino.containers._validate import check, frozen_array
+from bayeskino.errors import ValidationError
 
 __all__ = ["Obstacle", "RobotSpec", "Scene"]
 
@@ -157,6 +158,30 @@ class Obstacle:
         pose = np.eye(4)
         pose[:3, 3] = center
         return Obstacle("box", pose, np.asarray(extents, float), name)
+
+    @staticmethod
+    def mesh(vertices: np.ndarray, faces: np.ndarray, pose: np.ndarray | None = None, name: str = "") -> Obstacle:
+        """A triangle mesh, ``vertices`` (V, 3) m and ``faces`` (F, 3) int in the obstacle frame, placed by ``pose``.
+
+        ``size`` is set to the extents of the vertices' axis-aligned bounds in the obstacle frame
+        (informative; the checkers read the triangles). A closed, consistently oriented mesh is
+        a solid for the collision checkers, an open one a surface.
+
+        Args:
+            vertices: (V, 3) vertex positions in the obstacle frame, m.
+            faces: (F, 3) vertex indices, counter-clockwise seen from outside.
+            pose: (4, 4) world-from-obstacle transform; default identity.
+            name: free label.
+        """
+        v = np.asarray(vertices, dtype=float)
+        f = np.asarray(faces, dtype=np.int64)
+        if not (v.ndim == 2 and v.shape[1] == 3 and len(v) >= 3 and np.all(np.isfinite(v))):
+            raise ValidationError(f"Obstacle.mesh: needs (V >= 3, 3) finite vertices, got shape {v.shape}.")
+        if not (f.ndim == 2 and f.shape[1] == 3 and len(f) >= 1):
+            raise ValidationError(f"Obstacle.mesh: needs (F >= 1, 3) faces, got shape {f.shape}.")
+        if not (f.min() >= 0 and f.max() < len(v)):
+            raise ValidationError(f"Obstacle.mesh: face indices must lie in [0, {len(v)}).")
+        return Obstacle("mesh", np.eye(4) if pose is None else pose, np.ptp(v, axis=0), name, v, f)
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -6,7 +6,9 @@ exact kernels of :mod:`bayeskino.robot.geometry` give capsule-sphere, capsule-bo
 boxes, through the obstacle pose) and capsule-capsule signed distances. ``in_collision`` runs
 cheap conservative tests first (bounding sphere of each box, separation along each box face
 normal) and the exact segment-box kernel only on the pairs they cannot decide. Mesh obstacles
-go through python-fcl (:class:`~bayeskino.robot.fcl_check.FCLCollisionChecker`).
+use the exact capsule-triangle-mesh kernels of :mod:`bayeskino.robot.meshes` (closed meshes are
+solids: a capsule inside one collides); python-fcl
+(:class:`~bayeskino.robot.fcl_check.FCLCollisionChecker`) is the oracle they are tested against.
 
 The robot base link is never tested against the table: it is bolted onto it.
 """
@@ -28,6 +30,7 @@ from bayeskino.robot.geometry import (
     segment_segment_distance,
     segment_segment_distance2_cf,
 )
+from bayeskino.robot.meshes import TriangleMesh, points_inside, segment_mesh_distance
 
 __all__ = [
     "GEN3_SELF_PAIRS",
@@ -196,12 +199,7 @@ class CollisionChecker:
         for k, (_, is_table) in enumerate(boxes):
             if is_table:
                 self._box_mask[base_caps, k] = False
-        meshes = tuple(o for o in scene.obstacles if o.kind == "mesh")
-        self._mesh_checker = None
-        if meshes:
-            from bayeskino.robot.fcl_check import FCLCollisionChecker
-
-            self._mesh_checker = FCLCollisionChecker(spec, Scene(meshes), margin=margin, self_collision=False)
+        self._meshes = tuple(TriangleMesh.from_obstacle(o) for o in scene.obstacles if o.kind == "mesh")
         pairs = default_self_pairs(spec) if self_pairs is None else np.asarray(self_pairs, dtype=np.int64)
         if pairs.size and (pairs.ndim != 2 or pairs.shape[1] != 2 or pairs.min() < 0 or pairs.max() >= n_caps):
             raise ValidationError(f"self_pairs must be (P, 2) capsule indices below {n_caps}.")
@@ -237,8 +235,12 @@ class CollisionChecker:
             q: (B, J) joint angles, rad.
 
         Returns:
-            ``{"sphere": (B, C, S), "box": (B, C, K), "self": (B, P)}``; box pairs that are not
-            checked (base vs table) hold ``inf``. Boxes are the scene's boxes, then the table.
+            ``{"sphere": (B, C, S), "box": (B, C, K), "mesh": (B, C, M), "self": (B, P)}``; box
+            pairs that are not checked (base vs table) hold ``inf``. Boxes are the scene's boxes,
+            then the table; meshes in scene order. A mesh pair's value is ``s - r``, with ``s`` the
+            distance of the capsule's segment to the mesh surface, negated when the segment lies
+            inside a closed mesh: exact when positive; when negative it says "in collision" but
+            is not a penetration depth (a segment crossing the surface gives ``-r``).
         """
         a, b = self._capsules(q)
         return self._pair_distances(a, b)
@@ -258,9 +260,15 @@ class CollisionChecker:
             h = np.broadcast_to(self._box_h, (bsz, n_caps, k, 3))
             m = np.broadcast_to(self._box_mask, (bsz, n_caps, k))
             d_box[m] = segment_box_sdf(pa[m], pb[m], h[m]) - np.broadcast_to(r[None, :, None], m.shape)[m]
+        d_mesh = np.full((bsz, n_caps, len(self._meshes)), np.inf)
+        fa, fb = a.reshape(-1, 3), b.reshape(-1, 3)
+        for m, mesh in enumerate(self._meshes):
+            d = segment_mesh_distance(fa, fb, mesh)
+            d = np.where(points_inside(fa, mesh), -d, d)
+            d_mesh[:, :, m] = d.reshape(bsz, n_caps) - r[None]
         i, j = self.self_pairs[:, 0], self.self_pairs[:, 1]
         d_self = segment_segment_distance(a[:, i], b[:, i], a[:, j], b[:, j]) - r[i] - r[j]
-        return {"sphere": d_sph, "box": d_box, "self": d_self}
+        return {"sphere": d_sph, "box": d_box, "mesh": d_mesh, "self": d_self}
 
     def clearance(self, q: np.ndarray) -> np.ndarray:
         """Signed distance of the closest checked pair (negative: penetration depth), m.
@@ -276,8 +284,6 @@ class CollisionChecker:
         for v in d.values():
             if v.size:
                 out = np.minimum(out, v.reshape(len(out), -1).min(axis=1))
-        if self._mesh_checker is not None:
-            out = np.minimum(out, self._mesh_checker.clearance(q))
         return out
 
     def in_collision(self, q: np.ndarray) -> np.ndarray:
@@ -296,9 +302,6 @@ class CollisionChecker:
             if len(q)
             else np.zeros(0, dtype=bool)
         )
-        if self._mesh_checker is not None and not np.all(hit):
-            rest = np.flatnonzero(~hit)
-            hit[rest] = self._mesh_checker.in_collision(q[rest])
         return hit
 
     def _in_collision_block(self, q: np.ndarray) -> np.ndarray:
@@ -353,4 +356,27 @@ class CollisionChecker:
                     if np.any(edge):
                         d = segment_box_sdf(p0[edge], p1[edge], hk[edge])
                         hit[bi[edge][d < rc[edge]]] = True
+        if self._meshes:
+            self._mesh_block(a, b, hit)
         return hit
+
+    def _mesh_block(self, a: np.ndarray, b: np.ndarray, hit: np.ndarray) -> None:
+        """Mark in ``hit`` (B,) the configurations whose capsules (3, C, B) meet a mesh obstacle."""
+        reach_c = self.radius + self.margin  # (C,)
+        mid, half = 0.5 * (a + b), 0.5 * np.sqrt(_dot0(b - a, b - a))  # (3, C, B), (C, B)
+        grow = half + reach_c[:, None]
+        for mesh in self._meshes:
+            # The capsule's bounding sphere against the mesh's bounding box, then the exact kernel.
+            near = np.all((mid + grow >= mesh.lower[:, None, None]) & (mid - grow <= mesh.upper[:, None, None]), axis=0)
+            near &= ~hit[None]
+            if not np.any(near):
+                continue
+            ci, bi = np.nonzero(near)
+            pa, pb, reach = a[:, ci, bi].T, b[:, ci, bi].T, reach_c[ci]
+            touch = segment_mesh_distance(pa, pb, mesh, upper=reach) < reach
+            hit[bi[touch]] = True
+            if mesh.closed:
+                # A segment clear of every triangle is wholly inside or wholly outside: one end decides.
+                rest = ~touch & ~hit[bi]
+                if np.any(rest):
+                    hit[bi[rest][points_inside(pa[rest], mesh)]] = True

@@ -5,6 +5,12 @@ The arm's capsules become ``fcl.Capsule`` objects, spheres and boxes ``fcl.Spher
 slow path; :class:`~bayeskino.robot.collision.CollisionChecker` is the fast one and is tested
 to agree with it. A safety margin is applied exactly by inflating the capsules (by the margin
 against obstacles, by half of it in the self pairs).
+
+FCL's ``BVHModel`` is a triangle soup: it reports a capsule that crosses a mesh's surface but
+not one wholly inside it. A closed mesh (:func:`~bayeskino.robot.meshes.is_closed_mesh`) is a
+solid here as in the analytic checker, so a capsule FCL finds clear of every triangle is also
+tested for lying inside, by ray parity (an odd number of surface crossings along a fixed ray
+from a capsule end point; an algorithm independent of the analytic checker's winding number).
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ from bayeskino import kinematics as npkin
 from bayeskino.containers.robot import Obstacle, Scene
 from bayeskino.errors import ValidationError
 from bayeskino.robot.collision import capsules_in_world, default_self_pairs, resolve_spec
+from bayeskino.robot.meshes import is_closed_mesh
 
 __all__ = ["FCLCollisionChecker"]
 
@@ -31,6 +38,29 @@ def _obstacle_geometry(o: Obstacle) -> fcl.CollisionGeometry:
     mesh.addSubModel(np.asarray(o.vertices, dtype=float), np.asarray(o.faces, dtype=np.int32))
     mesh.endModel()
     return mesh
+
+
+#: Direction of the parity rays: no symmetry of a hand-made mesh lines up with it.
+_RAY = np.array([0.5773502691896258, 0.2113248654051871, 0.7886751345948129])
+_RAY = _RAY / np.linalg.norm(_RAY)
+
+
+def _inside_by_ray_parity(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(P, 3) points inside the closed mesh (F, 3, 3): odd number of crossings of the ray p + t u, t > 0."""
+    v0, e1, e2 = triangles[:, 0], triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]
+    pvec = np.cross(_RAY, e2)  # Moller-Trumbore
+    det = np.einsum("fi,fi->f", e1, pvec)
+    ok = np.abs(det) > 1e-15
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    out = np.zeros(len(points), dtype=bool)
+    for n, p in enumerate(points):
+        tvec = p - v0
+        u = np.einsum("fi,fi->f", tvec, pvec) * inv
+        qvec = np.cross(tvec, e1)
+        v = (qvec @ _RAY) * inv
+        t = np.einsum("fi,fi->f", qvec, e2) * inv
+        out[n] = int(np.count_nonzero(ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0))) % 2 == 1
+    return out
 
 
 def _capsule_frames(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -82,6 +112,12 @@ class FCLCollisionChecker:
         self._obstacles = [fcl.CollisionObject(_obstacle_geometry(o), fcl.Transform(o.pose[:3, :3], o.pose[:3, 3]))
                            for o in scene.obstacles]  # fmt: skip
         self._world.registerObjects(self._obstacles)
+        # Closed meshes as world-frame triangles, for the inside test; (obstacle index, triangles).
+        self._solids = [
+            (k, (o.vertices @ o.pose[:3, :3].T + o.pose[:3, 3])[o.faces])
+            for k, o in enumerate(scene.obstacles)
+            if o.kind == "mesh" and is_closed_mesh(o.faces)
+        ]
         self._world.setup()
         self._table_obj = None
         if scene.table is not None:
@@ -98,11 +134,13 @@ class FCLCollisionChecker:
         pairs = default_self_pairs(spec) if self_pairs is None else np.asarray(self_pairs, dtype=np.int64)
         self.self_pairs = pairs.reshape(-1, 2) if self_collision else np.zeros((0, 2), dtype=np.int64)
 
-    def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Capsule rotations (B, C, 3, 3), centres (B, C, 3) and start points (B, C, 3)."""
         q = np.asarray(q, dtype=float)
         if q.ndim != 2 or q.shape[1] != self.spec.num_joints:
             raise ValidationError(f"q must have shape (B, {self.spec.num_joints}), got {q.shape}.")
-        return _capsule_frames(*capsules_in_world(self.spec, npkin.fk(self.spec, q)))
+        a, b = capsules_in_world(self.spec, npkin.fk(self.spec, q))
+        return (*_capsule_frames(a, b), a)
 
     def _place(self, rot: np.ndarray, center: np.ndarray) -> None:
         for c in range(len(self._caps)):
@@ -114,7 +152,7 @@ class FCLCollisionChecker:
 
     def in_collision(self, q: np.ndarray) -> np.ndarray:
         """Whether each configuration (B, J) rad is in collision: (B,) bool."""
-        rot, center = self._frames(q)
+        rot, center, ends = self._frames(q)
         out = np.zeros(len(rot), dtype=bool)
         req = fcl.CollisionRequest()
         for n in range(len(rot)):
@@ -122,6 +160,10 @@ class FCLCollisionChecker:
             data = fcl.CollisionData(request=req)
             self._all.collide(self._world, data, fcl.defaultCollisionCallback)
             hit = data.result.is_collision
+            for _, tris in self._solids if not hit else ():
+                if np.any(_inside_by_ray_parity(ends[n], tris)):
+                    hit = True
+                    break
             if not hit and self._table_obj is not None:
                 data = fcl.CollisionData(request=req)
                 self._arm.collide(self._table, data, fcl.defaultCollisionCallback)
@@ -139,9 +181,13 @@ class FCLCollisionChecker:
         """Distance of the closest capsule-obstacle pair for each configuration (B, J) rad: (B,) m.
 
         FCL's signed distance is used, so penetration gives a negative value (its depth is only
-        approximate for meshes). Self pairs are not included.
+        approximate for meshes). A capsule inside a closed mesh gives ``-(s + r) - r``, ``s + r``
+        being FCL's (positive) distance to the surface, the convention of
+        :meth:`~bayeskino.robot.collision.CollisionChecker.pair_distances`. Self pairs are not included.
         """
-        rot, center = self._frames(q)
+        rot, center, ends = self._frames(q)
+        solid = {k for k, _ in self._solids}
+        tris = dict(self._solids)
         out = np.full(len(rot), np.inf)
         req = fcl.DistanceRequest(enable_signed_distance=True)
         targets = [(o, np.arange(len(self._caps))) for o in self._obstacles]
@@ -150,10 +196,14 @@ class FCLCollisionChecker:
         for n in range(len(rot)):
             self._place(rot[n], center[n])
             best = np.inf
-            for obj, ids in targets:
+            for k, (obj, ids) in enumerate(targets):
+                inside = _inside_by_ray_parity(ends[n], tris[k]) if k in solid else np.zeros(len(self._caps), bool)
                 for c in ids:
                     res = fcl.DistanceResult()
                     # The capsules carry the margin; add it back for the raw distance.
-                    best = min(best, fcl.distance(self._caps[c], obj, req, res) + self.margin)
+                    d = fcl.distance(self._caps[c], obj, req, res) + self.margin
+                    if inside[c] and d > 0:
+                        d = -(d + self.spec.capsule_radius[c]) - self.spec.capsule_radius[c]
+                    best = min(best, d)
             out[n] = best
         return out

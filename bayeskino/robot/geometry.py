@@ -17,10 +17,14 @@ __all__ = [
     "point_segment_distance",
     "point_segment_distance2",
     "point_segment_distance2_cf",
+    "point_triangle_distance2_cf",
     "segment_box_sdf",
     "segment_hits_box",
     "segment_segment_distance",
     "segment_segment_distance2_cf",
+    "segment_triangle_distance",
+    "segment_triangle_distance2_cf",
+    "winding_number",
 ]
 
 _EPS = 1e-12
@@ -201,3 +205,106 @@ def segment_box_sdf(p0: np.ndarray, p1: np.ndarray, half: np.ndarray) -> np.ndar
     )
     pts = p0[:, None, :] + t_all[..., None] * d[:, None, :]
     return np.min(box_sdf(pts, half[:, None, :]), axis=1)
+
+
+def _cross0(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Cross product of component-first arrays (3, ...)."""
+    return np.stack([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]])
+
+
+def point_triangle_distance2_cf(p: np.ndarray, v0: np.ndarray, v1: np.ndarray, v2: np.ndarray) -> np.ndarray:
+    """Squared distance from points to triangles, component-first: (3, ...) each -> (...,) m^2.
+
+    The closest point is the projection onto the triangle's plane when that lies inside the
+    triangle (all three edge tests non-negative), else on one of the three edges. Degenerate
+    (zero-area) triangles are their edges.
+    """
+    e0, e1, e2 = v1 - v0, v2 - v1, v0 - v2
+    n = _cross0(e0, -e2)
+    nn = _dot0(n, n)
+    inside = (
+        (_dot0(_cross0(e0, p - v0), n) >= 0)
+        & (_dot0(_cross0(e1, p - v1), n) >= 0)
+        & (_dot0(_cross0(e2, p - v2), n) >= 0)
+        & (nn > _EPS * _EPS)
+    )
+    plane = _dot0(n, p - v0) ** 2 / np.where(nn > 0, nn, 1.0)
+    edges = np.minimum(
+        np.minimum(point_segment_distance2_cf(p, v0, v1), point_segment_distance2_cf(p, v1, v2)),
+        point_segment_distance2_cf(p, v2, v0),
+    )
+    return np.where(inside, plane, edges)
+
+
+def segment_triangle_distance2_cf(
+    a: np.ndarray, b: np.ndarray, v0: np.ndarray, v1: np.ndarray, v2: np.ndarray
+) -> np.ndarray:
+    """Squared distance between segments a-b and triangles v0 v1 v2, component-first: (3, ...) each -> (...,) m^2.
+
+    Two disjoint convex sets, a segment and a triangle, have a closest pair in which a segment
+    end point meets the triangle or the segment meets a triangle edge (Ericson, *Real-Time
+    Collision Detection*, 5.1.10): the minimum of those five distances, and 0 where the segment
+    crosses the triangle (a segment lying in the triangle's plane meets an edge or has an end
+    point inside, so the five distances already give 0 there).
+    """
+    d2 = np.minimum(point_triangle_distance2_cf(a, v0, v1, v2), point_triangle_distance2_cf(b, v0, v1, v2))
+    for p, q in ((v0, v1), (v1, v2), (v2, v0)):
+        d2 = np.minimum(d2, segment_segment_distance2_cf(a, b, p, q))
+    n = _cross0(v1 - v0, v2 - v0)
+    sa, sb = _dot0(n, a - v0), _dot0(n, b - v0)
+    opposite = (sa * sb <= 0) & (sa != sb)
+    t = np.where(opposite, sa / np.where(opposite, sa - sb, 1.0), 0.0)
+    x = a + t * (b - a)
+    crosses = (
+        opposite
+        & (_dot0(_cross0(v1 - v0, x - v0), n) >= 0)
+        & (_dot0(_cross0(v2 - v1, x - v1), n) >= 0)
+        & (_dot0(_cross0(v0 - v2, x - v2), n) >= 0)
+    )
+    return np.where(crosses, 0.0, d2)
+
+
+def segment_triangle_distance(a: np.ndarray, b: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Distance between segments and triangles (see :func:`segment_triangle_distance2_cf`).
+
+    Args:
+        a: (..., 3) segment starts, m.
+        b: (..., 3) segment ends, m.
+        triangles: (..., 3, 3) triangle corners (corner, xyz), m.
+
+    Returns:
+        (...,) distances, m.
+    """
+    tri = np.moveaxis(np.asarray(triangles, dtype=float), -1, 0)  # (3 xyz, ..., 3 corners)
+    return np.sqrt(segment_triangle_distance2_cf(_first(a), _first(b), tri[..., 0], tri[..., 1], tri[..., 2]))
+
+
+def winding_number(points: np.ndarray, triangles: np.ndarray, *, chunk: int = 1 << 21) -> np.ndarray:
+    """Generalised winding number of a triangle mesh at points (Jacobson et al. 2013).
+
+    The sum of the signed solid angles of the triangles seen from each point (Van Oosterom and
+    Strackee's formula), over 4 pi: 1 inside a closed, outward-oriented mesh, 0 outside, with
+    no degenerate cases away from the surface itself. Nested or overlapping closed parts add up.
+
+    Args:
+        points: (P, 3) query points, m.
+        triangles: (F, 3, 3) triangle corners, counter-clockwise seen from outside, m.
+        chunk: largest number of point-triangle pairs evaluated at once (memory bound).
+
+    Returns:
+        (P,) winding numbers (inside: > 0.5 for a closed mesh).
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    tri = np.asarray(triangles, dtype=float).reshape(-1, 3, 3)
+    out = np.zeros(len(points))
+    if not len(tri):
+        return out
+    step = max(1, chunk // len(tri))
+    for s in range(0, len(points), step):
+        p = points[s : s + step, None, :]  # (P', 1, 3)
+        x, y, z = tri[None, :, 0] - p, tri[None, :, 1] - p, tri[None, :, 2] - p  # (P', F, 3)
+        lx, ly, lz = _norm(x), _norm(y), _norm(z)
+        det = _dot(x, np.cross(y, z))
+        den = lx * ly * lz + _dot(x, y) * lz + _dot(x, z) * ly + _dot(y, z) * lx
+        out[s : s + step] = np.arctan2(det, den).sum(axis=1) / (2 * np.pi)
+    return out

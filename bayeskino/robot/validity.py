@@ -10,6 +10,7 @@ from bayeskino.errors import ValidationError
 from bayeskino.interfaces import ClearanceFn, EndEffectorFn, MotionValidator, StateValidityChecker, densify
 from bayeskino.robot.collision import CollisionChecker, capsule_points, resolve_spec
 from bayeskino.robot.geometry import point_segment_distance2_cf, segment_box_sdf
+from bayeskino.robot.meshes import TriangleMesh, points_inside, segment_mesh_distance
 
 __all__ = ["make_clearance", "make_validity"]
 
@@ -101,8 +102,10 @@ def make_clearance(robot_or_spec: object, scene: Scene, *, margin: float = 0.0, 
     :class:`CollisionChecker`) are exact while a pair is within ``cap`` of touching; a
     capsule-box pair separated by more than ``cap`` along a box axis reports ``cap`` (a lower
     bound), which keeps the exact segment-box kernel off the far pairs. Self-collision and
-    joint limits are not part of it (the planner re-checks repairs with ``is_valid``); a scene
-    with mesh obstacles falls back to :meth:`CollisionChecker.clearance` (exact, slower).
+    joint limits are not part of it (the planner re-checks repairs with ``is_valid``). Mesh
+    obstacles (:mod:`bayeskino.robot.meshes`) follow the same rule: exact within ``cap``, ``cap``
+    beyond; a capsule inside a closed mesh counts ``-(s + r)`` with ``s`` its segment's distance
+    to the surface, at most ``cap + r`` (negative, not a penetration depth).
 
     Args:
         robot_or_spec: a :class:`~bayeskino.containers.RobotSpec` or a :class:`~bayeskino.robot.Robot`.
@@ -117,14 +120,7 @@ def make_clearance(robot_or_spec: object, scene: Scene, *, margin: float = 0.0, 
     if not (np.isfinite(cap) and cap > 0):
         raise ValidationError(f"cap must be a positive distance in m, got {cap}.")
     nj = spec.num_joints
-    if any(o.kind == "mesh" for o in scene.obstacles):
-        exact = CollisionChecker(spec, scene, margin=margin, self_collision=False)
-
-        def clearance_mesh(q: np.ndarray, /) -> np.ndarray:
-            """(B, J) rad -> (B,) m exact clearance beyond the margin (meshes through FCL)."""
-            return exact.clearance(np.asarray(q, float)) - margin
-
-        return clearance_mesh
+    meshes = tuple(TriangleMesh.from_obstacle(o) for o in scene.obstacles if o.kind == "mesh")
     radius = np.asarray(spec.capsule_radius, float)
     spheres = [o for o in scene.obstacles if o.kind == "sphere"]
     sph_c = np.array([o.position for o in spheres], float).reshape(-1, 3)
@@ -164,6 +160,13 @@ def make_clearance(robot_or_spec: object, scene: Scene, *, margin: float = 0.0, 
                 exact_d = segment_box_sdf(pa[:, ci, bi].T, pb[:, ci, bi].T, half) - radius[caps][ci]
                 d[ci, bi] = np.minimum(exact_d, cap)
             out = np.minimum(out, d.min(axis=0))
+        if meshes:
+            fa, fb = a.transpose(2, 1, 0).reshape(-1, 3), b.transpose(2, 1, 0).reshape(-1, 3)  # (B C, 3)
+            r = np.tile(radius, q.shape[0])
+            for mesh in meshes:
+                d = segment_mesh_distance(fa, fb, mesh, upper=r + cap)
+                d = np.where(points_inside(fa, mesh), -d, d) - r
+                out = np.minimum(out, np.minimum(d, cap).reshape(q.shape[0], -1).min(axis=1))
         return np.minimum(out, 1e3) - margin
 
     return clearance

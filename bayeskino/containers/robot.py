@@ -10,7 +10,7 @@ import numpy as np
 from bayeskino.containers._validate import check, frozen_array
 from bayeskino.errors import ValidationError
 
-__all__ = ["Obstacle", "RobotSpec", "Scene"]
+__all__ = ["Obstacle", "RobotSpec", "Scene", "is_closed_mesh"]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -105,6 +105,30 @@ class RobotSpec:
         return lo, hi
 
 
+def is_closed_mesh(faces: np.ndarray) -> bool:
+    """Whether a triangle mesh is closed and consistently oriented (watertight, winding-consistent).
+
+    Every directed edge ``(i, j)`` must occur exactly once and its reverse ``(j, i)`` exactly
+    once: each edge is shared by two faces that traverse it in opposite directions. The
+    collision checkers treat such a mesh as the solid it bounds, any other as a surface.
+
+    Args:
+        faces: (F, 3) int vertex indices.
+
+    Returns:
+        True for a closed, consistently oriented mesh.
+    """
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if not len(f):
+        return False
+    edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    n = int(f.max()) + 1
+    key = edges[:, 0] * n + edges[:, 1]
+    if len(np.unique(key)) != len(key):
+        return False
+    return bool(np.all(np.isin(edges[:, 1] * n + edges[:, 0], key)))
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class Obstacle:
     """A rigid obstacle in the world (robot base) frame.
@@ -142,8 +166,13 @@ class Obstacle:
 
     @property
     def position(self) -> np.ndarray:
-        """(3,) centre of the obstacle in the world frame, m."""
+        """(3,) centre of the obstacle in the world frame, m (for a mesh: its frame's origin)."""
         return self.pose[:3, 3]
+
+    @property
+    def is_solid(self) -> bool:
+        """Spheres, boxes and closed meshes (:func:`is_closed_mesh`) are solids; an open mesh is a surface."""
+        return self.kind != "mesh" or is_closed_mesh(self.faces)  # type: ignore[arg-type]
 
     @staticmethod
     def sphere(center: np.ndarray, radius: float, name: str = "") -> Obstacle:

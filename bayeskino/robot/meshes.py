@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bayeskino.containers.robot import Obstacle
+from bayeskino.containers.robot import Obstacle, is_closed_mesh
 from bayeskino.robot.geometry import point_segment_distance2_cf, segment_triangle_distance2_cf, winding_number
 
 __all__ = ["TriangleMesh", "is_closed_mesh", "points_inside", "segment_mesh_distance"]
@@ -29,29 +29,6 @@ __all__ = ["TriangleMesh", "is_closed_mesh", "points_inside", "segment_mesh_dist
 _CHUNK = 1 << 20
 #: Triangles per segment evaluated first, to tighten the upper bound that prunes the rest.
 _FIRST = 4
-
-
-def is_closed_mesh(faces: np.ndarray) -> bool:
-    """Whether a triangle mesh is closed and consistently oriented (watertight, winding-consistent).
-
-    Every directed edge ``(i, j)`` must occur exactly once and its reverse ``(j, i)`` exactly
-    once: each edge is shared by two faces that traverse it in opposite directions.
-
-    Args:
-        faces: (F, 3) int vertex indices.
-
-    Returns:
-        True for a closed, consistently oriented mesh.
-    """
-    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    if not len(f):
-        return False
-    edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    n = int(f.max()) + 1
-    key = edges[:, 0] * n + edges[:, 1]
-    if len(np.unique(key)) != len(key):
-        return False
-    return bool(np.all(np.isin(edges[:, 1] * n + edges[:, 0], key)))
 
 
 @dataclass(frozen=True, eq=False)

@@ -169,7 +169,9 @@ def _mesh_obstacle(
 ) -> Obstacle:
     """The checks of :func:`obstacle_from_trimesh` on plain arrays."""
     if len(faces) == 0 or len(vertices) < 3:
-        raise SceneFileError(f"{source}: the mesh has no triangles; check the file (empty, corrupt, or a point cloud?).")
+        raise SceneFileError(
+            f"{source}: the mesh has no triangles; check the file (empty, corrupt, or a point cloud?)."
+        )
     if not np.all(np.isfinite(vertices)):
         raise SceneFileError(f"{source}: the mesh has NaN or infinite vertices.")
     if solid and not is_closed_mesh(faces):

@@ -1,5 +1,8 @@
 """The Kinova Gen3 (or any serial arm): pytorch-kinematics FK/IK, analytic and FCL collision checking.
 
+Mesh obstacles are checked exactly (:mod:`bayeskino.robot.meshes`); a URDF described by link
+meshes gets one fitted capsule per link (:func:`spec_from_mesh_urdf`, :mod:`bayeskino.robot.capsule_fit`).
+
 Numpy in, numpy out. ``Robot`` wraps a pytorch-kinematics chain; the hot paths (collision,
 the planner's validity callables) use the numpy kernels of :mod:`bayeskino.kinematics`, tested equal.
 ``Robot`` and ``load_robot`` are imported on first use: they bring in torch and
@@ -11,6 +14,10 @@ from typing import TYPE_CHECKING, Any
 
 from bayeskino.kinematics import IKResult as IKResult
 from bayeskino.kinematics import gen3_spec as gen3_spec
+from bayeskino.robot.capsule_fit import CapsuleFit as CapsuleFit
+from bayeskino.robot.capsule_fit import capsule_urdf as capsule_urdf
+from bayeskino.robot.capsule_fit import fit_capsule as fit_capsule
+from bayeskino.robot.capsule_fit import spec_from_mesh_urdf as spec_from_mesh_urdf
 from bayeskino.robot.collision import GEN3_SELF_PAIRS as GEN3_SELF_PAIRS
 from bayeskino.robot.collision import CollisionChecker as CollisionChecker
 from bayeskino.robot.collision import default_self_pairs as default_self_pairs
@@ -23,14 +30,18 @@ if TYPE_CHECKING:  # for type checkers and the API docs; at run time see __getat
 
 __all__ = [
     "GEN3_SELF_PAIRS",
+    "CapsuleFit",
     "CollisionChecker",
     "FCLCollisionChecker",
     "IKResult",
     "Robot",
+    "capsule_urdf",
     "default_self_pairs",
+    "fit_capsule",
     "gen3_spec",
     "load_robot",
     "make_validity",
+    "spec_from_mesh_urdf",
 ]
 
 

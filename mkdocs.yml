@@ -14,6 +14,7 @@ nav:
   - Getting started: getting-started.md
   - The pipeline: pipeline.md
   - Segmenting your own recordings: segmenting.md
+  - Scenes and mesh obstacles: scenes.md
   - Conventions: conventions.md
   - Evaluation protocol: evaluation.md
   - The paper's equations: equations.md

@@ -8,8 +8,9 @@ from typing import Literal
 import numpy as np
 
 from bayeskino.containers._validate import check, frozen_array
+from bayeskino.errors import ValidationError
 
-__all__ = ["Obstacle", "RobotSpec", "Scene"]
+__all__ = ["Obstacle", "RobotSpec", "Scene", "is_closed_mesh"]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -104,6 +105,30 @@ class RobotSpec:
         return lo, hi
 
 
+def is_closed_mesh(faces: np.ndarray) -> bool:
+    """Whether a triangle mesh is closed and consistently oriented (watertight, winding-consistent).
+
+    Every directed edge ``(i, j)`` must occur exactly once and its reverse ``(j, i)`` exactly
+    once: each edge is shared by two faces that traverse it in opposite directions. The
+    collision checkers treat such a mesh as the solid it bounds, any other as a surface.
+
+    Args:
+        faces: (F, 3) int vertex indices.
+
+    Returns:
+        True for a closed, consistently oriented mesh.
+    """
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if not len(f):
+        return False
+    edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    n = int(f.max()) + 1
+    key = edges[:, 0] * n + edges[:, 1]
+    if len(np.unique(key)) != len(key):
+        return False
+    return bool(np.all(np.isin(edges[:, 1] * n + edges[:, 0], key)))
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class Obstacle:
     """A rigid obstacle in the world (robot base) frame.
@@ -141,8 +166,13 @@ class Obstacle:
 
     @property
     def position(self) -> np.ndarray:
-        """(3,) centre of the obstacle in the world frame, m."""
+        """(3,) centre of the obstacle in the world frame, m (for a mesh: its frame's origin)."""
         return self.pose[:3, 3]
+
+    @property
+    def is_solid(self) -> bool:
+        """Spheres, boxes and closed meshes (:func:`is_closed_mesh`) are solids; an open mesh is a surface."""
+        return self.kind != "mesh" or is_closed_mesh(self.faces)  # type: ignore[arg-type]
 
     @staticmethod
     def sphere(center: np.ndarray, radius: float, name: str = "") -> Obstacle:
@@ -157,6 +187,30 @@ class Obstacle:
         pose = np.eye(4)
         pose[:3, 3] = center
         return Obstacle("box", pose, np.asarray(extents, float), name)
+
+    @staticmethod
+    def mesh(vertices: np.ndarray, faces: np.ndarray, pose: np.ndarray | None = None, name: str = "") -> Obstacle:
+        """A triangle mesh, ``vertices`` (V, 3) m and ``faces`` (F, 3) int in the obstacle frame, placed by ``pose``.
+
+        ``size`` is set to the extents of the vertices' axis-aligned bounds in the obstacle frame
+        (informative; the checkers read the triangles). A closed, consistently oriented mesh is
+        a solid for the collision checkers, an open one a surface.
+
+        Args:
+            vertices: (V, 3) vertex positions in the obstacle frame, m.
+            faces: (F, 3) vertex indices, counter-clockwise seen from outside.
+            pose: (4, 4) world-from-obstacle transform; default identity.
+            name: free label.
+        """
+        v = np.asarray(vertices, dtype=float)
+        f = np.asarray(faces, dtype=np.int64)
+        if not (v.ndim == 2 and v.shape[1] == 3 and len(v) >= 3 and np.all(np.isfinite(v))):
+            raise ValidationError(f"Obstacle.mesh: needs (V >= 3, 3) finite vertices, got shape {v.shape}.")
+        if not (f.ndim == 2 and f.shape[1] == 3 and len(f) >= 1):
+            raise ValidationError(f"Obstacle.mesh: needs (F >= 1, 3) faces, got shape {f.shape}.")
+        if not (f.min() >= 0 and f.max() < len(v)):
+            raise ValidationError(f"Obstacle.mesh: face indices must lie in [0, {len(v)}).")
+        return Obstacle("mesh", np.eye(4) if pose is None else pose, np.ptp(v, axis=0), name, v, f)
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -83,10 +83,20 @@ def load_scene_dir(path: str | os.PathLike[str]) -> tuple[tuple[Scene, ...], tup
 
 
 def _point_distance(obstacle: object, point: np.ndarray) -> float:
-    """Distance from ``point`` to the obstacle's surface, m, or -inf when the point is inside it."""
+    """Distance from ``point`` to the obstacle's surface, m, or -inf when the point is inside it.
+
+    FCL gives the distance to a sphere, a box or a mesh's triangles; a point inside a closed
+    (solid) mesh is found by its winding number.
+    """
     import fcl
 
     from bayeskino.robot.fcl_check import obstacle_object
+    from bayeskino.robot.meshes import TriangleMesh, points_inside
+
+    if getattr(obstacle, "kind", "") == "mesh":
+        mesh = TriangleMesh.from_obstacle(obstacle)  # type: ignore[arg-type]
+        if bool(points_inside(np.asarray(point, float)[None], mesh)[0]):
+            return float("-inf")
 
     tiny = 1e-7  # FCL measures between shapes: the point as a sphere of 0.1 µm
     probe = fcl.CollisionObject(fcl.Sphere(tiny), fcl.Transform(np.eye(3), np.asarray(point, float)))

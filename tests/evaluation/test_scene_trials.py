@@ -132,7 +132,23 @@ def test_trial_draws_are_scenes_times_seeds_and_each_seed_is_its_own() -> None:
 def test_the_example_scenes_of_the_docs_load_and_pass_the_checks(task) -> None:
     from pathlib import Path
 
-    folder = Path(__file__).resolve().parents[2] / "docs" / "scenes"
+    folder = Path(__file__).resolve().parents[2] / "docs" / "example_scenes"
     scenes, files = read_scenes(folder)
     assert len(scenes) >= 2 and {o.kind for s in scenes for o in s.obstacles} >= {"box", "sphere"}
     check_scenes(scenes, task, margin=0.01, goal_clearance=0.03, sources=files)
+
+
+def test_a_solid_mesh_around_a_goal_covers_it(task) -> None:
+    import trimesh
+
+    from bayeskino.scenes import obstacle_from_trimesh
+
+    pose = np.eye(4)
+    pose[:3, 3] = task.goals["place"]
+    jug = obstacle_from_trimesh(trimesh.creation.cylinder(radius=0.05, height=0.12), pose, name="jug")
+    with pytest.raises(GoalCoveredError, match="mesh 'jug' covers the place goal: it contains the goal point"):
+        _check(Scene((jug,)), task)
+    pose[:3, 3] = task.goals["place"] + np.array([0.0, 0.0, 0.06 + 0.01])  # its bottom 1 cm above: too close
+    near = obstacle_from_trimesh(trimesh.creation.cylinder(radius=0.05, height=0.12), pose, name="jug")
+    with pytest.raises(GoalCoveredError, match=r"it is 0\.010 m from the goal point"):
+        _check(Scene((near,)), task)

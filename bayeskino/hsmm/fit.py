@@ -104,33 +104,6 @@ def _init_clusters(config: HSMMConfig, num_frames: int, *, wide: bool = False) -
     return [min(k, num_frames) for k in ks]
 
 
-def chain_mapper(method: str, num_chains: int) -> object:
-    """A numpyro ``chain_method`` that compiles the chain once.
-
-    numpyro's ``"sequential"`` re-traces (and re-compiles, ~10-30 s here) the sampler for every
-    chain; ``lax.map`` runs the chains one after another inside one compiled program, and
-    ``"parallel"`` splits them over the local devices (``pmap``) with ``lax.map`` inside each.
-    ``"vectorized"`` is passed through (``vmap``; slower here: batched gathers in the backtrack).
-    """
-    if method == "vectorized" or num_chains == 1:
-        return method
-    groups = jax.local_device_count() if method == "parallel" else 1
-    while groups > 1 and num_chains % groups:
-        groups -= 1
-
-    def mapper(fn: object) -> object:
-        def run(args: object) -> object:
-            if groups == 1:
-                return jax.lax.map(fn, args)
-            split = jax.tree.map(lambda a: a.reshape(groups, num_chains // groups, *a.shape[1:]), args)
-            out = jax.pmap(lambda a: jax.lax.map(fn, a))(split)
-            return jax.tree.map(lambda a: a.reshape(num_chains, *a.shape[2:]), out)
-
-        return run
-
-    return mapper
-
-
 def _split_rhat_ess(x: np.ndarray) -> tuple[float, float]:
     """Split R-hat and bulk ESS of a (C, D) array (numpyro's diagnostics)."""
     from numpyro.diagnostics import effective_sample_size, split_gelman_rubin
@@ -199,6 +172,7 @@ def fit_arrays(
     progress_bar: bool = False,
     resume: HSMMPosterior | None = None,
     split_merge: bool = True,
+    driver: str = "mcmc",
 ) -> HSMMPosterior:
     """Fit the sticky HDP-HSMM to feature sequences and relabel the draws to a reference.
 
@@ -212,12 +186,19 @@ def fit_arrays(
         dt: sample period, s.
         offsets: (N,) start of each sequence in its demonstration (default zeros).
         standardise: standardise features to zero mean and unit variance over all sequences.
-        progress_bar: show numpyro's progress bar.
+        progress_bar: show numpyro's progress bar (one step per sweep of all chains; off, the
+            whole run is one compiled loop).
         resume: a previous Gibbs posterior of the same data and config; its chains continue
             from their saved sampler state without warm-up.
-        split_merge: Gibbs only: apply the greedy split-merge moves of :mod:`.moves` between
-            blocks of the first ``_MOVE_FRACTION`` of the warm-up (never while collecting draws),
-            and spread the chains' k-means starts over L/4 .. 3L/4 instead of L/3 .. L/2.
+        split_merge: Gibbs only: apply the greedy split-merge moves of :mod:`.moves` before every
+            tenth sweep of the first ``MOVE_FRACTION`` (0.7) of the warm-up (never while collecting
+            draws; :class:`~bayeskino.hsmm.gibbs.HSMMGibbs` schedules them from its iteration
+            counter), and spread the chains' k-means starts over L/4 .. 3L/4 instead of L/3 .. L/2.
+        driver: Gibbs only: ``"mcmc"`` (default), ``numpyro.infer.MCMC`` runs the
+            :class:`~bayeskino.hsmm.gibbs.HSMMGibbs` kernel; ``"blocks"``, the former driver
+            (compiled blocks of 10 sweeps, moves between blocks on the host), kept as the reference
+            the MCMC driver is tested against (the same draws for the same key) and timed against
+            (benchmarks/bench_hsmm.py).
 
     Returns:
         :class:`HSMMPosterior` with draws in ``(chain, draw, ...)`` layout, relabelled to the
@@ -260,7 +241,7 @@ def fit_arrays(
             )
         else:
             draws, last_state = _run_gibbs(
-                xpad, lengths, config, jkey, num_samples, progress_bar, resume, dtype, split_merge
+                xpad, lengths, config, jkey, num_samples, progress_bar, resume, dtype, split_merge, driver
             )
     elapsed = time.perf_counter() - start
     post = _build_posterior(draws, last_state, config, lengths, mu, sd, slice_name, dt, offsets, elapsed)
@@ -268,6 +249,44 @@ def fit_arrays(
         diag = dict(post.diagnostics, coarsening_tau=coarse.tau)
         post = dataclasses.replace(post, diagnostics=diag)
     return post
+
+
+def _starting_labels(
+    xpad: np.ndarray, lengths: np.ndarray, config: HSMMConfig, key: jax.Array, *, wide: bool
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Every chain's starting labels (C, N, T) int32 and the demonstrations' starting offsets (N, F) or None.
+
+    k-means of the frames at :func:`_init_clusters` sizes (the last ``config.init_changepoints``
+    chains: change points of the speed profile), seeds drawn from ``key``. With demonstration
+    offsets, every demonstration's offset starts at its mean's deviation from the grand mean and
+    the clusters are taken of the shifted frames, so that they already share states across
+    shifted demonstrations.
+    """
+    c = config.num_chains
+    n, t_max, _ = xpad.shape
+    labels = np.zeros((c, n, t_max), np.int32)
+    seqs = [xpad[i, : lengths[i]] for i in range(n)]
+    offset0 = None
+    if config.uses_offsets:
+        grand = np.concatenate(seqs).mean(0)
+        offset0 = np.stack([s.mean(0) - grand for s in seqs])
+        seqs = [s - o for s, o in zip(seqs, offset0, strict=True)]
+    flat = np.concatenate(seqs)
+    seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
+    first_cp = c - config.init_changepoints
+    for ci, k in enumerate(_init_clusters(config, flat.shape[0], wide=wide)):
+        if ci >= first_cp:
+            parts = changepoint_labels(seqs, k, seed=seed + ci)
+        else:
+            parts = np.split(kmeans_labels(flat, k, seed=seed + ci), np.cumsum(lengths)[:-1])
+        for i, s in enumerate(parts):
+            labels[ci, i, : s.size] = s
+    return labels, offset0
+
+
+def _moves_seed(key: jax.Array) -> int:
+    """Seed of the numpy generator of the warm-up split-merge moves (all chains, in chain order)."""
+    return int(jax.random.randint(jax.random.fold_in(key, 0x5EED), (), 0, 2**31 - 1))
 
 
 def _run_gibbs(
@@ -280,178 +299,114 @@ def _run_gibbs(
     resume: HSMMPosterior | None,
     dtype: jnp.dtype,
     split_merge: bool = True,
+    driver: str = "mcmc",
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     from bayeskino.hsmm.gibbs import HSMMGibbs
 
-    c = config.num_chains
-    total = c * ((0 if resume is not None else config.num_warmup) + num_samples * config.thinning)
-    with _progress(progress_bar, total, "HSMM Gibbs") as tick:
-        kernel = HSMMGibbs(jnp.asarray(xpad, dtype), jnp.asarray(lengths), config, on_sweep=tick)
-        return _run_mcmc(kernel, xpad, lengths, config, key, num_samples, resume, dtype, split_merge=split_merge)
+    if driver not in ("mcmc", "blocks"):
+        raise ConfigError(f"driver must be 'mcmc' or 'blocks', got {driver!r}.")
+    state = None
+    if resume is not None:
+        if not resume.sampler_state:
+            raise ValidationError("resume: this posterior holds no sampler state (a NUTS fit?); fit it again.")
+        saved = {k: v for k, v in dict(resume.sampler_state).items() if not k.startswith("moves")}
+        state = _state_from_numpy(saved, config.num_chains, dtype)
+    # numpyro's "parallel" maps whole chains over devices, one chain per kernel call: the moves then
+    # seed themselves from each chain's key (one shared generator would be read in no fixed order)
+    parallel = driver == "mcmc" and config.chain_method == "parallel" and config.num_chains > 1
+    kernel = HSMMGibbs(
+        jnp.asarray(xpad, dtype),
+        jnp.asarray(lengths),
+        config,
+        split_merge=split_merge and resume is None,
+        moves_seed=None if parallel else _moves_seed(key),
+    )
+    labels = offset0 = None
+    if state is None:
+        labels, offset0 = _starting_labels(xpad, lengths, config, key, wide=split_merge)
+    if driver == "blocks":
+        from bayeskino.hsmm._blocks import run_blocks
+
+        return run_blocks(kernel, config, key, num_samples, state, labels, offset0, dtype)
+    return _run_mcmc(kernel, config, key, num_samples, progress_bar, state, labels, offset0, dtype)
 
 
-@contextlib.contextmanager
-def _progress(enabled: bool, total: int, label: str) -> Iterator[object]:
-    """A rich progress bar advanced from inside the compiled sampler (``None`` when disabled)."""
-    if not enabled:
-        yield None
-        return
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+def _numpyro_chain_method(config: HSMMConfig) -> str:
+    """Numpyro's chain method for ``config.chain_method`` (see :class:`~bayeskino.hsmm.gibbs.HSMMGibbs`).
 
-    with Progress(
-        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), transient=False
-    ) as bar:
-        task = bar.add_task(label, total=total)
-
-        def tick(loglik: object) -> None:
-            bar.update(task, advance=1, description=f"{label} loglik {float(loglik):.1f}")
-
-        yield tick
-
-
-#: Sweeps per compiled block: the host sees the chains (split-merge moves, draws) between blocks.
-_BLOCK = 10
-#: Split-merge moves run after the blocks that end within this fraction of the warm-up.
-_MOVE_FRACTION = 0.7
-
-
-def _map_chains(config: HSMMConfig, fn: object) -> object:
-    """Map a one-chain function over the leading chain axis (``config.chain_method``)."""
-    c = config.num_chains
-    if config.chain_method == "vectorized":
-        return jax.vmap(fn)
-    if c == 1:
-        return lambda args: jax.lax.map(fn, args)
-    return chain_mapper(config.chain_method, c)(fn)
+    ``"sequential"`` and ``"vectorized"``: numpyro's ``"vectorized"``, which hands the kernel every
+    chain at once; the kernel then runs them one after another (``lax.map``) or batched (``vmap``)
+    inside one compiled sweep, and the moves read one generator in chain order. numpyro's own
+    ``"sequential"`` would run (and trace) each chain's whole MCMC apart. ``"parallel"``: numpyro's
+    ``"parallel"`` (``pmap``) when there are a device per chain, else its ``"sequential"``.
+    """
+    if config.num_chains == 1:
+        return "sequential"
+    if config.chain_method == "parallel":
+        return "parallel" if jax.local_device_count() >= config.num_chains else "sequential"
+    return "vectorized"
 
 
 def _run_mcmc(
     kernel: object,
-    xpad: np.ndarray,
-    lengths: np.ndarray,
     config: HSMMConfig,
     key: jax.Array,
     num_samples: int,
-    resume: HSMMPosterior | None,
+    progress_bar: bool,
+    state: object | None,
+    labels: np.ndarray | None,
+    offset0: np.ndarray | None,
     dtype: jnp.dtype,
-    *,
-    split_merge: bool = True,
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """Run the chains in compiled blocks of ``_BLOCK`` sweeps; split-merge moves between warm-up blocks.
+    """Run the chains with ``numpyro.infer.MCMC`` driving :class:`~bayeskino.hsmm.gibbs.HSMMGibbs`.
 
-    Chains start from k-means labellings of :func:`_init_clusters` sizes (or the saved state of
-    ``resume``, without warm-up). After each warm-up block ending within ``_MOVE_FRACTION`` of
-    the warm-up, every chain's current labelling is improved by the greedy moves of
-    :class:`~bayeskino.hsmm.moves.SplitMerge` and the parameters are redrawn from their Gibbs
-    conditional given the new labels (the next block's first sweep takes those labels instead of
-    its FFBS draw, as the very first sweep takes the starting labels: one compiled program does
-    every step). The moves are not reversible: they steer the warm-up only; the rest of the
-    warm-up and every collected sweep are the exact Gibbs sampler.
+    Chains start from ``labels`` (C, N, T) and ``offset0`` (N, F) (or continue ``state``, a
+    chain-stacked :class:`~bayeskino.hsmm.gibbs.GibbsState`, without warm-up). With no warm-up the
+    first sweep, which takes the starting labels, still runs and is not kept.
 
     Returns:
         ``(draws, sampler_state)``: draws by :class:`GibbsDraw` field, (C, num_samples, ...);
         the final chain-stacked sampler state as numpy arrays (plus ``"moves"``: (C, 2)
         accepted merges and splits, and ``"moves_s"``: seconds spent in the moves).
     """
+    from numpyro.infer import MCMC
+
+    from bayeskino.hsmm.gibbs import GibbsDraw
+
     c, thin = config.num_chains, config.thinning
-    k_moves = jax.random.fold_in(key, 0x5EED)
-
-    def one_block(args: tuple) -> tuple:
-        # ``count`` sweeps; the first uses ``given`` labels instead of its FFBS draw where ``use``
-        # holds (chain starts and split-merge labellings: one compiled program for all of them)
-        st, count, given, use = args
-        buf = jax.tree.map(lambda a: jnp.zeros((_BLOCK, *a.shape), a.dtype), st.draw)
-
-        def body(i: jax.Array, carry: tuple) -> tuple:
-            s, b = carry
-            s = kernel._sweep_impl(s, given, use & (i == 0))
-            return s, jax.tree.map(lambda bb, d: bb.at[i].set(d), b, s.draw)
-
-        return jax.lax.fori_loop(0, count, body, (st, buf))
-
-    block = jax.jit(_map_chains(config, one_block))
-    n, t_max, _ = xpad.shape
-    labels = np.zeros((c, n, t_max), np.int32)
-    use = np.zeros((c,), bool)
-    if resume is not None:
-        if not resume.sampler_state:
-            raise ValidationError("resume: this posterior holds no sampler state (a NUTS fit?); fit it again.")
-        saved = {k: v for k, v in dict(resume.sampler_state).items() if not k.startswith("moves")}
-        state = _state_from_numpy(saved, c, dtype)
+    chains = jax.random.split(key, c)
+    if state is not None:
         num_warmup = 0
+        init = state if c > 1 else jax.tree.map(lambda a: a[0], state)
+        run_key = init.rng_key  # numpyro hands each chain its key: the saved ones continue the chains' streams
     else:
-        seqs = [xpad[i, : lengths[i]] for i in range(n)]
-        offset0 = None
-        if config.uses_offsets:
-            # start every demonstration's offset at its mean's deviation from the grand mean, so the
-            # starting clusters already share states across shifted demonstrations
-            grand = np.concatenate(seqs).mean(0)
-            offset0 = np.stack([s.mean(0) - grand for s in seqs])
-            seqs = [s - o for s, o in zip(seqs, offset0, strict=True)]
-        flat = np.concatenate(seqs)
-        seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
-        first_cp = c - config.init_changepoints
-        for ci, k in enumerate(_init_clusters(config, flat.shape[0], wide=split_merge)):
-            if ci >= first_cp:
-                parts = changepoint_labels(seqs, k, seed=seed + ci)
-            else:
-                parts = np.split(kmeans_labels(flat, k, seed=seed + ci), np.cumsum(lengths)[:-1])
-            for i, s in enumerate(parts):
-                labels[ci, i, : s.size] = s
-        # Every chain starts with prior draws of the parameters (HSMMGibbs.start_state, its demonstration
-        # offsets at ``offset0``); the first warm-up sweep then draws them given the starting labels.
-        # (An eager, per-chain start compiled hundreds of small programs: about a minute per fit.)
-        state = jax.jit(_map_chains(config, kernel.start_state))(jax.random.split(key, c))
+        num_warmup = max(config.num_warmup, 1)
+        init = {"labels": labels}
         if offset0 is not None:
-            offset = jnp.broadcast_to(jnp.asarray(offset0, dtype), (c, *offset0.shape))
-            state = state._replace(params=state.params._replace(offset=offset))
-        use[:] = True
-        num_warmup = config.num_warmup
-
-    mover = None
-    moves = np.zeros((c, 2), np.int64)
-    rng = np.random.default_rng(int(jax.random.randint(k_moves, (), 0, 2**31 - 1)))
-    done, move_s = 0, 0.0
-    while done < num_warmup:
-        count = min(_BLOCK, num_warmup - done)
-        state, _ = block((state, jnp.full((c,), count, jnp.int32), jnp.asarray(labels), jnp.asarray(use)))
-        use[:] = False
-        done += count
-        if split_merge and done <= _MOVE_FRACTION * num_warmup:
-            if mover is None:
-                from bayeskino.hsmm.moves import SplitMerge
-
-                mover = SplitMerge(kernel)
-            jax.block_until_ready(state)
-            t0 = time.perf_counter()
-            cur = np.maximum(np.asarray(state.draw.states), 0).astype(np.int32)
-            offs = np.asarray(state.params.offset) if config.uses_offsets else None
-            for ci in range(c):
-                res = mover.improve(cur[ci], rng, offset=None if offs is None else jnp.asarray(offs[ci]))
-                labels[ci] = res.labels
-                moves[ci] += (res.merges, res.splits)
-            use[:] = True  # the next block's first sweep draws the parameters given the moved labels
-            move_s += time.perf_counter() - t0
-    if use.any():  # no warm-up sweep took the starting labels (num_warmup = 0): one sweep, not kept
-        state, _ = block((state, jnp.ones((c,), jnp.int32), jnp.asarray(labels), jnp.asarray(use)))
-        use[:] = False
-    total = num_samples * thin
-    parts = []
-    done = 0
-    while done < total:
-        count = min(_BLOCK, total - done)
-        state, buf = block((state, jnp.full((c,), count, jnp.int32), jnp.asarray(labels), jnp.asarray(use)))
-        use[:] = False
-        parts.append(jax.tree.map(lambda a, k=count: np.asarray(a[:, :k]), jax.device_get(buf)))
-        done += count
-    draws = {}
-    for name in type(state.draw)._fields:
-        full = np.concatenate([getattr(p, name) for p in parts], axis=1)
-        draws[name] = full[:, thin - 1 :: thin]
-    last = _state_to_numpy(jax.block_until_ready(state))
-    last["moves"] = moves
-    last["moves_s"] = np.asarray(move_s)
-    return draws, last
+            init["offset"] = np.broadcast_to(np.asarray(offset0, dtype), (c, *offset0.shape))
+        if c == 1:
+            init = jax.tree.map(lambda a: a[0], init)
+        run_key = chains if c > 1 else chains[0]
+    mcmc = MCMC(
+        kernel,
+        num_warmup=num_warmup,
+        num_samples=num_samples * thin,
+        num_chains=c,
+        thinning=thin,
+        chain_method=_numpyro_chain_method(config),
+        progress_bar=progress_bar,
+    )
+    mcmc.run(run_key, init_params=init)
+    extra = mcmc.get_extra_fields(group_by_chain=True)
+    draws = {name: np.asarray(extra[f"draw.{name}"]) for name in GibbsDraw._fields if f"draw.{name}" in extra}
+    last = mcmc.last_state
+    if c == 1:
+        last = jax.tree.map(lambda a: a[None], last)
+    last = jax.block_until_ready(last)
+    flat = _state_to_numpy(last)
+    flat["moves"] = np.asarray(last.moves, np.int64)
+    flat["moves_s"] = np.asarray(kernel.move_seconds)
+    return draws, flat
 
 
 def _build_posterior(

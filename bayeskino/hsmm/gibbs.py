@@ -29,11 +29,13 @@ The kernel's collected sample (``sample_field = "draw"``) is a :class:`GibbsDraw
 
 from __future__ import annotations
 
+import time
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import io_callback
 from numpyro.infer.mcmc import MCMCKernel
 
 from bayeskino.containers.hsmm import HSMMConfig
@@ -45,10 +47,14 @@ from bayeskino.hsmm.emissions import AbstractEmission, emission_model
 from bayeskino.hsmm.messages import HSMMSample
 
 __all__ = [
+    "DRAW_FIELDS",
+    "MOVE_EVERY",
+    "MOVE_FRACTION",
     "GibbsDraw",
     "GibbsParams",
     "GibbsState",
     "HSMMGibbs",
+    "last_move_sweep",
 ]
 
 Array = jax.Array
@@ -108,11 +114,31 @@ class GibbsDraw(NamedTuple):
 
 
 class GibbsState(NamedTuple):
-    """Sampler state: parameters for the next sweep, the last draw and the PRNG key."""
+    """Sampler state: parameters for the next sweep, the last draw, the PRNG key and the warm-up bookkeeping.
+
+    Attributes:
+        params: the parameters the next sweep segments under.
+        draw: the last sweep's :class:`GibbsDraw`.
+        rng_key: the chain's PRNG key.
+        iteration: () int32, sweeps done by :meth:`HSMMGibbs.sample` (compared with the warm-up
+            length that ``MCMC`` hands to :meth:`HSMMGibbs.init` to schedule the split-merge moves).
+        labels: (N, T) int32 labels the next sweep takes instead of its FFBS draw when
+            ``use_labels`` holds (the starting labels, then each split-merge move's result).
+        use_labels: () bool, see ``labels``.
+        moves: (2,) int32 split-merge moves accepted so far (merges, splits).
+
+    The last four are ``None`` in a bare state (e.g. ``GibbsState(params, draw, key)``);
+    :meth:`HSMMGibbs.sample` fills them in. Under ``chain_method="vectorized"`` every field has a
+    leading chain axis.
+    """
 
     params: GibbsParams
     draw: GibbsDraw
     rng_key: Array
+    iteration: Array | None = None
+    labels: Array | None = None
+    use_labels: Array | None = None
+    moves: Array | None = None
 
 
 def _hsmm_transition(log_rows: Array) -> Array:
@@ -138,27 +164,81 @@ def _segments_from_states(states: Array, length: Array) -> HSMMSample:
     return HSMMSample(jnp.where(valid, states, -1).astype(jnp.int32), seg_state, seg_start, seg_len, num)
 
 
+#: Sweeps between two split-merge moves of the warm-up (the blocks of the former driver).
+MOVE_EVERY = 10
+#: The moves run at sweeps ``MOVE_EVERY, 2 MOVE_EVERY, ...`` up to this fraction of the warm-up.
+MOVE_FRACTION = 0.7
+#: Names of the draw's fields as numpyro extra fields (``MCMC.get_extra_fields()`` keys).
+DRAW_FIELDS = tuple(f"draw.{name}" for name in GibbsDraw._fields)
+
+
+def last_move_sweep(num_warmup: int) -> int:
+    """Largest sweep index before which a split-merge move runs (0: none) for ``num_warmup`` sweeps.
+
+    Moves run before sweeps ``i = MOVE_EVERY, 2 MOVE_EVERY, ...`` with ``i <= MOVE_FRACTION * num_warmup``.
+    """
+    ends = [i for i in range(MOVE_EVERY, num_warmup + 1, MOVE_EVERY) if i <= MOVE_FRACTION * num_warmup]
+    return ends[-1] if ends else 0
+
+
 class HSMMGibbs(MCMCKernel):
     """Blocked Gibbs sampler of the weak-limit sticky HDP-HSMM for ``numpyro.infer.MCMC``.
+
+    ``MCMC(HSMMGibbs(x, lengths, config), num_warmup=W, num_samples=S, num_chains=C)`` is how
+    :func:`bayeskino.hsmm.fit_arrays` runs it. Each :meth:`sample` call is one sweep; in the
+    warm-up, before sweeps ``10, 20, ...`` up to ``MOVE_FRACTION * W``, the current labelling of
+    every chain is improved by the greedy split-merge moves of :mod:`.moves` (a host callback) and
+    the next sweep draws the parameters given the moved labels instead of drawing a segmentation
+    (as the first sweep does with the starting labels of ``init_params``). The moves are not
+    reversible and never run while draws are collected.
+
+    Collected per iteration: ``MCMC.get_samples()`` holds label-invariant summary sites
+    (:meth:`postprocess_fn`: ``log_joint``, ``log_likelihood`` (N,), ``num_segments`` (N,),
+    ``num_states`` and the resampled concentrations: what ``MCMC.print_summary()`` reports), and
+    ``MCMC.get_extra_fields()`` every :class:`GibbsDraw` field as ``"draw.<name>"``
+    (:attr:`default_fields`, so no ``extra_fields`` argument is needed).
+
+    Chains: numpyro's ``chain_method="vectorized"`` hands :meth:`init` and :meth:`sample` all
+    chains at once; the kernel then maps its sweep over them by ``config.chain_method``
+    (``"sequential"``: ``lax.map``, one chain after another in one compiled program;
+    ``"vectorized"``: ``vmap``). numpyro's ``"sequential"`` and ``"parallel"`` hand it one chain
+    at a time.
 
     Args:
         x: (N, T, F) standardised observations, padded to a common T.
         lengths: (N,) valid samples per sequence.
         config: the model and sampler configuration.
         on_sweep: optional host function called after every sweep with the summed marginal
-            log-likelihood (drives progress bars; ``jax.debug.callback``).
+            log-likelihood (``jax.debug.callback``).
+        split_merge: run the warm-up split-merge moves.
+        moves_seed: seed of one numpy generator that the moves of all chains draw from in chain
+            order (the k-means seeds of the split proposals; what :func:`~bayeskino.hsmm.fit_arrays`
+            passes). ``None``: every chain's moves take their seeds from its own PRNG key, so a
+            chain's draws do not depend on the other chains nor on numpyro's chain method.
 
-    ``init_params`` of ``MCMC.run`` may be initial labels, (N, T) ints (or (C, N, T) for C
-    chains); without them the sampler starts from a prior draw of the parameters.
+    ``init_params`` of ``MCMC.run``: initial labels (N, T) ints (or (C, N, T) for C chains), or a
+    mapping ``{"labels": ..., "offset": (N, F) starting demonstration offsets}``, or a
+    :class:`GibbsState` to continue (a resumed chain, no warm-up). Without them the sampler starts
+    from a prior draw of the parameters.
 
     Attributes:
         emission: the emission family (:func:`bayeskino.hsmm.emissions.emission_model`).
         family: the duration family (:func:`bayeskino.hsmm.durations.duration_family`).
+        move_seconds: host seconds spent in the split-merge moves since the last :meth:`init`.
     """
 
     sample_field = "draw"
 
-    def __init__(self, x: Array, lengths: Array, config: HSMMConfig, *, on_sweep: object = None) -> None:
+    def __init__(
+        self,
+        x: Array,
+        lengths: Array,
+        config: HSMMConfig,
+        *,
+        on_sweep: object = None,
+        split_merge: bool = True,
+        moves_seed: int | None = None,
+    ) -> None:
         if config.coarsening == "auto":  # the rule of fit_arrays, on the sampler's own frames
             from bayeskino.hsmm.coarsening import resolve_coarsening
 
@@ -166,6 +246,8 @@ class HSMMGibbs(MCMCKernel):
             config, _ = resolve_coarsening(config, [xs[i, : ls[i]] for i in range(xs.shape[0])])
         self.config = config
         self.on_sweep = on_sweep  # host callback after each sweep (progress bars), or None
+        self.split_merge = bool(split_merge)
+        self.moves_seed = None if moves_seed is None else int(moves_seed)
         self.family: AbstractDuration = duration_family(config.duration)
         self.x = jnp.asarray(x)
         self.dtype = self.x.dtype
@@ -180,6 +262,11 @@ class HSMMGibbs(MCMCKernel):
         )
         self.mask = self.emission.mask
         self._init_jit = jax.jit(self._init_impl)
+        self._last_move = 0  # set by init from num_warmup
+        self._mover = None
+        self._moves_rng: np.random.Generator | None = None
+        self._x64 = bool(jax.config.jax_enable_x64)
+        self.move_seconds = 0.0
 
     # ----------------------------------------------------------------------------- numpyro API
     @property
@@ -187,20 +274,80 @@ class HSMMGibbs(MCMCKernel):
         """No numpyro model: the kernel samples its own parameterisation."""
         return None
 
+    @property
+    def default_fields(self) -> tuple[str, ...]:
+        """Collected every iteration: the summary sites (``"draw"``) and every draw field (``"draw.<name>"``)."""
+        return (self.sample_field, *DRAW_FIELDS)
+
     def postprocess_fn(self, model_args: tuple, model_kwargs: dict) -> object:
-        """Identity: draws are already constrained."""
-        return lambda x: x
+        """Map one :class:`GibbsDraw` to its label-invariant summary sites (a dict of arrays).
+
+        ``log_joint`` (), ``log_likelihood`` (N,) nats, ``num_segments`` (N,), ``num_states`` ()
+        (states that label a frame), and those of ``alpha``, ``gamma``, ``kappa`` () that the
+        config resamples (a hyperprior given; fixed ones are constants). The draws' parameters
+        themselves are permuted by label switching, so their R-hat and ESS mean nothing before
+        relabelling: they are collected unchanged as extra fields (:attr:`default_fields`).
+        """
+        cfg = self.config
+        num = cfg.max_states
+        resampled = [j for j, p in enumerate((cfg.alpha_prior, cfg.gamma_prior, cfg.kappa_prior)) if p is not None]
+
+        def sites(draw: GibbsDraw) -> dict[str, Array]:
+            used = jnp.any(jax.nn.one_hot(draw.states, num, dtype=jnp.bool_), axis=(-3, -2))
+            out = {
+                "log_joint": draw.log_joint,
+                "log_likelihood": draw.log_likelihood,
+                "num_segments": draw.num_segments,
+                "num_states": jnp.sum(used, axis=-1, dtype=jnp.int32),
+            }
+            for j in resampled:
+                out[("alpha", "gamma", "kappa")[j]] = draw.hyper[..., j]
+            return out
+
+        return sites
+
+    def get_diagnostics_str(self, state: GibbsState) -> str:
+        """Progress-bar postfix of one chain: summed log-likelihood and segments of the last sweep."""
+        return (
+            f"loglik {float(jnp.sum(state.draw.log_likelihood)):.1f}, {int(jnp.sum(state.draw.num_segments))} segments"
+        )
 
     def init(
-        self, rng_key: Array, num_warmup: int, init_params: Array | None, model_args: tuple, model_kwargs: dict
+        self, rng_key: Array, num_warmup: int, init_params: object, model_args: tuple, model_kwargs: dict
     ) -> GibbsState:
-        """Start one chain from initial labels (``init_params``) or from a prior draw."""
-        labels = None if init_params is None else jnp.asarray(init_params, jnp.int32)
-        if jnp.shape(rng_key) != ():  # chain_method="vectorized": a batch of chains
-            if labels is None:
-                return jax.jit(jax.vmap(lambda k: self._init_impl(k, None)))(rng_key)
-            return jax.jit(jax.vmap(self._init_impl))(rng_key, labels)
-        return self._init_jit(rng_key, labels)
+        """Start one chain (or, for a batch of keys, every chain) and schedule the warm-up moves.
+
+        Args:
+            rng_key: a PRNG key, or (C,) keys (numpyro's ``chain_method="vectorized"``).
+            num_warmup: warm-up sweeps; split-merge moves run before sweeps 10, 20, ... up to
+                ``MOVE_FRACTION * num_warmup``.
+            init_params: see the class docstring.
+            model_args, model_kwargs: unused (the data live in the kernel).
+
+        Returns:
+            :class:`GibbsState` (leading (C,) axis on every field for a batch of keys).
+        """
+        self._last_move = last_move_sweep(int(num_warmup)) if self.split_merge else 0
+        self._moves_rng = None if self.moves_seed is None else np.random.default_rng(self.moves_seed)
+        self._x64 = bool(jax.config.jax_enable_x64)
+        self.move_seconds = 0.0
+        batch = jnp.shape(rng_key)
+        if isinstance(init_params, GibbsState):
+            return self._complete(init_params)
+        labels, offset = init_params, None
+        if isinstance(init_params, dict):
+            labels, offset = init_params.get("labels"), init_params.get("offset")
+        if labels is None:
+            if batch != ():
+                state = jax.jit(jax.vmap(lambda k: self._init_impl(k, None)))(rng_key)
+            else:
+                state = self._init_jit(rng_key, None)
+            return self._complete(state)
+        state = jax.jit(self._map_chains(self.start_state) if batch != () else self.start_state)(rng_key)
+        if offset is not None:
+            state = state._replace(params=state.params._replace(offset=jnp.asarray(offset, self.dtype)))
+        labels = jnp.asarray(labels, jnp.int32)
+        return state._replace(labels=labels, use_labels=jnp.ones(batch, bool))
 
     def start_state(self, rng_key: Array) -> GibbsState:
         """One chain's state before its first update given starting labels.
@@ -208,11 +355,24 @@ class HSMMGibbs(MCMCKernel):
         The transition, initial-state, duration and concentration parameters are prior draws (the
         update given labels reads them); the emission parameters are placeholders (zero means and
         coefficients, identity covariances), which that update draws from their conditional. Leaving
-        out the emission prior's draws keeps its compile (about 10 s) out of every fit.
+        out the emission prior's draws keeps its compile (about 10 s) out of every fit. The labels
+        are zeros and not used (set ``labels`` and ``use_labels`` to start from labels).
         """
         k_prior, k_run = jax.random.split(rng_key)
         params = self._prior_params(k_prior, emissions=False)
-        return GibbsState(params, self._empty_draw(params), k_run)
+        return self._complete(GibbsState(params, self._empty_draw(params), k_run))
+
+    def _complete(self, state: GibbsState) -> GibbsState:
+        """``state`` with its warm-up bookkeeping filled in where ``None`` (batch shape of its key)."""
+        batch = jnp.shape(state.rng_key)
+        n, t, _ = self.x.shape
+        fill = {
+            "iteration": lambda: jnp.zeros(batch, jnp.int32),
+            "labels": lambda: jnp.zeros((*batch, n, t), jnp.int32),
+            "use_labels": lambda: jnp.zeros(batch, bool),
+            "moves": lambda: jnp.zeros((*batch, 2), jnp.int32),
+        }
+        return state._replace(**{k: f() for k, f in fill.items() if getattr(state, k) is None})
 
     def _init_impl(self, rng_key: Array, labels: Array | None) -> GibbsState:
         k_prior, k_upd, k_run = jax.random.split(rng_key, 3)
@@ -224,10 +384,92 @@ class HSMMGibbs(MCMCKernel):
         return GibbsState(params, draw, k_run)
 
     def sample(self, state: GibbsState, model_args: tuple, model_kwargs: dict) -> GibbsState:
-        """One blocked Gibbs sweep (of every chain at once under ``chain_method="vectorized"``)."""
-        if jnp.shape(state.rng_key) != ():
-            return jax.vmap(self._sweep_impl)(state)
-        return self._sweep_impl(state)
+        """One blocked Gibbs sweep (of every chain at once for a chain-batched state).
+
+        Before the sweep, at the scheduled warm-up iterations (see :meth:`init`), the split-merge
+        moves replace the labels the sweep takes; the sweep takes ``state.labels`` instead of its
+        FFBS draw where ``state.use_labels`` holds.
+        """
+        state = self._complete(state)
+        batched = jnp.ndim(state.iteration) > 0
+        if self._last_move > 0:
+            i = state.iteration[0] if batched else state.iteration
+            due = (i > 0) & (i % MOVE_EVERY == 0) & (i <= self._last_move)
+            state = jax.lax.cond(due, self._moves, lambda s: s, state)
+        return self._map_chains(self._chain_sweep)(state) if batched else self._chain_sweep(state)
+
+    def _map_chains(self, fn: object) -> object:
+        """``fn`` of one chain mapped over a leading chain axis (``vmap`` for ``"vectorized"``, else ``lax.map``)."""
+        if self.config.chain_method == "vectorized":
+            return jax.vmap(fn)
+        return lambda args: jax.lax.map(fn, args)
+
+    def _chain_sweep(self, state: GibbsState) -> GibbsState:
+        """One chain's sweep, in the compiled form of the former block driver (for bit-identical draws).
+
+        The sweep runs as the body of a ``fori_loop`` of a trip count XLA cannot see (one), writing its
+        draw into a ``MOVE_EVERY``-long buffer, exactly as the former driver's blocks did: XLA fuses
+        and compiles a loop body on its own, so the sweep's float arithmetic (fused multiply-adds,
+        reduction order) and hence the draws are the same as that driver's for the same key.
+        """
+        core = GibbsState(state.params, state.draw, state.rng_key)
+        given, use = state.labels, state.use_labels
+        buf = jax.tree.map(lambda a: jnp.zeros((MOVE_EVERY, *a.shape), a.dtype), core.draw)
+
+        def body(i: Array, carry: tuple) -> tuple:
+            s, b = carry
+            s = self._sweep_impl(s, given, use & (i == 0))
+            return s, jax.tree.map(lambda bb, d: bb.at[i].set(d), b, s.draw)
+
+        count = jnp.where(state.iteration >= 0, 1, 0).astype(jnp.int32)  # one, unknown to the compiler
+        core, buf = jax.lax.fori_loop(0, count, body, (core, buf))
+        return state._replace(
+            params=core.params,
+            draw=jax.tree.map(lambda b: b[0], buf),
+            rng_key=core.rng_key,
+            iteration=state.iteration + 1,
+            use_labels=jnp.zeros_like(state.use_labels),
+        )
+
+    def _moves(self, state: GibbsState) -> GibbsState:
+        """The split-merge moves of every chain's last labelling (a host callback); the next sweep takes them."""
+        states = state.draw.states
+        seeds = jnp.zeros(jnp.shape(state.rng_key), jnp.int32)
+        if self.moves_seed is None:
+            draw_seed = lambda k: jax.random.randint(jax.random.fold_in(k, 0x5EED), (), 0, 2**31 - 1)  # noqa: E731
+            seeds = jax.vmap(draw_seed)(state.rng_key) if seeds.ndim else draw_seed(state.rng_key)
+        shapes = (
+            jax.ShapeDtypeStruct(states.shape, jnp.int32),
+            jax.ShapeDtypeStruct(state.moves.shape, jnp.int32),
+        )
+        labels, counts = io_callback(self._host_moves, shapes, states, state.params.offset, seeds, ordered=False)
+        return state._replace(labels=labels, use_labels=jnp.ones_like(state.use_labels), moves=state.moves + counts)
+
+    def _host_moves(self, states: np.ndarray, offset: np.ndarray, seeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Host side of :meth:`_moves`: (…, N, T) labels and (…, 2) accepted merges / splits per chain."""
+        t0 = time.perf_counter()
+        cur = np.maximum(np.asarray(states), 0).astype(np.int32)
+        single = cur.ndim == 2
+        cur = cur[None] if single else cur
+        offs = np.asarray(offset).reshape(cur.shape[0], *np.shape(offset)[-2:]) if self.offsets else None
+        seeds = np.asarray(seeds).reshape(cur.shape[0])
+        labels = np.empty_like(cur)
+        counts = np.zeros((cur.shape[0], 2), np.int32)
+        with jax.enable_x64(self._x64):
+            if self._mover is None:
+                from bayeskino.hsmm.moves import SplitMerge
+
+                self._mover = SplitMerge(self)
+            for ci in range(cur.shape[0]):
+                if self._moves_rng is not None:
+                    rng = self._moves_rng
+                else:
+                    rng = np.random.default_rng(int(seeds[ci]))
+                res = self._mover.improve(cur[ci], rng, offset=None if offs is None else jnp.asarray(offs[ci]))
+                labels[ci] = res.labels
+                counts[ci] = (res.merges, res.splits)
+        self.move_seconds += time.perf_counter() - t0
+        return (labels[0], counts[0]) if single else (labels, counts)
 
     # ----------------------------------------------------------------------------- pieces
     def emission_log_likelihoods(self, params: GibbsParams) -> Array:
@@ -437,4 +679,4 @@ class HSMMGibbs(MCMCKernel):
         new_params = self._update_params(k_upd, params, labels, smp, stats)
         if self.on_sweep is not None:
             jax.debug.callback(self.on_sweep, loglik.sum())
-        return GibbsState(new_params, draw, key)
+        return state._replace(params=new_params, draw=draw, rng_key=key)

@@ -1,7 +1,7 @@
 """HSMM Gibbs benchmark on the anchor data (5 x 1500 x 14, L=20, D_max=250; see shared/data/hsmm_anchor).
 
 Prints, per seed: compile time, the median wall and process-CPU seconds per sweep of one chain
-(jitted sweep, blocking, 20 sweeps after 30 warm-up sweeps), the wall time of a full fit (4 chains
+(jitted ``HSMMGibbs.sample``, blocking, 20 sweeps after 30 warm-up sweeps), the wall time of a full fit (4 chains
 x 200 sweeps: 100 warm-up with split-merge moves in its first 70 %, then 100 collected draws),
 the seconds per chain-sweep of that fit (compile and moves included), the seconds spent in the
 split-merge moves and how many merges / splits they accepted, bulk ESS per second of the summed
@@ -21,7 +21,10 @@ that load; accuracy 0.9997 (chains 0.9992-0.9997, 8 states), fit 146 s of which 
 split-merge moves (13 merges / 5 splits), ESS/s 2.74. Earlier full run (before the rework, load
 3-5): reference accuracy 0.9997 / 0.9999 / 0.9996 on seeds 0 / 1 / 2, fit wall 141 / 189 / 162 s.
 
-Usage: ``python benchmarks/bench_hsmm.py [--seeds 0 1 2] [--sweeps 200] [--chains 4] [--no-split-merge]``.
+Usage: ``python benchmarks/bench_hsmm.py [--seeds 0 1 2] [--sweeps 200] [--chains 4] [--no-split-merge]``;
+``--compare-drivers R`` instead times R alternating fits of numpyro's ``MCMC`` (the default driver
+since issue 20) and the former block driver (``fit_arrays(..., driver="blocks")``) in one process
+and prints a table with the medians.
 """
 
 from __future__ import annotations
@@ -41,10 +44,11 @@ CLASSICAL_ACC = {0: 0.9997, 1: 0.8189, 2: 0.9989}
 
 
 def sweep_timing(x: np.ndarray, config, repeats: int = 20) -> tuple[float, float, float]:
-    """(compile s, median wall s, median process CPU s) of one jitted sweep of one chain.
+    """(compile s, median wall s, median process CPU s) of one jitted ``HSMMGibbs.sample`` step of one chain.
 
-    The CPU time is what the sweep itself costs when other jobs share the cores (the wall time
-    then also counts the time the process waits for a core).
+    ``sample`` is what ``numpyro.infer.MCMC`` calls per iteration (the sweep plus the warm-up
+    bookkeeping). The CPU time is what the sweep itself costs when other jobs share the cores (the
+    wall time then also counts the time the process waits for a core).
     """
     import jax
     import jax.numpy as jnp
@@ -53,10 +57,10 @@ def sweep_timing(x: np.ndarray, config, repeats: int = 20) -> tuple[float, float
     from bayeskino.hsmm.gibbs import HSMMGibbs
 
     xs = (x - x.reshape(-1, x.shape[-1]).mean(0)) / x.reshape(-1, x.shape[-1]).std(0)
-    kernel = HSMMGibbs(jnp.asarray(xs, jnp.float32), jnp.full((x.shape[0],), x.shape[1]), config)
+    kernel = HSMMGibbs(jnp.asarray(xs, jnp.float32), jnp.full((x.shape[0],), x.shape[1]), config, split_merge=False)
     labels = kmeans_labels(xs.reshape(-1, xs.shape[-1]), config.max_states // 2, seed=0).reshape(x.shape[:2])
     state = kernel.init(jax.random.key(0), 0, jnp.asarray(labels), (), {})
-    sweep = jax.jit(kernel._sweep_impl)
+    sweep = jax.jit(lambda s: kernel.sample(s, (), {}))
     t0 = time.perf_counter()
     state = jax.block_until_ready(sweep(state))
     compile_s = time.perf_counter() - t0
@@ -72,6 +76,45 @@ def sweep_timing(x: np.ndarray, config, repeats: int = 20) -> tuple[float, float
     return compile_s, float(np.median(times)), float(np.median(cpu))
 
 
+def compare_drivers(seed: int, config, repeats: int, console: object) -> None:
+    """Fit wall time of numpyro's MCMC driver vs the former block driver, alternating, in this one process.
+
+    Both fit the anchor data of ``seed`` with ``config`` and the same key (their draws are the same,
+    checked here too); the runs alternate (blocks, mcmc, blocks, mcmc, ...) so that a change of the
+    machine's load hits both. Prints each run and the medians.
+    """
+    from rich.table import Table
+
+    from bayeskino import hsmm
+
+    data = np.load(ANCHOR / f"anchor_seed{seed}.npz")
+    walls: dict[str, list[float]] = {"blocks": [], "mcmc": []}
+    posts = {}
+    table = Table(
+        title=f"fit wall s, seed {seed}, {config.num_chains} chains x {config.num_warmup} + {config.num_samples}"
+    )
+    for col in ("repeat", "driver", "fit wall s", "moves s", "load"):
+        table.add_column(col, justify="right")
+    for r in range(repeats):
+        for driver in ("blocks", "mcmc"):
+            t0 = time.perf_counter()
+            posts[driver] = hsmm.fit_arrays(list(data["X"]), config, key=seed, driver=driver)
+            walls[driver].append(time.perf_counter() - t0)
+            d = posts[driver].diagnostics
+            table.add_row(str(r), driver, f"{walls[driver][-1]:.1f}", f"{d.get('split_merge_s', 0.0):.1f}",
+                          f"{os.getloadavg()[0]:.1f}")  # fmt: skip
+    same = all(np.array_equal(a, b) for a, b in zip(posts["blocks"].state_draws, posts["mcmc"].state_draws))
+    same &= np.array_equal(posts["blocks"].emission_cov, posts["mcmc"].emission_cov)
+    med = {k: float(np.median(v)) for k, v in walls.items()}
+    table.add_row("median", "blocks", f"{med['blocks']:.1f}", "", "")
+    table.add_row("median", "mcmc", f"{med['mcmc']:.1f}", "", "")
+    console.print(table)
+    console.print(
+        f"mcmc / blocks fit time: {med['mcmc'] / med['blocks']:.3f} (medians of {repeats}); "
+        f"identical draws: {bool(same)}"
+    )
+
+
 def main() -> None:
     from rich.console import Console
     from rich.table import Table
@@ -84,11 +127,18 @@ def main() -> None:
     ap.add_argument("--sweeps", type=int, default=200)
     ap.add_argument("--chains", type=int, default=4)
     ap.add_argument("--no-split-merge", action="store_true", help="fit without the warm-up split-merge moves")
+    ap.add_argument(
+        "--compare-drivers", type=int, default=0, metavar="R",
+        help="only time R alternating fits of numpyro's MCMC driver and the former block driver (first seed)",
+    )  # fmt: skip
     a = ap.parse_args()
     console = Console(width=240)
     cfg = HSMMConfig(
         max_states=20, max_duration=250, num_chains=a.chains, num_warmup=a.sweeps // 2, num_samples=a.sweeps // 2
     )
+    if a.compare_drivers:
+        compare_drivers(a.seeds[0], cfg, a.compare_drivers, console)
+        return
     table = Table(
         title=f"HSMM Gibbs on the anchor data (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
     )

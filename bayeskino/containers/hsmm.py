@@ -56,8 +56,10 @@ class HSMMConfig:
         init_changepoints: how many chains (the last ones) start from change points of the speed
             profile (:func:`bayeskino.hsmm.moves.changepoint_labels`) instead of k-means of the
             frames; the reference is chosen by joint density over all chains.
-        chain_method: numpyro chain method, ``"sequential"``, ``"parallel"`` (needs
-            ``numpyro.set_host_device_count`` before JAX starts) or ``"vectorized"``.
+        chain_method: how the Gibbs chains run under ``numpyro.infer.MCMC``: ``"sequential"`` (one after
+            another inside one compiled sweep, ``lax.map``), ``"vectorized"`` (batched, ``vmap``: the same
+            labels, parameters to float32 rounding) or ``"parallel"`` (numpyro's ``pmap``, a device per
+            chain: ``numpyro.set_host_device_count`` before JAX starts; else one chain after another).
         ar_order: 0 (default) for i.i.d. Gaussian emissions per state; p >= 1 for vector
             autoregressive emissions of order p (AR-HSMM): ``y_t = A_k [y_{t-1}; ...; y_{t-p}; 1] + e``,
             ``e ~ N(0, Sigma_k)``, matrix-normal-inverse-Wishart prior; the first p frames of every

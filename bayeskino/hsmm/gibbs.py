@@ -23,8 +23,11 @@ One sweep (all jitted, float32 unless x64 is enabled):
 The kernel itself only wires these together, so it does not know emission or duration family
 names: a new family is one new module plus its registration.
 
-The kernel's collected sample (``sample_field = "draw"``) is a :class:`GibbsDraw`: the parameters
-*used* for the segmentation of the same sweep, so every draw is a consistent (theta, z) pair.
+The kernel's state holds, as ``draw``, a :class:`GibbsDraw`: the parameters *used* for the
+segmentation of the same sweep, so every draw is a consistent (theta, z) pair. ``numpyro.infer.MCMC``
+collects its label-invariant summary (``postprocess_fn``) as the samples and every field as the
+extra field ``"draw.<name>"``; the warm-up split-merge moves are scheduled from the state's
+iteration counter (see :class:`HSMMGibbs`).
 """
 
 from __future__ import annotations

@@ -39,6 +39,10 @@ class SampleSpace:
         visit_any: labels of which a plan must visit at least one (empty: no such demand),
             under the same planner option — for a feature the HSMM split over several states
             (the shake of some demonstrations in one state, of the others in another).
+        draw_index: (R,) the flat posterior draw (index into the C·D draws of
+            ``HSMMPosterior.flat``) each table ``p_next[r]`` was built from, or None when unknown
+            (a hand-made space, an artifact written before the field existed). The timing reads
+            a plan's durations from the same draw (``timing.time_plan(durations="draw")``).
     """
 
     slice_name: str
@@ -53,6 +57,7 @@ class SampleSpace:
     dead_end: np.ndarray
     visited_states: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     visit_any: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    draw_index: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         s = frozen_array(self, "states", self.states, ndim=1, dtype=np.int64)
@@ -67,6 +72,9 @@ class SampleSpace:
         dead = frozen_array(self, "dead_end", self.dead_end, shape=(k,), dtype=bool)
         frozen_array(self, "visited_states", self.visited_states, ndim=1, dtype=np.int64)
         frozen_array(self, "visit_any", self.visit_any, ndim=1, dtype=np.int64)
+        if self.draw_index is not None:
+            di = frozen_array(self, "draw_index", self.draw_index, shape=(p.shape[0],), dtype=np.int64)
+            check(bool(np.all(di >= 0)), self, "draw_index holds flat posterior draw indices (>= 0).")
         sums = p.sum(-1)
         ok = np.where(dead[None, :], np.isclose(sums, 0.0) | np.isclose(sums, 1.0), np.isclose(sums, 1.0))
         check(bool(np.all(ok)), self, "every row of p_next must sum to 1.")
@@ -317,12 +325,17 @@ class Plan:
         time_s: planning wall time, s.
         slice_name: task slice.
         goal_distance: end-effector distance to the goal at the returned node, m.
-        draw: index of the posterior draw of T the tree used (-1 when it mixed draws).
+        draw: index r of the sample space's table ``p_next[r]`` the tree used (-1 when it
+            mixed draws).
         num_motion_checks: primitives (candidate extensions) checked.
         cost: joint-space path length of ``q``, rad (the post-processing objective).
         goal_position: (3,) the goal point, m.
         endpoint_offsets: (M, J) endpoint offset δ of each primitive of the path (zero for an
             undeformed variant; see ``PlannerConfig.goal_completion``), rad, or None.
+        posterior_draw: the flat posterior draw (index into the C·D draws of the slice's
+            ``HSMMPosterior.flat``) whose T the tree used, ``SampleSpace.draw_index[draw]``; -1
+            when none (mixed draws, a space without ``draw_index``, an older artifact). The
+            timing takes the plan's durations from the same draw.
     """
 
     status: PlanStatus
@@ -343,9 +356,12 @@ class Plan:
     cost: float = float("nan")
     goal_position: np.ndarray | None = None
     endpoint_offsets: np.ndarray | None = None
+    posterior_draw: int = -1
 
     def __post_init__(self) -> None:
         check(isinstance(self.status, PlanStatus), self, "status must be a PlanStatus.")
+        check(self.posterior_draw >= -1, self, f"posterior_draw must be >= -1, got {self.posterior_draw}.")
+        check(self.posterior_draw < 0 or self.draw >= 0, self, "a plan with a posterior_draw must have a draw r.")
         if self.goal_position is not None:
             frozen_array(self, "goal_position", self.goal_position, shape=(3,))
         nodes = frozen_array(self, "nodes", self.nodes, ndim=1, dtype=np.int64)

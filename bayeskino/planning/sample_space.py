@@ -105,7 +105,7 @@ def build_sample_space(
 
     Returns:
         The :class:`SampleSpace`, ``p_next`` (R, K, V), every row summing to 1 unless the state
-        is a dead end.
+        is a dead end; ``draw_index`` (R,) the flat posterior draw of each table (ascending).
 
     Raises:
         SampleSpaceError: unrelabelled posterior, a library state outside the posterior, no
@@ -193,6 +193,7 @@ def build_sample_space(
         p_min=p_min,
         dead_end=dead,
         visited_states=_visited_by_every_sequence(posterior, states),
+        draw_index=idx,
     )
 
 

@@ -19,7 +19,9 @@ strategy each selects:
 * ``batch_children``: B children per extension, one ``is_valid`` call
   (:class:`~bayeskino.planning.algorithm1.TreeLimits`);
 * ``draws``: one posterior draw of T per tree or per extension
-  (:class:`~bayeskino.planning.algorithm1.ChildPMF`).
+  (:class:`~bayeskino.planning.algorithm1.ChildPMF`). A per-tree plan records its table r
+  (``Plan.draw``) and the posterior draw behind it (``Plan.posterior_draw``, from
+  ``SampleSpace.draw_index``), so that the timing gives it the durations of the same draw.
 
 Same seed, same plan: all randomness comes from ``numpy.random.default_rng(seed)``.
 """
@@ -300,4 +302,12 @@ def _make_plan(
         cost=path_length(q),
         goal_position=problem.goal_position,
         endpoint_offsets=offsets,
+        posterior_draw=_posterior_draw(space, draw),
     )
+
+
+def _posterior_draw(space: SampleSpace, draw: int) -> int:
+    """The flat posterior draw of the space's table ``draw`` (-1 for mixed draws or an unknown index)."""
+    if draw < 0 or space.draw_index is None:
+        return -1
+    return int(space.draw_index[draw])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from _toys import PLACE_REF, PLACE_T, PLACE_TYPES, REACH_REF, REACH_T, REACH_TYPES, SHAKE, make_library, make_posterior
@@ -41,6 +43,32 @@ def test_rows_sum_to_one_and_match_eq3(reach, p_min):
     np.testing.assert_array_equal(sp.p_next == 0, raw <= sp.p_min)
     if p_min == 0.01:
         assert np.any((raw > 0) & (raw <= 0.01))  # the threshold really pruned something
+
+
+@pytest.mark.parametrize("num_draws", [None, 5])
+def test_draw_index_names_the_posterior_draw_of_every_table(reach, num_draws):
+    """p_next[r] is eq. (3) of posterior draw draw_index[r], and only draws occupying every type are kept."""
+    post, lib = reach
+    # draw 7 leaves a type empty (its row is then a prior draw): it must never be kept
+    post = dataclasses.replace(
+        post, state_draws=tuple(_empty_state_in_draw(s, 7, lib.states[1]) for s in post.state_draws)
+    )
+    assert not post.occupied().reshape(-1, post.num_states)[7, lib.states[1]]
+    sp = build_sample_space(post, lib, p_min=0.0, num_draws=num_draws, seed=3)
+    assert sp.draw_index.shape == (sp.num_draws,) and sp.num_draws == (19 if num_draws is None else 5)
+    assert np.all(np.diff(sp.draw_index) > 0) and 7 not in sp.draw_index.tolist()
+    _, expect = _manual(post, lib, 0.0)
+    np.testing.assert_allclose(sp.p_next, expect[sp.draw_index], atol=1e-12)
+    other = build_sample_space(post, lib, p_min=0.0, num_draws=num_draws, seed=4)
+    assert num_draws is None or not np.array_equal(other.draw_index, sp.draw_index)
+
+
+def _empty_state_in_draw(labels, draw, state):
+    """(C, D, T) labels with ``state`` replaced by -1 in flat draw ``draw``."""
+    lab = np.array(labels)
+    flat = lab.reshape(-1, lab.shape[-1])
+    flat[draw][flat[draw] == state] = -1
+    return flat.reshape(lab.shape)
 
 
 def test_unpruned_entry_is_score_times_transition(reach):

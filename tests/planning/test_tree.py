@@ -117,6 +117,10 @@ def test_same_seed_same_plan(setup):
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.tree.q_end, b.tree.q_end)
     assert a.num_state_checks == b.num_state_checks and a.draw == b.draw
+    # the tree's table r and the posterior draw behind it, for the timing's durations
+    sp = setup[0]
+    for p in (a, c):
+        assert 0 <= p.draw < sp.num_draws and p.posterior_draw == int(sp.draw_index[p.draw])
     assert a.tree.size != c.tree.size or not np.array_equal(a.tree.q_end, c.tree.q_end)
 
 
@@ -149,7 +153,7 @@ def test_per_extension_draws_and_shortcut(setup):
     world = CircleWorld(EASY)
     base = PlannerConfig(max_iterations=600, time_limit_s=None, waypoint_step=0.05, draws="per_extension")
     p = _plan(setup, world, seed=3, config=base)
-    assert p.draw == -1
+    assert p.draw == -1 and p.posterior_draw == -1
     short = PlannerConfig(max_iterations=600, time_limit_s=None, waypoint_step=0.05, postprocess="shortcut",
                           shortcut_rounds=5)  # fmt: skip
     n_better = 0

@@ -1,8 +1,7 @@
 """Timing: HSMM durations → a timed joint trajectory at a control rate, with kinodynamic limits.
 
-:func:`time_plan` gives every primitive of a plan a duration from the posterior predictive of
-its state's duration distribution (by default given the reference segmentation, whose segments
-the primitives were learnt from; see :func:`duration_mean`), lays the plan's waypoints (each
+:func:`time_plan` gives every primitive of a plan a duration from the HSMM posterior of its
+state's duration distribution (the options below), lays the plan's waypoints (each
 primitive on its phase grid) on that time line and interpolates them with a clamped cubic
 spline (scipy ``CubicSpline``): positions, velocities and accelerations are continuous
 everywhere (C2), across primitive and slice joins included, and the arm starts and ends at
@@ -17,47 +16,192 @@ checked at every sample. A segment that exceeds them is slowed by the factor
 (``segment_scale``) and overall (``time_scale`` = final / posterior duration). Only offending
 segments are slowed, so the shake keeps its frequency unless it itself exceeds a limit.
 
-Duration parameterisations (in samples, times ``posterior.dt`` seconds):
+Which durations (``durations=``, :func:`plan_durations`):
+
+* ``"draw"`` (the evaluation's default, ``EvaluationConfig.durations``): a plan carries the
+  posterior draw whose transition matrix its tree used (``Plan.posterior_draw``), and each of
+  its primitives gets a duration sampled from d | θ of that same draw, truncated to 1..D_max as
+  the model is. The sampler's θ already conditions on the right-censored last segment of every
+  sequence (imputed from p(d | d >= observed) every sweep) and on the truncation (an MH
+  correction), so nothing more is done to them here. Fallback (:func:`duration_draw`): a plan
+  without a draw, a state empty in the draw, or a draw that segments the state otherwise than
+  the reference segments the primitive was learnt from (:func:`segments_agree`, one-to-one
+  IoU > 1/sqrt 2) gets the reference-conditional predictive instead, so that a draw that
+  merges two reference segments never plays a primitive twice as slow (the shake stays in band).
+* ``"mean"`` (the default of :func:`time_plan`): the point estimate, the posterior predictive
+  mean given the reference segmentation (:func:`duration_mean`).
+* ``"sample"``: one draw of that reference-conditional predictive per primitive.
+
+The reference-conditional posterior (:func:`reference_rate_posterior`, Poisson) treats a
+right-censored reference segment as "d >= observed" and truncates at D_max, as the sampler does.
+
+Duration parameterisations (in samples, times ``posterior.dt`` seconds; :func:`duration_pmf`):
 
 * ``poisson`` (rate,): d = 1 + Poisson(rate), mean 1 + rate;
-* ``negbin`` (r, p): d = 1 + NB(r, p) with numpy's convention (failures before the r-th
-  success, success probability p), mean 1 + r (1 − p) / p;
+* ``negbin`` (r, p): d = 1 + NB with pmf ∝ p^k (1 − p)^r over k = d − 1, mean 1 + r p / (1 − p)
+  (numpy's ``negative_binomial(r, 1 − p)``);
 * ``geometric`` (p_stay,): P(d) = (1 − p) p^(d−1), mean 1 / (1 − p).
+
+All three are truncated to 1..D_max (``config.max_duration``) and renormalised when sampled.
 """
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+import scipy.special
 from scipy.interpolate import CubicSpline
+from scipy.special import gammaln
 
 from bayeskino.containers import HSMMPosterior, JointTrajectory, Plan, RobotSpec, TaskPlan
 from bayeskino.errors import ConfigError, TimingError
 
-__all__ = ["duration_mean", "duration_sample", "limit_ratio", "time_plan", "time_segments"]
+__all__ = [
+    "AGREEMENT_IOU",
+    "duration_draw",
+    "duration_mean",
+    "duration_pmf",
+    "duration_sample",
+    "limit_ratio",
+    "plan_durations",
+    "reference_rate_posterior",
+    "segments_agree",
+    "time_plan",
+    "time_segments",
+]
 
 
-def _reference_rate(posterior: HSMMPosterior, state: int, given: str) -> tuple[float, float] | None:
-    """Gamma (shape, rate) posterior of the Poisson rate given the reference segments of ``state``.
+#: A draw's segments of a state are the reference's when matched one-to-one with IoU above this:
+#: 1/sqrt(2) is the geometric midpoint between one segment (IoU 1) and a merge of two equal
+#: halves or a half (IoU 1/2), so a draw segment counts as "the same segment" only when it is
+#: closer, on a log scale, to the reference segment than to a merge or a split of it.
+AGREEMENT_IOU: float = 2.0**-0.5
 
-    ``given`` is checked here for both callers; ``"draws"`` returns None.
+#: Points of the log-spaced grid over the Poisson rate of the reference-conditional posterior.
+_GRID_POINTS = 4000
 
-    The prior is the model's (``config.duration_shape``, ``config.duration_rate``); the data
-    are the durations d of the state's complete reference segments
-    (:meth:`HSMMPosterior.complete_segments`: a right-censored segment that ends its sequence is
-    left out), as d - 1 counts. None when the family is not Poisson or the state has no complete
-    segment.
+
+def duration_pmf(family: str, params: np.ndarray, d_max: int) -> np.ndarray:
+    """Duration pmf of one state truncated to 1..D_max and renormalised, as the HSMM uses it.
+
+    The numpy twin of :func:`bayeskino.hsmm.durations.duration_tables`.
+
+    Args:
+        family: ``"poisson"`` (params ``(rate,)``, ``d - 1 ~ Poisson(rate)``), ``"negbin"``
+            (``(r, p)``, ``d - 1 ~ NegBin`` with pmf ∝ p^k (1 - p)^r) or ``"geometric"``
+            (``(s,)``, P(d) ∝ (1 - s) s^(d - 1)).
+        params: (P,) one state's duration parameters of one draw, or (G, P) for G of them.
+        d_max: D_max, samples.
+
+    Returns:
+        (D_max,) (or (G, D_max)) P(d) for d = 1..D_max, each row summing to 1.
     """
+    th = np.atleast_2d(np.asarray(params, float))
+    k = np.arange(d_max, dtype=float)[None, :]  # d - 1
+    if family == "poisson":
+        lam = np.maximum(th[:, :1], 1e-300)
+        logp = k * np.log(lam) - lam - gammaln(k + 1.0)
+    elif family == "negbin":
+        r, p = th[:, :1], np.clip(th[:, 1:2], 1e-300, 1.0 - 1e-16)
+        logp = gammaln(k + r) - gammaln(r) - gammaln(k + 1.0) + k * np.log(p) + r * np.log1p(-p)
+    elif family == "geometric":
+        sp = np.clip(th[:, :1], 1e-300, 1.0 - 1e-16)
+        logp = k * np.log(sp) + np.log1p(-sp)
+    else:
+        raise ConfigError(f"unknown duration family {family!r}; expected poisson, negbin or geometric.")
+    logp = logp - logp.max(axis=1, keepdims=True)
+    pmf = np.exp(logp)
+    pmf /= pmf.sum(axis=1, keepdims=True)
+    return pmf[0] if np.ndim(params) == 1 else pmf
+
+
+def _check_given(given: str) -> None:
     if given not in ("reference", "draws"):
         raise ConfigError(f"given must be 'reference' or 'draws', got {given!r}.")
-    if given == "draws" or posterior.duration_family != "poisson":
+
+
+def reference_rate_posterior(posterior: HSMMPosterior, state: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """Posterior of the Poisson rate of ``state`` given its reference segments, on a grid.
+
+    The same target as the sampler's duration update given a segmentation
+    (:meth:`bayeskino.hsmm.durations.ExplicitDuration.gibbs_update`): the Gamma(
+    ``config.duration_shape``, ``config.duration_rate``) prior, the durations d of the state's
+    complete reference segments, each right-censored reference segment (the one that ends its
+    sequence, with ``config.censored``) as an observation "d >= its observed length" (the
+    sampler imputes it from p(d | d >= observed)), and the truncation of the pmf to 1..D_max
+    (each segment's likelihood divided by the truncated mass, as the sampler's MH correction
+    does). One-dimensional, so it is computed exactly on a log-spaced grid of
+    ``_GRID_POINTS`` rates from 1e-3 to 4 D_max (relative spacing 0.3 %).
+
+    Returns:
+        (rates (G,), weights (G,) summing to 1), or None when the family is not Poisson or the
+        state has no reference segment.
+    """
+    if posterior.duration_family != "poisson":
         return None
-    d = np.array([g.stop - g.start for g in posterior.complete_segments() if g.state == state])
-    if d.size == 0:
+    seqlen = [r.size for r in posterior.reference_states]
+    segs = [g for g in posterior.reference if g.state == state]
+    if not segs:
         return None
     cfg = posterior.config
-    return cfg.duration_shape + float(np.sum(d - 1)), cfg.duration_rate + d.size
+    d_max = cfg.max_duration
+    d = np.array([min(g.stop - g.start, d_max) for g in segs], float)
+    cens = np.array([cfg.censored and g.stop >= seqlen[g.demo] for g in segs], bool)
+    lam = np.geomspace(1e-3, 4.0 * d_max, _GRID_POINTS)
+    a, b = cfg.duration_shape, cfg.duration_rate
+    log_w = a * np.log(lam) - b * lam  # Gamma prior x the Jacobian lam of the log grid
+    k = d[~cens] - 1.0
+    log_w += np.sum(k) * np.log(lam) - k.size * lam - float(np.sum(gammaln(k + 1.0)))
+    for c in d[cens]:  # P(d >= c) under the untruncated pmf, less the mass beyond D_max
+        upper = scipy.special.pdtrc(c - 2.0, lam) if c >= 2 else np.ones_like(lam)
+        log_w += np.log(np.maximum(upper - scipy.special.pdtrc(d_max - 1.0, lam), 1e-300))
+    log_w -= d.size * np.log(np.maximum(scipy.special.pdtr(d_max - 1.0, lam), 1e-300))  # truncated mass
+    w = np.exp(log_w - log_w.max())
+    return lam, w / w.sum()
+
+
+def segments_agree(posterior: HSMMPosterior, draw: int, state: int) -> bool:
+    """Whether posterior draw ``draw`` segments ``state`` as the reference does.
+
+    The draw's segments of the state (all sequences) must match the reference's one to one,
+    each pair in the same sequence with an intersection over union above
+    :data:`AGREEMENT_IOU`. The primitive of a state was learnt from its reference segments, so
+    a draw's duration parameters describe the primitive's motion only when they were drawn
+    given the same segments: a draw that merges a reference segment with its neighbour (one
+    4.3 s shake where the reference has two 2.2 s halves) would play the primitive twice as
+    slow. No labels are involved, only the two segmentations.
+
+    Args:
+        posterior: the slice's posterior.
+        draw: flat draw index into the C·D draws.
+        state: HSMM state label.
+    """
+    c, dd = posterior.transition.shape[:2]
+    ref = [(g.demo, g.start, g.stop) for g in posterior.reference if g.state == state]
+    seg: list[tuple[int, int, int]] = []
+    for n, lab in enumerate(posterior.state_draws):
+        x = np.concatenate([[0], (lab.reshape(c * dd, -1)[draw] == state).astype(np.int8), [0]])
+        dx = np.diff(x)
+        seg += [(n, int(a), int(e)) for a, e in zip(np.flatnonzero(dx == 1), np.flatnonzero(dx == -1), strict=True)]
+    if len(seg) != len(ref):
+        return False
+    for n, a, e in ref:
+        best = 0.0
+        for m, x0, x1 in seg:
+            if m == n:
+                best = max(best, max(0, min(e, x1) - max(a, x0)) / (max(e, x1) - min(a, x0)))
+        if best <= AGREEMENT_IOU:
+            return False
+    return True
+
+
+def _agreeing_draws(posterior: HSMMPosterior, state: int) -> np.ndarray:
+    """(C*D,) mask of the draws whose segments of ``state`` agree with the reference; else as below."""
+    occ = _draws_with_frames(posterior, state)
+    agree = np.array([bool(o) and segments_agree(posterior, r, state) for r, o in enumerate(occ)])
+    return agree if agree.any() else occ
 
 
 def _draws_with_frames(posterior: HSMMPosterior, state: int) -> np.ndarray:
@@ -71,34 +215,53 @@ def _draws_with_frames(posterior: HSMMPosterior, state: int) -> np.ndarray:
     return occupied if occupied.any() else np.ones_like(occupied)
 
 
+def _check_state(posterior: HSMMPosterior, state: int) -> None:
+    if not 0 <= state < posterior.num_states:
+        raise TimingError(f"state {state} is not a state of the {posterior.num_states}-state posterior.")
+
+
 def duration_mean(posterior: HSMMPosterior, state: int, *, given: str = "reference") -> float:
     """Posterior predictive mean duration of ``state``, s.
 
     Args:
         posterior: the slice's HSMM posterior; ``duration_params`` (C, D, K, P).
         state: HSMM state label.
-        given: ``"reference"`` (default): for Poisson durations, the conjugate posterior given the
-            state's segments in the reference segmentation, the segments its primitive was learnt
-            from: ``1 + (a + sum(d - 1)) / (b + n)`` samples under the Gamma(a, b) prior (other
-            families, or a state without a complete reference segment: as ``"draws"``).
-            ``"draws"``: E_draws[E[d | θ]] over the sampler's draws in which the state labels
-            frames (all draws, the prior, for a state that labels none). They differ when the
-            draws segment a state otherwise than the reference: on demos seed 2 the draws' state 9
-            is often one 4.3 s shake and the reference splits it in two 2.2 s halves, so
-            ``"draws"`` gave 2.99 s, played the 2.2 s shake primitive 1.4x slow and moved its 2.7 Hz peak below 2 Hz.
+        given: ``"reference"`` (default): for Poisson durations, the posterior of the rate given
+            the state's segments in the reference segmentation, the segments its primitive was
+            learnt from (:func:`reference_rate_posterior`: a right-censored segment counts as
+            "d >= observed", the pmf truncated to 1..D_max, as the sampler does), and the mean of
+            the truncated pmf under it; other families, or a state without reference segments:
+            as ``"draws"``. ``"draws"``: E_draws[E[d | θ]] (untruncated) over the sampler's
+            draws in which the state labels frames (all draws, the prior, for a state that
+            labels none). They differ when the draws segment a state otherwise than the
+            reference: on demos seed 2 (an earlier fit) the draws' state 9 was often one 4.3 s
+            shake and the reference split it in two 2.2 s halves, so ``"draws"`` gave 2.99 s,
+            played the 2.2 s shake primitive 1.4x slow and moved its 2.7 Hz peak below 2 Hz
+            (``durations="draw"`` of :func:`time_plan` guards against this with
+            :func:`segments_agree`).
 
     Returns:
         Mean duration in seconds.
     """
-    if not 0 <= state < posterior.num_states:
-        raise TimingError(f"state {state} is not a state of the {posterior.num_states}-state posterior.")
-    ref = _reference_rate(posterior, state, given)
+    _check_state(posterior, state)
+    _check_given(given)
+    ref = reference_rate_posterior(posterior, state) if given == "reference" else None
     if ref is not None:
-        return (1.0 + ref[0] / ref[1]) * posterior.dt
+        lam, w = ref
+        keep = w > 1e-12 * w.max()
+        pmf = duration_pmf("poisson", lam[keep, None], posterior.config.max_duration)
+        d = np.arange(1, pmf.shape[1] + 1)
+        return float(np.sum(w[keep] * (pmf @ d)) / np.sum(w[keep])) * posterior.dt
     m = float(np.mean(posterior.duration_mean()[..., state].reshape(-1)[_draws_with_frames(posterior, state)]))
     if not np.isfinite(m) or m <= 0:
         raise TimingError(f"state {state}: the duration posterior has no finite positive mean ({m}).")
     return m * posterior.dt
+
+
+def _sample_from(posterior: HSMMPosterior, params: np.ndarray, rng: np.random.Generator) -> float:
+    """One duration d ~ p(d | θ) truncated to 1..D_max, s."""
+    pmf = duration_pmf(posterior.duration_family, params, posterior.config.max_duration)
+    return float(1 + rng.choice(pmf.size, p=pmf)) * posterior.dt
 
 
 def duration_sample(
@@ -106,17 +269,59 @@ def duration_sample(
 ) -> float:
     """One draw from the posterior predictive duration of ``state`` (θ from the posterior, then d | θ), s.
 
-    ``given`` as in :func:`duration_mean`: θ from the reference-conditional Gamma posterior
-    (Poisson), else from a random sampler draw.
+    ``given`` as in :func:`duration_mean`: θ from the reference-conditional posterior
+    (:func:`reference_rate_posterior`, Poisson; for other families a random draw among those
+    whose segments of the state agree with the reference, :func:`segments_agree`, or all
+    occupied draws when none does), else (``"draws"``) from a random sampler draw in which the
+    state labels frames. d | θ is truncated to 1..D_max as in the model.
     """
-    ref = _reference_rate(posterior, state, given)
+    _check_state(posterior, state)
+    _check_given(given)
+    ref = reference_rate_posterior(posterior, state) if given == "reference" else None
     if ref is not None:
-        th = np.array([rng.gamma(ref[0], 1.0 / ref[1])])  # a Poisson rate
+        lam, w = ref
+        i = int(rng.choice(lam.size, p=w))
+        step = np.log(lam[1] / lam[0])
+        th = np.array([lam[i] * np.exp(step * (rng.random() - 0.5))])  # uniform within the log cell
     else:
         # draws in which the state is empty hold prior-drawn durations: skip them
-        params = posterior.flat("duration_params")[:, state][_draws_with_frames(posterior, state)]
+        mask = _agreeing_draws(posterior, state) if given == "reference" else _draws_with_frames(posterior, state)
+        params = posterior.flat("duration_params")[:, state][mask]
         th = params[int(rng.integers(params.shape[0]))]
-    return float(posterior.sample_duration(th, rng)) * posterior.dt
+    return _sample_from(posterior, th, rng)
+
+
+def duration_draw(posterior: HSMMPosterior, state: int, draw: int, *, rng: np.random.Generator) -> tuple[float, bool]:
+    """One duration of ``state`` from posterior draw ``draw``: d ~ p(d | θ_draw) on 1..D_max, s.
+
+    The fallback rule: when ``draw`` is -1 (a plan without a posterior draw), or the state
+    labels no frame in that draw (its θ is then a prior draw), or the draw segments the state
+    otherwise than the reference the primitive was learnt from (:func:`segments_agree`), the
+    duration comes from the reference-conditional predictive instead
+    (:func:`duration_sample` with ``given="reference"``).
+
+    Args:
+        posterior: the slice's posterior.
+        state: HSMM state label.
+        draw: flat posterior draw (``Plan.posterior_draw``), or -1.
+        rng: numpy generator.
+
+    Returns:
+        (duration in s, True when it came from the draw, False for the fallback).
+
+    Raises:
+        TimingError: a state or draw outside the posterior.
+    """
+    _check_state(posterior, state)
+    c, dd = posterior.transition.shape[:2]
+    if not -1 <= draw < c * dd:
+        raise TimingError(
+            f"posterior draw {draw} is not one of the {c * dd} draws of the {posterior.slice_name!r} posterior; "
+            "time the plan with the posterior its sample space was built from."
+        )
+    if draw >= 0 and posterior.occupied().reshape(c * dd, -1)[draw, state] and segments_agree(posterior, draw, state):
+        return _sample_from(posterior, posterior.flat("duration_params")[draw, state], rng), True
+    return duration_sample(posterior, state, rng=rng, given="reference"), False
 
 
 def limit_ratio(qd: np.ndarray, qdd: np.ndarray, qd_max: np.ndarray, qdd_max: np.ndarray) -> float:
@@ -245,6 +450,82 @@ def time_segments(
     )
 
 
+_DURATIONS = ("draw", "mean", "sample")
+
+
+def _slice_rng(seed: int, slice_name: str) -> np.random.Generator:
+    """The generator of one slice's durations: depends on (seed, slice name) only.
+
+    So timing a slice alone (the trials' shake check) gives it the durations it has in the
+    whole task timed with the same seed.
+    """
+    return np.random.default_rng([int(seed), zlib.crc32(slice_name.encode())])
+
+
+def plan_durations(
+    plan: Plan | TaskPlan,
+    posterior: HSMMPosterior | Mapping[str, HSMMPosterior],
+    *,
+    durations: str = "mean",
+    seed: int | None = None,
+    given: str = "reference",
+) -> tuple[np.ndarray, np.ndarray]:
+    """The duration of every primitive of a plan (or task plan), before the limit checks.
+
+    Args:
+        plan: a :class:`Plan` or :class:`TaskPlan`.
+        posterior: the slice's posterior, or ``{slice_name: posterior}``.
+        durations: ``"draw"``: each primitive's duration sampled from d | θ of the plan's
+            posterior draw (``Plan.posterior_draw``, the draw whose T the tree planned with),
+            truncated to 1..D_max; the fallback rule of :func:`duration_draw` for a plan without
+            a draw and for states the draw segments otherwise than the reference. ``"mean"``:
+            the posterior predictive mean (:func:`duration_mean`, deterministic). ``"sample"``:
+            one draw of the predictive per primitive (:func:`duration_sample`).
+        seed: needed by ``"draw"`` and ``"sample"``; one generator per slice from (seed, slice
+            name), so a slice timed alone gets the durations it has in its task.
+        given: the predictive of ``"mean"`` and ``"sample"``, ``"reference"`` or ``"draws"``
+            (see :func:`duration_mean`); the fallback of ``"draw"`` is always given the reference.
+
+    Returns:
+        ((M,) durations in s, (M,) bool: from the plan's posterior draw), M the primitives of
+        all plans in order.
+
+    Raises:
+        TimingError: an empty plan, a missing posterior, a state or draw outside the posterior.
+        ConfigError: bad ``durations`` / ``given`` / missing ``seed``.
+    """
+    if durations not in _DURATIONS:
+        raise ConfigError(f"durations must be one of {_DURATIONS}, got {durations!r}.")
+    _check_given(given)
+    if durations != "mean" and seed is None:
+        raise ConfigError(f"durations={durations!r} draws at random; pass an explicit seed.")
+    plans = plan.plans if isinstance(plan, TaskPlan) else (plan,)
+    out: list[float] = []
+    from_draw: list[bool] = []
+    for p in plans:
+        if p.nodes.size == 0:
+            raise TimingError(f"plan of slice {p.slice_name!r} has no primitives (status {p.status.value}).")
+        if isinstance(posterior, HSMMPosterior):
+            post = posterior
+        else:
+            if p.slice_name not in posterior:
+                raise TimingError(f"no posterior for slice {p.slice_name!r}; got {sorted(posterior)}.")
+            post = posterior[p.slice_name]
+        rng = None if durations == "mean" else _slice_rng(int(seed), p.slice_name)  # type: ignore[arg-type]
+        for s in p.states:
+            if durations == "mean":
+                out.append(duration_mean(post, int(s), given=given))
+                from_draw.append(False)
+            elif durations == "sample":
+                out.append(duration_sample(post, int(s), rng=rng, given=given))  # type: ignore[arg-type]
+                from_draw.append(False)
+            else:
+                d, ok = duration_draw(post, int(s), int(p.posterior_draw), rng=rng)  # type: ignore[arg-type]
+                out.append(d)
+                from_draw.append(ok)
+    return np.asarray(out, float), np.asarray(from_draw, bool)
+
+
 def time_plan(
     plan: Plan | TaskPlan,
     posterior: HSMMPosterior | Mapping[str, HSMMPosterior],
@@ -258,17 +539,19 @@ def time_plan(
 ) -> JointTrajectory:
     """Turn a plan (or a whole task plan) into a timed trajectory within the robot's limits.
 
-    Each primitive's duration comes from the posterior predictive of its state's duration
-    distribution (see the module docstring): its mean (``durations="mean"``, deterministic,
-    the default) or one random draw per primitive (``durations="sample"``, needs ``seed``).
+    Each primitive's duration comes from the HSMM posterior (:func:`plan_durations`):
+    ``durations="draw"`` samples it from the duration distribution of the plan's own posterior
+    draw (the draw whose transition matrix the tree planned with; the evaluation's default),
+    ``"mean"`` (the default here, deterministic) takes the posterior predictive mean given the
+    reference segmentation, ``"sample"`` one draw of that predictive per primitive.
 
     Args:
         plan: a :class:`Plan` (one slice) or a :class:`TaskPlan` (slices chained in order).
         posterior: the slice's posterior, or ``{slice_name: posterior}`` for a task plan.
         spec: robot spec with the joint limits and names.
         rate_hz: control rate, Hz (default 100).
-        durations: ``"mean"`` or ``"sample"``.
-        seed: seed for ``durations="sample"``; ignored for ``"mean"``.
+        durations: ``"mean"``, ``"sample"`` or ``"draw"``.
+        seed: seed for ``"sample"`` and ``"draw"``; ignored for ``"mean"``.
         blend_s: half-width of the join blend window, s.
         given: which duration posterior, ``"reference"`` (given the reference segmentation the
             primitives were learnt from) or ``"draws"``; see :func:`duration_mean`.
@@ -279,33 +562,16 @@ def time_plan(
 
     Raises:
         TimingError: an empty or failed plan, a state unknown to the posterior, a missing
-            posterior for a slice.
+            posterior for a slice, a posterior draw outside the posterior.
         ConfigError: bad ``durations`` / ``seed``.
     """
-    if durations not in ("mean", "sample"):
-        raise ConfigError(f"durations must be 'mean' or 'sample', got {durations!r}.")
-    if durations == "sample" and seed is None:
-        raise ConfigError("durations='sample' draws at random; pass an explicit seed.")
-    rng = np.random.default_rng(seed) if durations == "sample" else None
+    durs, _ = plan_durations(plan, posterior, durations=durations, seed=seed, given=given)
     plans = plan.plans if isinstance(plan, TaskPlan) else (plan,)
     segs: list[np.ndarray] = []
-    durs: list[float] = []
     states: list[int] = []
     for p in plans:
-        if p.nodes.size == 0:
-            raise TimingError(f"plan of slice {p.slice_name!r} has no primitives (status {p.status.value}).")
-        if isinstance(posterior, HSMMPosterior):
-            post = posterior
-        else:
-            if p.slice_name not in posterior:
-                raise TimingError(f"no posterior for slice {p.slice_name!r}; got {sorted(posterior)}.")
-            post = posterior[p.slice_name]
         b = p.segment_bounds
         for m, s in enumerate(p.states):
             segs.append(p.q[b[m] : b[m + 1] + 1])
             states.append(int(s))
-            if rng is None:
-                durs.append(duration_mean(post, int(s), given=given))
-            else:
-                durs.append(duration_sample(post, int(s), rng=rng, given=given))
-    return time_segments(segs, np.asarray(durs), spec, states=np.asarray(states), rate_hz=rate_hz, blend_s=blend_s)
+    return time_segments(segs, durs, spec, states=np.asarray(states), rate_hz=rate_hz, blend_s=blend_s)

@@ -24,6 +24,10 @@ def test_options_reach_the_config() -> None:
     assert plain.planner == default.planner and plain.evaluation == default.evaluation and plain.hsmm == default.hsmm
     assert run_config(quick=True).hsmm == PipelineConfig.quick("quick").hsmm
     assert plain.segmentation == "hsmm" and run_config(segmentation="truth").segmentation == "truth"
+    # the trials time plans with the durations of each plan's own posterior draw unless told otherwise
+    assert plain.evaluation.durations == "draw" and run_config(durations="mean").evaluation.durations == "mean"
+    with pytest.raises(ConfigError, match="durations"):
+        run_config(durations="median")
 
 
 def test_the_bayeskino_method_spends_the_iterations_in_its_restarts() -> None:

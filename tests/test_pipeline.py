@@ -111,9 +111,12 @@ def test_same_seed_same_outcomes_with_local_processes_and_dask(quick_run) -> Non
         cfg, quick_run.config.planner, start_q=mean_start_posture(demos, spec.continuous), goals=goals, seed=5,
     )  # fmt: skip
 
-    def outcomes(executor: str) -> list[tuple[int, str, bool, str, int]]:
-        tr = run_trials(ctx, cfg, seed=11, executor=executor)
-        return [(r.trial, r.method, r.success, r.failure, r.tree_size) for r in tr.results]
+    def outcomes(executor: str) -> list[tuple[int, str, bool, str, int, float | None]]:
+        tr = run_trials(ctx, cfg, seed=11, executor=executor)  # durations="draw": seeded by the trial's seed
+        return [
+            (r.trial, r.method, r.success, r.failure, r.tree_size, r.duration_s if np.isfinite(r.duration_s) else None)
+            for r in tr.results
+        ]
 
     inline = outcomes("inline")
     assert outcomes("local:2") == inline

@@ -23,6 +23,7 @@ RUN_OPTIONS = {
     "executor": "--executor",
     "segmentation": "--segmentation",
     "seeds_per_scene": "--seeds-per-scene",
+    "durations": "--durations",
 }
 
 
@@ -37,6 +38,7 @@ def run_config(
     figures: bool = True,
     segmentation: str = "hsmm",
     seeds_per_scene: int | None = None,
+    durations: str | None = None,
 ) -> PipelineConfig:
     """The :class:`~bayeskino.pipeline.PipelineConfig` that ``bayeskino run``'s options describe.
 
@@ -52,9 +54,12 @@ def run_config(
         segmentation: ``hsmm`` (fit one HSMM per slice) or ``truth`` (the demonstrations' ground-truth
             phases, to measure what the segmentation costs the planner).
         seeds_per_scene: planner seeds per scene of ``--scenes``, or None for the profile's.
+        durations: how the trials time a plan (``draw``, ``mean`` or ``sample``;
+            ``EvaluationConfig.durations``), or None for the profile's.
 
     Raises:
-        ConfigError: an empty method list, an unknown method, ``iterations < 1``, ``seeds_per_scene < 1``.
+        ConfigError: an empty method list, an unknown method, ``iterations < 1``, ``seeds_per_scene < 1``,
+            an unknown ``durations``.
     """
     from bayeskino import pipeline
 
@@ -65,6 +70,8 @@ def run_config(
         evaluation = dataclasses.replace(evaluation, num_trials=trials)
     if seeds_per_scene is not None:
         evaluation = dataclasses.replace(evaluation, seeds_per_scene=seeds_per_scene)
+    if durations is not None:
+        evaluation = dataclasses.replace(evaluation, durations=durations)  # EvaluationConfig refuses unknown ones
     if methods is not None:
         names = tuple(m.strip() for m in methods.split(",") if m.strip())
         if not names:
@@ -132,6 +139,12 @@ def run_command(
     seeds_per_scene: int | None = typer.Option(
         None, "--seeds-per-scene", help="Planner seeds per scene of --scenes (default 5)."
     ),
+    durations: str | None = typer.Option(
+        None,
+        "--durations",
+        help="How the trials time a plan: draw (durations of the plan's own posterior draw, default), "
+        "mean (the point estimate) or sample (the reference predictive).",
+    ),
 ) -> None:
     """Demonstrations → HSMM per slice → CNMP libraries → sample spaces → trials → report."""
     from bayeskino import pipeline
@@ -140,7 +153,7 @@ def run_command(
     try:
         config = run_config(
             name=name, quick=quick, trials=trials, executor=executor, methods=methods, iterations=iterations,
-            figures=not no_figures, segmentation=segmentation, seeds_per_scene=seeds_per_scene,
+            figures=not no_figures, segmentation=segmentation, seeds_per_scene=seeds_per_scene, durations=durations,
         )  # fmt: skip
         demo_set = load_demo_set(demos, command="run") if demos is not None else None
         result = pipeline.run(demo_set, config, seed=seed, out_dir=out, force=fresh or force, scenes=scenes)

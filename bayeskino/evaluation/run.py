@@ -97,6 +97,7 @@ def default_methods(planner: PlannerConfig) -> tuple[MethodSpec, ...]:
 
 
 _SHAKE_ROUTES = ("strongest", "any", "strongest_then_any")
+_DURATIONS = ("draw", "mean", "sample")
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,6 +124,13 @@ class EvaluationConfig:
             "strongest" failed — the fallback keeps every success of "strongest" and adds those.
         seeds_per_scene: planner seeds per given scene when the trials run in the user's scenes
             (``bayeskino run --scenes DIR``; :mod:`bayeskino.evaluation.scene_trials`).
+        durations: how a tree method's plan is timed (:func:`bayeskino.timing.time_plan`):
+            ``"draw"`` (default) — each primitive's duration sampled from the duration
+            distribution of the posterior draw whose T the plan's tree used (the reference
+            predictive where that draw segments the state otherwise), seeded by the trial's
+            seed; ``"mean"`` — the point estimate (posterior predictive mean given the
+            reference segmentation, the behaviour before issue 19); ``"sample"`` — one draw of
+            that reference predictive per primitive.
     """
 
     num_trials: int = 100
@@ -135,8 +143,11 @@ class EvaluationConfig:
     executor: str = "local"
     shake_route: str = "strongest_then_any"
     seeds_per_scene: int = 5
+    durations: str = "draw"
 
     def __post_init__(self) -> None:
+        if self.durations not in _DURATIONS:
+            raise ConfigError(f"EvaluationConfig.durations must be one of {_DURATIONS}, got {self.durations!r}.")
         if self.seeds_per_scene < 1:
             raise ConfigError(f"EvaluationConfig.seeds_per_scene must be >= 1, got {self.seeds_per_scene}.")
         if self.shake_route not in _SHAKE_ROUTES:
@@ -284,6 +295,7 @@ def make_context(
         check_step=config.check_step,
         recheck_step=config.recheck_step,
         scenes=tuple(scenes),
+        durations=config.durations,
     )
 
 
@@ -295,6 +307,7 @@ def trials_config(ctx: EvalContext, config: EvaluationConfig) -> dict[str, float
         "check_step": config.check_step,
         "recheck_step": config.recheck_step,
         "shake_states": list(ctx.shake_states),
+        "durations": config.durations,
     }
 
 

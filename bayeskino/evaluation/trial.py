@@ -87,6 +87,8 @@ class EvalContext:
         recheck_step: step of the independent dense re-check, rad.
         scenes: given scenes to run trials in (:func:`run_scene_trial`), or () for the
             candidate-obstacle protocol (:func:`run_trial`).
+        durations: how tree plans are timed, ``"draw"``, ``"mean"`` or ``"sample"``
+            (``EvaluationConfig.durations``; the random ones seeded by the trial's seed).
     """
 
     spec: RobotSpec
@@ -110,6 +112,7 @@ class EvalContext:
     recheck_step: float = 0.005
     fallback_spaces: Mapping[str, SampleSpace] | None = None
     scenes: tuple[Scene, ...] = ()
+    durations: str = "draw"
 
     @property
     def demo_ee(self) -> list[np.ndarray]:
@@ -294,13 +297,15 @@ def _run_tree(ctx: EvalContext, method: MethodSpec, scene: Scene, seed: int) -> 
         if int(p.states[-1]) not in set(ctx.spaces[p.slice_name].finishing_states.tolist()):
             out["failure"] = f"{p.slice_name}:invalid_finishing_state"
             return out
-    traj = time_plan(task, dict(ctx.posteriors), ctx.spec)
+    # the durations of each slice depend on (trial seed, slice name) only: the placing slice timed
+    # alone below gets the durations it has in the task
+    traj = time_plan(task, dict(ctx.posteriors), ctx.spec, durations=ctx.durations, seed=seed)
     out["duration_s"] = traj.duration
     ee = fk(ctx.spec, task.q)[:, ctx.spec.ee_index, :3, 3]
     out["dtw_to_demo"] = dtw_to_nearest(ee, ctx.demo_ee)[0]
     place = next((p for p in task.plans if p.slice_name == "place"), None)
     if place is not None and ctx.shake_states:
-        ptraj = time_plan(place, ctx.posteriors["place"], ctx.spec)
+        ptraj = time_plan(place, ctx.posteriors["place"], ctx.spec, durations=ctx.durations, seed=seed)
         rate = 1.0 / float(np.median(np.diff(ptraj.t)))
         t_seg = ptraj.segment_times
         shakes = [

@@ -111,32 +111,28 @@ if task.success:
     print("max |qd| / limit:", np.round(np.abs(traj.qd).max(0) / spec.qd_max, 2))
 
 # %% [markdown]
-# The posterior durations of this plan's primitives: 200 timing seeds of the plan's own draw
-# (5-95 % and median), the point estimate, and the demonstrated (reference) segments of the
-# same state the primitive was learnt from. `from draw` is the share of seeds whose duration
-# came from the draw (the rest fall back to the reference predictive, where the draw segments
-# the state otherwise than the reference).
+# The posterior durations of the plan's primitives (every slice plan with primitives, solved or
+# not): 200 timing seeds of the plan's own draw (5-50-95 %), the point estimate, and the
+# demonstrated (reference) segments of the same state, the ones the primitive was learnt from.
+# `from draw` is the share of seeds whose duration came from the draw; the rest fell back to the
+# reference predictive because the draw segments the state otherwise than the reference.
 
 # %%
-if task.success:
-    seeds = range(20 if SMOKE else 200)
-    runs = [plan_durations(task, result.posteriors, durations="draw", seed=k) for k in seeds]
+seeds = range(20 if SMOKE else 200)
+print("slice  state draw   sampled 5-50-95 % (s)   mean (s)  demonstrated (s)      from draw")
+for p in (p for p in task.plans if p.nodes.size):
+    post = result.posteriors[p.slice_name]
+    runs = [plan_durations(p, post, durations="draw", seed=k) for k in seeds]
     d = np.stack([r[0] for r in runs])
     src = np.stack([r[1] for r in runs])
-    point, _ = plan_durations(task, result.posteriors, durations="mean")
-    print("slice  state draw   sampled 5-50-95 % (s)   mean (s)  demonstrated (s)        from draw")
-    m = 0
-    for p in task.plans:
-        post = result.posteriors[p.slice_name]
-        for s in p.states:
-            ref = [(g.stop - g.start) * post.dt for g in post.reference if g.state == s]
-            lo, med, hi = np.percentile(d[:, m], [5, 50, 95])
-            print(
-                f"{p.slice_name:5s}  {int(s):5d} {p.posterior_draw:4d}   {lo:5.2f} {med:5.2f} {hi:5.2f}"
-                f"          {point[m]:5.2f}     {min(ref):.2f}-{max(ref):.2f} (n={len(ref)})"
-                f"     {src[:, m].mean():.0%}"
-            )
-            m += 1
+    point, _ = plan_durations(p, post, durations="mean")
+    for m, s in enumerate(p.states):
+        ref = [(g.stop - g.start) * post.dt for g in post.reference if g.state == s]
+        lo, med, hi = np.percentile(d[:, m], [5, 50, 95])
+        print(
+            f"{p.slice_name:5s}  {int(s):5d} {p.posterior_draw:4d}   {lo:5.2f} {med:5.2f} {hi:5.2f}"
+            f"          {point[m]:5.2f}     {min(ref):.2f}-{max(ref):.2f} (n={len(ref)})   {src[:, m].mean():.0%}"
+        )
 
 # %% [markdown]
 # The generated end-effector path (blue) beside the demonstrations (green):

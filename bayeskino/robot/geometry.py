@@ -172,6 +172,28 @@ def segment_box_sdf(p0: np.ndarray, p1: np.ndarray, half: np.ndarray) -> np.ndar
     """
     n = p0.shape[0]
     half = np.broadcast_to(half, (n, 3))
+    # Fast exact case: both ends in the prism over one face (|p_j| <= h_j for the other two axes,
+    # s p_i >= h_i): that prism is convex, so the whole segment lies in it, where the SDF is the
+    # linear s p_i - h_i; its minimum is at an end. The arm over the table is this case.
+    inner = (np.abs(p0) <= half) & (np.abs(p1) <= half)  # (N, 3) per axis
+    out = np.full(n, np.nan)
+    for i in range(3):
+        others = inner[:, [j for j in range(3) if j != i]].all(axis=1)
+        for sign in (1.0, -1.0):
+            face = others & (sign * p0[:, i] >= half[:, i]) & (sign * p1[:, i] >= half[:, i])
+            out = np.where(face, np.minimum(sign * p0[:, i], sign * p1[:, i]) - half[:, i], out)
+    rest = np.isnan(out)
+    if not rest.any():
+        return out
+    if not rest.all():
+        out[rest] = _segment_box_sdf_general(p0[rest], p1[rest], half[rest])
+        return out
+    return _segment_box_sdf_general(p0, p1, half)
+
+
+def _segment_box_sdf_general(p0: np.ndarray, p1: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """:func:`segment_box_sdf` by its candidate parameters (every case), ``half`` (N, 3)."""
+    n = p0.shape[0]
     d = p1 - p0
     ok = np.abs(d) > _EPS
     dsafe = np.where(ok, d, 1.0)

@@ -35,6 +35,26 @@ def test_segment_box_sdf_matches_dense_sampling(rng):
     assert np.mean(exact < 0) > 0.1  # penetrating cases are covered
 
 
+def test_the_face_prism_shortcut_equals_the_general_kernel(rng):
+    from bayeskino.robot.geometry import _segment_box_sdf_general
+
+    n = 3000
+    half = rng.uniform(0.05, 0.6, (n, 3))
+    axis, sign = rng.integers(0, 3, n), rng.choice([-1.0, 1.0], n)
+    p0, p1 = rng.uniform(-1, 1, (2, n, 3)) * half  # inside the box's extent on every axis
+    rows = np.arange(n)
+    # move both ends over one face (some exactly on it); a quarter of them leave the prism sideways
+    p0[rows, axis] = sign * (half[rows, axis] + rng.uniform(0, 0.3, n) * (rng.random(n) > 0.1))
+    p1[rows, axis] = sign * (half[rows, axis] + rng.uniform(0, 0.3, n))
+    side = rng.random(n) < 0.25
+    p1[side, (axis[side] + 1) % 3] = 1.5 * half[side, (axis[side] + 1) % 3]
+    np.testing.assert_allclose(segment_box_sdf(p0, p1, half), _segment_box_sdf_general(p0, p1, half), atol=1e-12)
+    # and mixed with general segments in one call
+    q0, q1, h = _random_segments(rng, 500, 50, 10)
+    a0, a1, ah = np.concatenate([p0, q0]), np.concatenate([p1, q1]), np.concatenate([half, h])
+    np.testing.assert_allclose(segment_box_sdf(a0, a1, ah), _segment_box_sdf_general(a0, a1, ah), atol=1e-12)
+
+
 def test_segment_hits_box_equals_sign_of_exact_sdf(rng):
     p0, p1, half = _random_segments(rng, 3000, 300, 50)
     sdf = segment_box_sdf(p0, p1, half)

@@ -22,8 +22,11 @@ SEEDS = 2
 
 
 def _write_scenes(folder: Path, task) -> Path:
-    """An empty workcell and one with a box and a sphere well away from the start and the goals."""
+    """An empty workcell and one with a box, a sphere and a mesh well away from the start and the goals."""
+    import trimesh
+
     folder.mkdir(parents=True, exist_ok=True)
+    trimesh.creation.cylinder(radius=0.04, height=0.16).export(folder / "jug.stl")
     (folder / "a_free.toml").write_text('name = "free"\n')
     high = np.asarray(task.goals["place"]) + np.array([0.1, 0.05, 0.35])
     (folder / "b_clutter.json").write_text(
@@ -33,6 +36,7 @@ def _write_scenes(folder: Path, task) -> Path:
                 "obstacles": [
                     {"kind": "box", "name": "crate", "center": [0.75, -0.45, 0.1], "extents": [0.1, 0.1, 0.2]},
                     {"kind": "sphere", "name": "lamp", "center": high.tolist(), "radius": 0.04},
+                    {"kind": "mesh", "name": "jug", "file": "jug.stl", "position": [0.2, -0.5, 0.08]},
                 ],
             }
         )
@@ -70,7 +74,7 @@ def test_your_own_scenes_through_the_public_api(quick_stages, tmp_path: Path) ->
     save(trials, tmp_path / "t.npz")
     back = load(tmp_path / "t.npz")
     assert [s.name for s in back.scenes] == ["free", "clutter"] and back.results[-1].scene == 1
-    assert back.scenes[1].obstacles[0].kind == "box"
+    assert [o.kind for o in back.scenes[1].obstacles] == ["box", "sphere", "mesh"]
 
 
 @pytest.mark.slow
@@ -86,7 +90,7 @@ def test_run_with_scenes_writes_the_scene_table_and_figures(quick_stages, tmp_pa
     assert result.trials is not None and result.trials.num_trials == 2 * SEEDS
     md = (out / "report.md").read_text()
     assert f"{2 * SEEDS} trials: 2 given scenes × {SEEDS} planner seeds" in md
-    assert "## Scenes" in md and "| free | none | 2 |" in md and "| clutter | box ×1, sphere ×1 | 2 |" in md
+    assert "## Scenes" in md and "| free | none | 2 |" in md and "| clutter | box ×1, sphere ×1, mesh ×1 | 2 |" in md
     assert "## Obstacles" not in md and "the paper reports 91 %" not in md
     report = json.loads((out / "report.json").read_text())
     assert [s["name"] for s in report["trials"]["scenes"]] == ["free", "clutter"]

@@ -187,6 +187,7 @@ def _instances():
         JointTrajectory(np.arange(3.0), np.zeros((3, J)), np.zeros((3, J)), np.zeros((3, J))),
         PrimitiveInstance(0, 0, 0, 4, np.linspace(0, 1, 4), np.zeros((4, J)), np.zeros(J), 0.4),
         Variant(0, 0, np.zeros((4, J)), np.zeros(J), 1.0, 0.5),
+        Variant(0, 1, np.zeros((4, J)), np.zeros(J), 1.0, 0.5, std=np.full((4, J), 0.01)),
     ]
 
 
@@ -287,6 +288,8 @@ def test_configs_raise_config_error(make):
         (lambda: JointTrajectory(np.array([0.0, 0.0]), np.zeros((2, J)), np.zeros((2, J)), np.zeros((2, J))), "t"),
         (lambda: Variant(0, 0, np.zeros((4, J)), np.zeros(J), np.nan, 0.5), "finite"),
         (lambda: Variant(0, 0, np.zeros((4, J)), np.zeros(J), 1.0, 1.5), "probability"),
+        (lambda: Variant(0, 0, np.zeros((4, J)), np.zeros(J), 1.0, 0.5, std=np.zeros((4, J))), "> 0"),
+        (lambda: Variant(0, 0, np.zeros((4, J)), np.zeros(J), 1.0, 0.5, std=np.ones((3, J))), "shape"),
         (lambda: PrimitiveInstance(0, 0, 0, 4, np.linspace(0, 1, 4), np.zeros((4, J)), np.zeros(J), 0.0), "duration"),
     ],
 )

@@ -186,6 +186,12 @@ class Variant:
         endpoint: (J,) sampled endpoint E(k, j), rad.
         loss: L_{k,j} of eq. (1) (see ``primitives.variants`` for what it measures).
         score: normalised score Ŝ_{k,j}; the scores of one type sum to 1.
+        std: (P, J) the CNMP's calibrated predictive standard deviation of Δθ along the variant
+            (conditioned on its endpoint; the library's ``variance_scale`` applied), rad, > 0;
+            None in libraries built before it was stored
+            (:func:`bayeskino.primitives.with_variant_std` fills it in from the weights). The
+            planner's chance constraint (``PlannerConfig.chance_epsilon``) reads it as the model
+            of how the executed primitive deviates from ``dq``.
     """
 
     state: int
@@ -194,10 +200,14 @@ class Variant:
     endpoint: np.ndarray
     loss: float
     score: float
+    std: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         dq = frozen_array(self, "dq", self.dq, ndim=2)
         frozen_array(self, "endpoint", self.endpoint, shape=(dq.shape[1],))
+        if self.std is not None:
+            sd = frozen_array(self, "std", self.std, shape=dq.shape)
+            check(bool(np.all(sd > 0)), self, "std must be > 0 everywhere (a predictive σ).")
         check(np.isfinite(self.loss), self, "loss must be finite.")
         check(0 <= self.score <= 1 + 1e-9, self, "score must be a normalised probability.")
 

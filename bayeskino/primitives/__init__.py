@@ -4,7 +4,8 @@ Which function when:
 
 - :func:`build_library` — the whole stage for one task slice: demos + HSMM posterior in,
   :class:`~bayeskino.containers.PrimitiveLibrary` out.
-- :func:`predict` / :func:`load_network` — use a (saved) library without retraining.
+- :func:`predict` / :func:`load_network` — use a (saved) library without retraining;
+  :func:`with_variant_std` fills in the variants' σ of a library saved before it was stored.
 - :func:`extract`, :func:`align`, :func:`train`, :func:`calibrate`, :func:`cross_validate` —
   the steps, for experiments and held-out checks.
 - :func:`posterior_from_labels` — a posterior from ground-truth phase labels (tests, benchmarks).
@@ -18,6 +19,8 @@ from bayeskino.primitives.library import build_library as build_library
 from bayeskino.primitives.library import build_library_from_instances as build_library_from_instances
 from bayeskino.primitives.library import load_network as load_network
 from bayeskino.primitives.library import predict as predict
+from bayeskino.primitives.library import variant_stds as variant_stds
+from bayeskino.primitives.library import with_variant_std as with_variant_std
 from bayeskino.primitives.train import TrainedCNMP as TrainedCNMP
 from bayeskino.primitives.train import calibrate as calibrate
 from bayeskino.primitives.train import train as train
@@ -46,4 +49,6 @@ __all__ = [
     "predict",
     "score_rule",
     "train",
+    "variant_stds",
+    "with_variant_std",
 ]

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Literal
 
 import numpy as np
@@ -54,6 +55,8 @@ __all__ = [
     "load_network",
     "predict",
     "regenerate_variants",
+    "variant_stds",
+    "with_variant_std",
 ]
 
 #: Absolute tolerance (rad) within which :func:`regenerate_variants` reproduces stored variants:
@@ -319,3 +322,50 @@ def regenerate_variants(library: PrimitiveLibrary, state: int) -> np.ndarray:
     mean, _ = predict_arrays(net, [m] * len(variants), contexts)
     window = int(library.calibration.get(f"{state}/smooth_window", 0))
     return smooth_paths(mean, window) if window else mean
+
+
+def variant_stds(library: PrimitiveLibrary, state: int) -> np.ndarray:
+    """The calibrated predictive σ of the stored variants of one type, from the library's weights.
+
+    Each variant's σ is the CNMP's, conditioned on the start and the variant's endpoint, with the
+    library's calibration (``variance_scale``) applied — what :func:`build_library` stores as
+    ``Variant.std`` (to float32 rounding, as :func:`regenerate_variants`).
+
+    Args:
+        library: the library.
+        state: primitive type.
+
+    Returns:
+        (n_e, P, J) σ of Δθ, rad, > 0.
+
+    Raises:
+        ValidationError: the library has no such type.
+    """
+    m = library.state_index(state)
+    variants = library.variants_of(state)
+    contexts = [np.concatenate([[1.0], v.endpoint])[None, :] for v in variants]
+    _, std = predict_arrays(_network(library), [m] * len(variants), contexts)
+    return std
+
+
+def with_variant_std(library: PrimitiveLibrary) -> PrimitiveLibrary:
+    """The library with every variant's ``std`` filled in (:func:`variant_stds`); kept where present.
+
+    Libraries saved before ``Variant.std`` existed load with ``std=None``; this recomputes it
+    from their weights (no training), so the planner's chance constraint can use them.
+
+    Args:
+        library: the library.
+
+    Returns:
+        A new library whose variants all carry their σ (the same library when they already do).
+    """
+    if all(v.std is not None for v in library.variants):
+        return library
+    stds = {s: variant_stds(library, s) for s in library.states if any(v.std is None for v in library.variants_of(s))}
+    rows = {s: [u.index for u in library.variants_of(s)] for s in stds}  # variant index -> row of variant_stds
+    variants = tuple(
+        v if v.std is not None else replace(v, std=stds[v.state][rows[v.state].index(v.index)])
+        for v in library.variants
+    )
+    return replace(library, variants=variants)

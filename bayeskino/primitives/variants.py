@@ -273,7 +273,7 @@ def make_variants(
             0 keeps them as predicted.
 
     Returns:
-        n_e variants in index order; their scores sum to 1.
+        n_e variants in index order; their scores sum to 1; each stores its σ (``Variant.std``).
     """
     if smooth:
         means = smooth_paths(means, smooth)
@@ -281,7 +281,13 @@ def make_variants(
     scores = rule(losses)
     return tuple(
         Variant(
-            state=int(state), index=j, dq=means[j], endpoint=endpoints[j], loss=float(losses[j]), score=float(scores[j])
+            state=int(state),
+            index=j,
+            dq=means[j],
+            endpoint=endpoints[j],
+            loss=float(losses[j]),
+            score=float(scores[j]),
+            std=stds[j],
         )
         for j in range(len(endpoints))
     )

@@ -10,7 +10,14 @@ import pytest
 from bayeskino.containers.primitives import CNMPConfig, PrimitiveLibrary
 from bayeskino.errors import ConfigError, ScoreError, ValidationError
 from bayeskino.io import load, save
-from bayeskino.primitives import build_library, extract, load_network, posterior_from_labels, predict
+from bayeskino.primitives import (
+    build_library,
+    extract,
+    load_network,
+    posterior_from_labels,
+    predict,
+    with_variant_std,
+)
 from bayeskino.primitives.library import REGENERATION_ATOL, REGENERATION_RTOL, regenerate_variants
 from bayeskino.primitives.smoothing import smooth_paths
 from bayeskino.primitives.variants import score_rule
@@ -265,3 +272,24 @@ def test_fig5_panels_plot():
         plot_primitives([PrimitivePanel("bad", [np.zeros((5, 2))])])
     with pytest.raises(ValidationError):
         plot_primitives([])
+
+
+def test_variants_store_their_calibrated_std_and_it_round_trips(place_library, tmp_path):
+    """Variant.std is the calibrated σ of predict() at the variant's endpoint; saved and reloaded; refilled."""
+    back = load(save(place_library, tmp_path / "lib.npz"), PrimitiveLibrary)
+    for s in back.states:
+        for v, w in zip(place_library.variants_of(s), back.variants_of(s), strict=True):
+            assert w.std is not None and w.std.shape == w.dq.shape
+            np.testing.assert_array_equal(w.std, v.std)
+        v = back.variants_of(s)[2]
+        pred = predict(back, s, v.endpoint)
+        np.testing.assert_allclose(v.std, pred.std, rtol=REGENERATION_RTOL, atol=REGENERATION_ATOL)
+        # the calibrated σ, not the raw one (the variance scale is not 1 on this library)
+        raw = predict(back, s, v.endpoint, calibrated=False).std
+        assert np.abs(raw - v.std).max() > 1e2 * REGENERATION_ATOL
+    # an old artifact (std=None) gets its σ back from the weights
+    old = replace(back, variants=tuple(replace(v, std=None) for v in back.variants))
+    filled = with_variant_std(old)
+    for v, w in zip(back.variants, filled.variants, strict=True):
+        np.testing.assert_allclose(w.std, v.std, rtol=REGENERATION_RTOL, atol=REGENERATION_ATOL)
+    assert with_variant_std(back) is back

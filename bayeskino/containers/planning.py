@@ -186,6 +186,16 @@ class PlannerConfig:
             7-joint arm: the wrist can swing around the tool point). Either way the tool's path
             and its dynamics, the shake included, are kept, the end point included.
         nullspace_max_offset: bound on the null-space repair's peak joint displacement, rad.
+        chance_epsilon: ε of the chance constraint: a primitive is accepted only when its
+            collision probability under the deviation model q(s) = q_plan(s) + σ(s) ⊙ z, one
+            z ~ N(0, I_J) per primitive, σ the variant's calibrated predictive σ
+            (``Variant.std``), is at most ε (:mod:`bayeskino.planning.chance`: a certificate
+            through the arm's lever arms, else a Monte Carlo test). 1 (default): off, the plain
+            check alone.
+        chance_samples: least number of Monte Carlo draws of z per primitive the certificate
+            cannot accept (more when ε is small: ⌈ln(1/α)/ε⌉).
+        chance_confidence: 1 − α of the Monte Carlo decision: a primitive with k of n drawn
+            paths colliding is accepted when Binom(k; n, ε) ≤ α.
     """
 
     max_children: int = 10
@@ -214,6 +224,9 @@ class PlannerConfig:
     repair_endpoint: bool = True
     repair_nullspace: str = "off"
     nullspace_max_offset: float = 0.8
+    chance_epsilon: float = 1.0
+    chance_samples: int = 64
+    chance_confidence: float = 0.95
 
     def __post_init__(self) -> None:
         for n in (
@@ -250,6 +263,13 @@ class PlannerConfig:
             )
         if not (self.nullspace_max_offset > 0):
             raise ConfigError(f"PlannerConfig.nullspace_max_offset must be > 0 rad, got {self.nullspace_max_offset}.")
+        if not 0.0 < self.chance_epsilon <= 1.0:
+            raise ConfigError(f"PlannerConfig.chance_epsilon must be in (0, 1] (1: off), got {self.chance_epsilon}.")
+        if self.chance_samples < 1 or not 0.0 < self.chance_confidence < 1.0:
+            raise ConfigError(
+                "PlannerConfig.chance_samples must be >= 1 and chance_confidence in (0, 1), got "
+                f"{self.chance_samples} and {self.chance_confidence}."
+            )
         if not (self.repair_max_offset > 0 and self.repair_clearance >= 0):
             raise ConfigError("PlannerConfig.repair_max_offset must be > 0 rad and repair_clearance >= 0 m.")
 

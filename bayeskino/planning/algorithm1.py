@@ -33,6 +33,9 @@ wired by :func:`bayeskino.planning.plan`. The choices the pseudo-code leaves ope
 * **Stop** at success, when the termination condition fires (N_max iterations, time limit;
   status TIMEOUT), or when the pool is empty (the discrete space is exhausted; status
   GOAL_UNREACHABLE). A failed search still returns the path to the node nearest the goal.
+* **Chance constraint** (bayeskino's ``chance_epsilon`` < 1): a candidate that passes line 11
+  must also have a collision probability ≤ ε under the deviation model of
+  :mod:`~bayeskino.planning.chance` (``Strategies.chance``); with ε = 1 nothing more is checked.
 * **Batching.** With ``batch_children = B > 1`` one extension draws up to B children (without
   replacement) and checks all their waypoints in a single ``is_valid`` call.
 
@@ -49,7 +52,7 @@ from bayeskino.containers import PlanStatus, SampleSpace
 from bayeskino.interfaces import EndEffectorFn, MotionValidator, StateValidityChecker
 from bayeskino.planning.motions import checkpoints
 from bayeskino.planning.nodes import Pool, Tree
-from bayeskino.planning.strategies import Repair, Strategies
+from bayeskino.planning.strategies import ChanceCheck, Repair, Strategies
 from bayeskino.planning.termination import Progress, Termination
 
 __all__ = ["ChildPMF", "GoalTest", "Growth", "TreeLimits", "grow", "visits_ok"]
@@ -153,12 +156,14 @@ def _in_collision(
     is_valid: StateValidityChecker,
     check_motion: MotionValidator,
     repair: Repair | None,
+    chance: ChanceCheck | None = None,
 ) -> tuple[list[bool], list[bool], int, int]:
     """Line 11 for the candidates from ``q_par`` (J,): which are valid, which were repaired, the check counts.
 
     One candidate and no repair: ``check_motion`` of its checkpoints (the paper's test). Else one
     ``is_valid`` call over every candidate's checkpoints, and the repair of the failed ones
-    (``trajs`` and ``cand_offs`` are updated in place where a repair succeeds).
+    (``trajs`` and ``cand_offs`` are updated in place where a repair succeeds). With a chance
+    constraint, a valid (or repaired) candidate must also pass it.
 
     Returns:
         ``(ok, repaired, motion checks, state checks)``.
@@ -169,7 +174,10 @@ def _in_collision(
     if not paths:  # the extension offered nothing to check
         return [], repaired, 0, 0
     if len(paths) == 1 and repair is None:
-        return [bool(check_motion(paths[0]))], repaired, n_motion, n_state
+        ok1 = bool(check_motion(paths[0]))
+        if ok1 and chance is not None:
+            ok1 = bool(chance(q_par, cand_cols[0], trajs[0]))
+        return [ok1], repaired, n_motion, n_state
     flags = np.asarray(is_valid(np.concatenate(paths, axis=0)), bool)
     seg_flags = np.split(flags, np.cumsum([p.shape[0] for p in paths])[:-1])
     ok = [bool(f.all()) for f in seg_flags]
@@ -180,6 +188,8 @@ def _in_collision(
             if t_new is not None:
                 trajs[i], ok[i], repaired[i] = t_new, True, True
                 cand_offs[i] = off_new
+    if chance is not None:
+        ok = [o and bool(chance(q_par, cand_cols[i], trajs[i])) for i, o in enumerate(ok)]
     return ok, repaired, n_motion, n_state
 
 
@@ -249,7 +259,7 @@ def grow(
         cand_cols, cand_offs, trajs = ext.candidates(cols, q_par, rng)  # 10: Δq = E(k, j)
         # 11: IN_COLLISION(parentN.q + Δq), every waypoint of every candidate; then the repair, if any
         ok, repaired, n_motion, n_state = _in_collision(
-            q_par, cand_cols, cand_offs, trajs, limits.waypoint_step, is_valid, check_motion, repair
+            q_par, cand_cols, cand_offs, trajs, limits.waypoint_step, is_valid, check_motion, repair, strategies.chance
         )
         n_motion_checks += n_motion
         n_state_checks += n_state

@@ -15,6 +15,7 @@ from bayeskino.interfaces import MotionValidator
 from bayeskino.planning.algorithm1 import ChildPMF, GoalTest, visits_ok
 from bayeskino.planning.motions import checkpoints, path_length
 from bayeskino.planning.nodes import Tree
+from bayeskino.planning.strategies import ChanceCheck
 
 __all__ = ["Shortcut"]
 
@@ -36,6 +37,7 @@ class Shortcut:
         check_motion: ``(T, J) -> bool`` for the shifted primitives.
         waypoint_step: check resolution, rad.
         rounds: most shortcuts accepted.
+        chance: the chance constraint every shifted primitive must meet too, or None.
     """
 
     dq: np.ndarray
@@ -45,6 +47,7 @@ class Shortcut:
     check_motion: MotionValidator
     waypoint_step: float
     rounds: int
+    chance: ChanceCheck | None = None
 
     def __call__(self, tree: Tree, nodes: list[int]) -> tuple[list[int], int]:
         """``(shortened path, motion checks spent)`` for the path ``nodes`` (root excluded) of ``tree``."""
@@ -83,9 +86,11 @@ class Shortcut:
                             continue
                     q = tree.q[nodes[a - 1]] if a > 0 else tree.q[0]
                     ok, qs = True, []
-                    for t in trajs[b:]:
+                    for n_old, t in zip(nodes[b:], trajs[b:], strict=True):
                         checks += 1
-                        if not bool(self.check_motion(checkpoints(q + t, self.waypoint_step))):
+                        if not bool(self.check_motion(checkpoints(q + t, self.waypoint_step))) or (
+                            self.chance is not None and not self.chance(q, tree.col[n_old], t)
+                        ):
                             ok = False
                             break
                         q = q + t[-1]

@@ -2,9 +2,10 @@
 
 Each protocol is one place where bayeskino goes beyond the pseudo-code: the node choice
 (line 7), a tilt of SELECT_CHILD's PMF (line 9), the extension Δq = E(k, j) (line 10), a
-collision repair (after line 11) and a post-processing of the found path (after line 28).
-:meth:`Strategies.paper` is Algorithm 1 as published: :class:`UniformNodes` and
-:class:`Variants`, no tilt, no repair, no post-processing. bayeskino's strategies live in
+collision repair (after line 11), a chance constraint on the accepted primitives (after line 11)
+and a post-processing of the found path (after line 28). :meth:`Strategies.paper` is
+Algorithm 1 as published: :class:`UniformNodes` and :class:`Variants`, no tilt, no repair, no
+chance constraint, no post-processing. bayeskino's strategies live in
 :mod:`~bayeskino.planning.informed`, :mod:`~bayeskino.planning.extend` and
 :mod:`~bayeskino.planning.shortcut`.
 """
@@ -20,6 +21,7 @@ import numpy as np
 from bayeskino.planning.nodes import Pool, Tree
 
 __all__ = [
+    "ChanceCheck",
     "ChildTilt",
     "Extension",
     "NodeChoice",
@@ -87,6 +89,14 @@ class Repair(Protocol):
         ...
 
 
+class ChanceCheck(Protocol):
+    """After line 11: ``(q_par (J,), column, dq (P, J)) -> bool``, the primitive meets P(collision) ≤ ε."""
+
+    def __call__(self, q_par: np.ndarray, col: int, traj: np.ndarray) -> bool:
+        """Whether the (already collision-free) primitive q_par + traj is accepted."""
+        ...
+
+
 #: After line 28: ``(tree, path) -> (new path, motion checks spent)``; may add nodes to the tree.
 PostProcess = Callable[[Tree, list[int]], tuple[list[int], int]]
 
@@ -133,6 +143,7 @@ class Strategies:
     child_tilt: ChildTilt | None = None
     repair: Repair | None = None
     postprocess: PostProcess | None = None
+    chance: ChanceCheck | None = None
 
     @classmethod
     def paper(cls, dq: np.ndarray) -> Strategies:

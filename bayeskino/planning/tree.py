@@ -19,7 +19,9 @@ strategy each selects:
 * ``batch_children``: B children per extension, one ``is_valid`` call
   (:class:`~bayeskino.planning.algorithm1.TreeLimits`);
 * ``draws``: one posterior draw of T per tree or per extension
-  (:class:`~bayeskino.planning.algorithm1.ChildPMF`).
+  (:class:`~bayeskino.planning.algorithm1.ChildPMF`);
+* ``chance_epsilon < 1``: a primitive is accepted only when its collision probability under the
+  calibrated-σ deviation model is ≤ ε (:class:`~bayeskino.planning.chance.ChanceConstraint`).
 
 Same seed, same plan: all randomness comes from ``numpy.random.default_rng(seed)``.
 """
@@ -43,6 +45,7 @@ from bayeskino.containers import (
 from bayeskino.errors import ConfigError, GoalUnreachableError, InvalidStartError, SampleSpaceError, ValidationError
 from bayeskino.interfaces import ClearanceFn, EndEffectorFn, MotionValidator, StateValidityChecker
 from bayeskino.planning.algorithm1 import ChildPMF, GoalTest, TreeLimits, grow
+from bayeskino.planning.chance import ChanceConstraint, std_table
 from bayeskino.planning.deform import bump_basis
 from bayeskino.planning.extend import CollisionRepair, Deformation, EndpointModel
 from bayeskino.planning.informed import Informed
@@ -135,6 +138,7 @@ def plan(
     seed: int,
     termination: Termination | None = None,
     clearance: ClearanceFn | None = None,
+    chance_clearance: ClearanceFn | None = None,
 ) -> Plan:
     """Plan one task slice with Algorithm 1 and the strategies ``config`` selects (module docstring).
 
@@ -152,6 +156,11 @@ def plan(
         clearance: ``(B, J) -> (B,)`` signed obstacle clearance beyond the margin, m, for
             ``config.repair``; default ``is_valid.clearance`` when ``is_valid`` has one
             (:func:`bayeskino.robot.make_validity` attaches it).
+        chance_clearance: ``(B, J) -> (B,)`` clearance of the chance constraint
+            (``config.chance_epsilon < 1``), m; its ``lever_arms`` attribute ((J,) m), when it has
+            one, enables the certificate of :mod:`~bayeskino.planning.chance`. Default
+            ``is_valid.chance_clearance`` (``make_validity`` attaches one with a 0.5 m cap), else
+            the repair's clearance.
 
     Returns:
         A :class:`Plan`: status, path of (type, variant), stitched joint path q (T, J), the tree,
@@ -161,7 +170,8 @@ def plan(
         InvalidStartError: start in collision or outside the joint limits.
         GoalUnreachableError: goal outside the workspace ball.
         SampleSpaceError: space and library disagree, or an unknown start state.
-        ConfigError: ``config.repair`` without a clearance callable.
+        ConfigError: ``config.repair`` (or ``config.chance_epsilon < 1``) without a clearance
+            callable; ``chance_epsilon < 1`` with variants that have no ``std``.
     """
     t_start = time.perf_counter()
     if config.repair:
@@ -172,6 +182,25 @@ def plan(
                 "callables with bayeskino.robot.make_validity (it attaches is_valid.clearance)."
             )
     dq = variant_table(space, library)  # (V, P, J)
+    chance = None
+    if config.chance_epsilon < 1.0:
+        chance_clearance = next(
+            (c for c in (chance_clearance, getattr(is_valid, "chance_clearance", None), clearance,
+                         getattr(is_valid, "clearance", None)) if c is not None),
+            None,
+        )  # fmt: skip
+        if chance_clearance is None:
+            raise ConfigError(
+                "PlannerConfig.chance_epsilon < 1 needs a clearance callable: pass chance_clearance=... to plan(), or "
+                "build the callables with bayeskino.robot.make_validity (it attaches is_valid.chance_clearance)."
+            )
+        arms = getattr(chance_clearance, "lever_arms", None)
+        chance = ChanceConstraint(
+            std=std_table(space, library), epsilon=config.chance_epsilon, clearance=chance_clearance,
+            step=config.waypoint_step, samples=config.chance_samples, confidence=config.chance_confidence,
+            rng=np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0]),
+            lever_arms=None if arms is None else np.asarray(arms, float),
+        )  # fmt: skip
     ee0 = _check_problem(problem, library, is_valid, ee_position)
     stop = from_config(config) if termination is None else termination
     rng = np.random.default_rng(seed)
@@ -189,7 +218,7 @@ def plan(
 
     strategies = _strategies(
         config, space, library, dq, goal, select_child, p_start=p_start, d_root=d_root, is_valid=is_valid,
-        check_motion=check_motion, clearance=clearance,
+        check_motion=check_motion, clearance=clearance, chance=chance,
     )  # fmt: skip
     limits = TreeLimits(config.max_children, config.max_depth, config.waypoint_step, config.batch_children)
     g = grow(
@@ -215,9 +244,10 @@ def _strategies(
     is_valid: StateValidityChecker,
     check_motion: MotionValidator,
     clearance: ClearanceFn | None,
+    chance: ChanceConstraint | None = None,
 ) -> Strategies:
     """The strategies ``config`` selects: the paper's (:meth:`Strategies.paper`) where an option is off."""
-    out = Strategies.paper(dq)
+    out = replace(Strategies.paper(dq), chance=chance)
     deforming = config.goal_completion or config.perturbations > 0
     ends = EndpointModel.from_library(library) if deforming or config.repair else None
     if config.node_selection == "informed":
@@ -233,8 +263,9 @@ def _strategies(
         out = replace(out, repair=CollisionRepair(space, ends, bumps, clearance, is_valid, goal, config))
     if config.postprocess == "shortcut":
         shortcut = Shortcut(
-            dq, space.variant_state, select_child, goal, check_motion, config.waypoint_step, config.shortcut_rounds
-        )
+            dq, space.variant_state, select_child, goal, check_motion, config.waypoint_step, config.shortcut_rounds,
+            chance,
+        )  # fmt: skip
         out = replace(out, postprocess=shortcut)
     return out
 

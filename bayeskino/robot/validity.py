@@ -12,7 +12,7 @@ from bayeskino.robot.collision import CollisionChecker, capsule_points, resolve_
 from bayeskino.robot.geometry import point_segment_distance2_cf, segment_box_sdf
 from bayeskino.robot.meshes import TriangleMesh, points_inside, segment_mesh_distance
 
-__all__ = ["make_clearance", "make_validity"]
+__all__ = ["CHANCE_CAP", "lever_arms", "make_clearance", "make_validity"]
 
 
 def make_validity(
@@ -37,7 +37,8 @@ def make_validity(
     for the planner's null-space repair. ``is_valid`` also carries ``is_valid.checker`` (the
     :class:`CollisionChecker`) and ``is_valid.clearance`` (:func:`make_clearance` with the same
     margin), which the planner's collision repair uses when no clearance is passed to it
-    explicitly.
+    explicitly, and ``is_valid.chance_clearance`` (the same with a :data:`CHANCE_CAP` cap, and
+    its ``lever_arms`` (J,) m, :func:`lever_arms`) for the chance constraint.
 
     Args:
         robot_or_spec: a :class:`~bayeskino.containers.RobotSpec` or a :class:`~bayeskino.robot.Robot`.
@@ -92,7 +93,53 @@ def make_validity(
     ee_position.task_points = task_points  # type: ignore[attr-defined]
     is_valid.checker = checker  # type: ignore[attr-defined]
     is_valid.clearance = make_clearance(spec, scene, margin=margin)  # type: ignore[attr-defined]
+    chance = make_clearance(spec, scene, margin=margin, cap=CHANCE_CAP)
+    chance.lever_arms = lever_arms(spec)  # type: ignore[attr-defined]
+    is_valid.chance_clearance = chance  # type: ignore[attr-defined]
     return is_valid, check_motion, ee_position
+
+
+#: Cap of the chance constraint's clearance, m: its certificate needs the clearance up to
+#: r_ε ‖R ⊙ σ‖ (tens of cm), which the repair's 5 cm cap would hide behind a lower bound.
+CHANCE_CAP = 0.5
+
+
+def lever_arms(robot_or_spec: object) -> np.ndarray:
+    """(J,) R_j, m: no capsule point beyond joint j is ever farther than R_j from the joint's origin.
+
+    For joint j (its child link j + 1 of the serial chain) and a capsule on link k beyond it,
+    the distance from joint j's origin to a capsule end point is at most the sum of the
+    distances between consecutive joint origins from j to the joint that moves link k, plus the
+    end point's distance from that joint's origin — each a distance within one rigid link, the
+    same in every configuration (measured at q = 0). So a joint change δ moves every capsule point
+    by at most Σ_j R_j |δ_j| (the origin lies on the axis), and any clearance by as much: the
+    Lipschitz bound the planner's chance certificate uses (:mod:`bayeskino.planning.chance`).
+    Capsules on links before joint j do not move with it.
+
+    Args:
+        robot_or_spec: a :class:`~bayeskino.containers.RobotSpec` or a :class:`~bayeskino.robot.Robot`
+            (a serial chain: link l + 1 is the child of joint l, fixed links after the last joint).
+
+    Returns:
+        (J,) lever arms, m.
+    """
+    spec = resolve_spec(robot_or_spec)
+    nj = spec.num_joints
+    q0 = np.zeros((1, nj))
+    frames = npchain.fk(spec, q0)[0]  # (L, 4, 4)
+    origin = frames[:, :3, 3]
+    a, b = capsule_points(spec, q0)  # (1, C, 3)
+    hop = np.concatenate([[0.0], np.linalg.norm(np.diff(origin[1 : nj + 1], axis=0), axis=1)])  # joint l-1 -> l
+    chain = np.cumsum(hop)  # chain[l] = Σ of origin hops from joint 0 to joint l (0-based joints)
+    arms = np.zeros(nj)
+    for c, link in enumerate(np.asarray(spec.capsule_link, int)):
+        mover = min(int(link), nj) - 1  # the joint that moves the capsule's link (-1: the base)
+        if mover < 0:
+            continue
+        reach = max(np.linalg.norm(a[0, c] - origin[mover + 1]), np.linalg.norm(b[0, c] - origin[mover + 1]))
+        for j in range(mover + 1):
+            arms[j] = max(arms[j], chain[mover] - chain[j] + reach)
+    return arms
 
 
 def make_clearance(robot_or_spec: object, scene: Scene, *, margin: float = 0.0, cap: float = 0.05) -> ClearanceFn:

@@ -135,6 +135,41 @@ for p in (p for p in task.plans if p.nodes.size):
         )
 
 # %% [markdown]
+# How safe is the plan when the arm executes it with the CNMP's own uncertainty? Each variant
+# carries its calibrated predictive σ (`Variant.std`); the deviation model of
+# `bayeskino.planning.chance` shifts a whole primitive by σ(s) ⊙ z with one z ~ N(0, I) per
+# primitive. Below: the collision frequency of 200 sampled executions of each primitive (exact
+# checker, obstacles and table within the planner's 1 cm margin), and what the chance constraint
+# decides for it at ε = 0.05
+# (`PlannerConfig(chance_epsilon=0.05)` makes the planner accept only such primitives; the
+# evaluation keeps ε = 1, the plain check: docs/evaluation.md, *Chance constraint*).
+
+# %%
+from bayeskino.planning.chance import ChanceConstraint, std_table
+from bayeskino.robot import CollisionChecker
+
+checker = CollisionChecker(spec, scene, margin=0.01, self_collision=False)  # what the planner's check counts
+rng = np.random.default_rng(0)
+print("slice  state  sampled collisions   ε = 0.05 check")
+for p in (p for p in task.plans if p.nodes.size):
+    lib, space = result.libraries[p.slice_name], result.spaces[p.slice_name]
+    chance = ChanceConstraint(
+        std_table(space, lib), 0.05, is_valid.chance_clearance, planner.waypoint_step, 64, 0.95,
+        np.random.default_rng(1), is_valid.chance_clearance.lever_arms,
+    )  # fmt: skip
+    for m, (state, variant) in enumerate(zip(p.states, p.variants, strict=True)):
+        rows = p.q[p.segment_bounds[m] : p.segment_bounds[m + 1] + 1]
+        sd = lib.variants_of(int(state))[int(variant)].std
+        z = rng.standard_normal((200, rows.shape[1]))
+        hit = checker.in_collision((rows[None] + sd[None] * z[:, None]).reshape(-1, rows.shape[1]))
+        freq = hit.reshape(200, -1).any(axis=1).mean()
+        col = int(np.flatnonzero((space.states[space.variant_state] == state) & (space.variant_index == variant))[0])
+        verdict = chance.check(rows[0], col, rows - rows[0])
+        how = "certified" if verdict.certified else f"{verdict.collisions}/{verdict.samples} drawn paths collide"
+        decision = "accept" if verdict.accepted else "reject"
+        print(f"{p.slice_name:5s}  {int(state):5d}  {freq:6.1%}               {decision} ({how})")
+
+# %% [markdown]
 # The generated end-effector path (blue) beside the demonstrations (green):
 
 # %%

@@ -30,21 +30,13 @@ def load_stages(quick: bool, seed: int = 0):
 
 
 def task_inputs(result):
-    """Start posture, slice goals and the evaluation scenes' candidate obstacles."""
-    from bayeskino.containers import SLICE_GOALS
-    from bayeskino.demos.task import bartender_task, mean_start_posture
+    """Start posture, slice goals (the run's ``PipelineResult.task``) and the evaluation scenes' candidate obstacles."""
     from bayeskino.evaluation.protocol import ObstacleProtocol, make_candidate_obstacles
-    from bayeskino.kinematics import gen3_spec
 
-    spec = gen3_spec()
-    demos = result.demos
-    geometry = bartender_task(spec)
-    goals_by_name = {k: np.mean(np.asarray(v), axis=0) for k, v in demos.goals.items()} or dict(geometry.goals)
+    task = result.task
     slices = tuple(result.spaces)
-    goals = {s: goals_by_name[SLICE_GOALS[s]] for s in slices}
-    start_q = mean_start_posture(demos, spec.continuous)
-    candidates = make_candidate_obstacles(demos, spec, ObstacleProtocol(), seed=1)
-    return spec, slices, goals, start_q, candidates
+    candidates = make_candidate_obstacles(result.demos, task.spec, ObstacleProtocol(), seed=1)
+    return task.spec, slices, {s: task.goals[s] for s in slices}, task.start_q, candidates
 
 
 def main() -> None:

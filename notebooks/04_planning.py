@@ -63,16 +63,13 @@ print(scene.name, [o.name for o in scene.obstacles])
 # %%
 import numpy as np
 
-from bayeskino.containers import SLICE_GOALS, PlannerConfig
-from bayeskino.demos.task import mean_start_posture
-from bayeskino.kinematics import gen3_spec
+from bayeskino.containers import PlannerConfig
 from bayeskino.planning import plan_task
 from bayeskino.robot import make_validity
 
-spec = gen3_spec()
+# what the evaluation plans from: the robot, the demonstrations' mean start posture and goals
+spec, goals, start_q = result.task.spec, dict(result.task.goals), result.task.start_q
 demos = result.demos
-goals = {s: demos.goals[SLICE_GOALS[s]].mean(axis=0) for s in result.spaces}
-start_q = mean_start_posture(demos, spec.continuous)
 is_valid, check_motion, ee_position = make_validity(spec, scene, margin=0.01, step=0.02)
 planner = PlannerConfig(node_selection="informed", postprocess="shortcut")
 task = plan_task(

@@ -276,6 +276,12 @@ PLACE_TYPES = {
 PLACE_DURATIONS = {1: 60.0, 3: 60.0, 4: 100.0, 6: 60.0, 8: 60.0}
 
 
+#: The reach tests' start posture (rad), goal point (m) and two circles off the direct route (x, y, r).
+REACH_Q0 = np.array([0.0, 0.5, 0.5])
+REACH_GOAL = np.array([0.3, 1.0, 0.0])
+REACH_EASY = np.array([[0.9, -0.3, 0.1], [-0.5, 0.5, 0.1]])
+
+
 def reach_space_and_library():
     """The planning tests' reach slice: the sample space of a toy posterior and library (seeds 0, 1, 0)."""
     from bayeskino.planning import build_sample_space

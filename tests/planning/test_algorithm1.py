@@ -7,6 +7,9 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from _toys import REACH_EASY as EASY
+from _toys import REACH_GOAL as GOAL
+from _toys import REACH_Q0 as Q0
 from _toys import (
     CircleWorld,
     ee_position,
@@ -19,9 +22,6 @@ from bayeskino.planning.algorithm1 import ChildPMF, GoalTest, TreeLimits, grow
 from bayeskino.planning.motions import variant_table
 from bayeskino.planning.strategies import Strategies, UniformNodes
 
-Q0 = np.array([0.0, 0.5, 0.5])
-GOAL = np.array([0.3, 1.0, 0.0])
-EASY = np.array([[0.9, -0.3, 0.1], [-0.5, 0.5, 0.1]])
 CFG = PlannerConfig(max_iterations=600, time_limit_s=None, waypoint_step=0.05)
 
 

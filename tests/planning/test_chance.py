@@ -7,6 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from _toys import LINKS, CircleWorld, ee_position, fk_points, reach_space_and_library
+from _toys import REACH_EASY as EASY
+from _toys import REACH_GOAL as GOAL
+from _toys import REACH_Q0 as Q0
 
 from bayeskino.containers import PlannerConfig, PlanningProblem
 from bayeskino.errors import ConfigError
@@ -137,9 +140,6 @@ def test_gen3_lever_arms_bound_the_clearance_change():
 
 # --- in the planner -------------------------------------------------------------------------------
 
-Q0 = np.array([0.0, 0.5, 0.5])
-GOAL = np.array([0.3, 1.0, 0.0])
-EASY = np.array([[0.9, -0.3, 0.1], [-0.5, 0.5, 0.1]])
 CFG = PlannerConfig(max_iterations=600, time_limit_s=None, waypoint_step=0.05)
 
 

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _toys import REACH_EASY as EASY
+from _toys import REACH_GOAL as GOAL
+from _toys import REACH_Q0 as Q0
 from _toys import REACH_REF, REACH_T, REACH_TYPES, CircleWorld, ee_position, fcl_contact, make_library, make_posterior
 
 from bayeskino.containers import PlannerConfig, PlanningProblem
@@ -11,9 +14,6 @@ from bayeskino.interfaces import densify
 from bayeskino.planning import build_sample_space, plan
 from bayeskino.planning.deform import complete_to_goal, deform, mahalanobis, min_jerk_blend, sample_offsets
 
-Q0 = np.array([0.0, 0.5, 0.5])
-GOAL = np.array([0.3, 1.0, 0.0])
-EASY = np.array([[0.9, -0.3, 0.1], [-0.5, 0.5, 0.1]])
 BASE = PlannerConfig(max_iterations=400, time_limit_s=None, waypoint_step=0.05, node_selection="informed")
 DEFORM = PlannerConfig(
     max_iterations=400, time_limit_s=None, waypoint_step=0.05, node_selection="informed",

@@ -17,6 +17,8 @@ from _toys import (
     make_library,
     make_posterior,
 )
+from _toys import REACH_GOAL as GOAL
+from _toys import REACH_Q0 as Q0
 
 from bayeskino.containers import PlannerConfig, PlanningProblem
 from bayeskino.errors import ConfigError
@@ -114,8 +116,6 @@ def test_repair_moves_the_endpoint_within_its_bound_when_the_end_collides():
 
 # --- in the planner ---------------------------------------------------------------------------
 
-Q0 = np.array([0.0, 0.5, 0.5])
-GOAL = np.array([0.3, 1.0, 0.0])
 BASE = PlannerConfig(max_iterations=150, time_limit_s=None, waypoint_step=0.05, node_selection="informed")
 REPAIR = dataclasses.replace(BASE, repair=True, repair_max_offset=0.4)
 

@@ -20,6 +20,7 @@ from _toys import (
     make_posterior,
     toy_spec,
 )
+from _toys import REACH_Q0 as Q0
 
 from bayeskino.containers import PlannerConfig
 from bayeskino.errors import PlanningError
@@ -27,7 +28,6 @@ from bayeskino.interfaces import densify
 from bayeskino.planning import build_sample_space, plan_task
 from bayeskino.timing import time_plan
 
-Q0 = np.array([0.0, 0.5, 0.5])
 OBST = np.array([[0.9, -0.3, 0.1], [-0.5, 0.5, 0.1]])
 CFG = PlannerConfig(max_iterations=600, time_limit_s=None, waypoint_step=0.05, node_selection="informed")
 

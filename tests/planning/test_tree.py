@@ -14,15 +14,15 @@ from _toys import (
     make_posterior,
     reach_space_and_library,
 )
+from _toys import REACH_EASY as EASY
+from _toys import REACH_GOAL as GOAL
+from _toys import REACH_Q0 as Q0
 
 from bayeskino.containers import PlannerConfig, PlanningProblem, PlanStatus
 from bayeskino.errors import GoalUnreachableError, InvalidStartError, SampleSpaceError, ValidationError
 from bayeskino.interfaces import densify
 from bayeskino.planning import Termination, build_sample_space, max_iterations, plan, time_limit
 
-Q0 = np.array([0.0, 0.5, 0.5])
-GOAL = np.array([0.3, 1.0, 0.0])
-EASY = np.array([[0.9, -0.3, 0.1], [-0.5, 0.5, 0.1]])
 # a closed ring of 10 circles around the goal: the tip cannot get in without a link crossing it
 RING = np.array(
     [

@@ -61,8 +61,6 @@ __all__ = [
     "stage_keys",
 ]
 
-_Stages = StageCache  # the name tests and scripts used before the cache had its module
-
 
 def stage_keys(
     config: PipelineConfig,

@@ -23,11 +23,11 @@ from bayeskino.pipeline import (
     STAGE_SOURCES,
     PipelineConfig,
     StageRecord,
-    _Stages,
     cache_key,
     stage_code_hashes,
     stage_keys,
 )
+from bayeskino.stage_cache import StageCache
 
 PACKAGE = Path(__file__).resolve().parents[1] / "bayeskino"
 ALL = {"demos", "hsmm-pick", "hsmm-place", "hsmm-reset", "library-pick", "library-place", "library-reset", "trials"}
@@ -235,19 +235,19 @@ def test_the_cache_records_which_code_computed_a_stage(tmp_path: Path) -> None:
         calls.append(1)
         return _tiny_demos()
 
-    first = _Stages(tmp_path, force=False, code=code)
+    first = StageCache(tmp_path, force=False, code=code)
     first.get("demos", "k1", compute, DemoSet)
     rec = first.records["demos"]
     assert not rec.reused and rec.code_hash == code["demos"] and rec.key == "k1"
     meta = json.loads((tmp_path / "demos-k1.json").read_text())
     assert meta["code_hash"] == code["demos"] and meta["computed_at"] == rec.computed_at
 
-    second = _Stages(tmp_path, force=False, code=code)
+    second = StageCache(tmp_path, force=False, code=code)
     second.get("demos", "k1", compute, DemoSet)
     assert len(calls) == 1 and second.reused == ["demos"]
     assert second.records["demos"] == dataclasses.replace(rec, reused=True)
 
-    fresh = _Stages(tmp_path, force=True, code=code)
+    fresh = StageCache(tmp_path, force=True, code=code)
     fresh.get("demos", "k1", compute, DemoSet)
     assert len(calls) == 2 and fresh.reused == [] and not fresh.records["demos"].reused
 

@@ -175,7 +175,7 @@ def _panel_obstacles(scene: Any) -> tuple[np.ndarray, list[tuple[np.ndarray, np.
         elif o.kind == "box":
             meshes.append(((corners * np.asarray(o.size)) @ rot.T + pos, box_faces))
         else:
-            meshes.append((np.asarray(o.vertices, float) @ rot.T + pos, np.asarray(o.faces, np.int64)))
+            meshes.append((o.world_vertices, np.asarray(o.faces, np.int64)))
     return np.array(spheres, float).reshape(-1, 4), meshes
 
 

@@ -170,6 +170,16 @@ class Obstacle:
         return self.pose[:3, 3]
 
     @property
+    def world_vertices(self) -> np.ndarray:
+        """(V, 3) a mesh's vertices in the world frame (mapped through its pose), m.
+
+        Raises:
+            ValidationError: the obstacle is not a mesh.
+        """
+        check(self.kind == "mesh" and self.vertices is not None, self, f"{self.name!r} is a {self.kind}, not a mesh.")
+        return self.vertices @ self.pose[:3, :3].T + self.pose[:3, 3]
+
+    @property
     def is_solid(self) -> bool:
         """Spheres, boxes and closed meshes (:func:`is_closed_mesh`) are solids; an open mesh is a surface."""
         return self.kind != "mesh" or is_closed_mesh(self.faces)  # type: ignore[arg-type]

@@ -115,20 +115,18 @@ class FCLCollisionChecker:
         self._base_ids = np.flatnonzero(base)
         self._world = fcl.DynamicAABBTreeCollisionManager()  # everything except the table
         self._table = fcl.DynamicAABBTreeCollisionManager()
-        self._obstacles = [fcl.CollisionObject(_obstacle_geometry(o), fcl.Transform(o.pose[:3, :3], o.pose[:3, 3]))
-                           for o in scene.obstacles]  # fmt: skip
+        self._obstacles = [obstacle_object(o) for o in scene.obstacles]
         self._world.registerObjects(self._obstacles)
         # Closed meshes as world-frame triangles, for the inside test; (obstacle index, triangles).
         self._solids = [
-            (k, (o.vertices @ o.pose[:3, :3].T + o.pose[:3, 3])[o.faces])
+            (k, o.world_vertices[o.faces])
             for k, o in enumerate(scene.obstacles)
             if o.kind == "mesh" and is_closed_mesh(o.faces)
         ]
         self._world.setup()
         self._table_obj = None
         if scene.table is not None:
-            t = scene.table
-            self._table_obj = fcl.CollisionObject(_obstacle_geometry(t), fcl.Transform(t.pose[:3, :3], t.pose[:3, 3]))
+            self._table_obj = obstacle_object(scene.table)
             self._table.registerObjects([self._table_obj])
             self._table.setup()
         self._arm = fcl.DynamicAABBTreeCollisionManager()

@@ -59,7 +59,7 @@ class TriangleMesh:
         """The world-frame triangles of a mesh obstacle (its vertices mapped through its pose)."""
         if obstacle.kind != "mesh" or obstacle.vertices is None or obstacle.faces is None:
             raise ValueError(f"obstacle {obstacle.name!r} is not a mesh.")
-        v = obstacle.vertices @ obstacle.pose[:3, :3].T + obstacle.pose[:3, 3]
+        v = obstacle.world_vertices
         tri = v[obstacle.faces]  # (F, 3, 3)
         centroid = tri.mean(axis=1)
         radius = np.linalg.norm(tri - centroid[:, None], axis=2).max(axis=1)

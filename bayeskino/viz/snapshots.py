@@ -112,7 +112,7 @@ def _draw_obstacle(ax: plt.Axes, o: Obstacle, color: str, alpha: float) -> None:
                 if np.sum(np.abs(corners[i] - corners[j]) > 1e-12) == 1:
                     ax.plot(*world[[i, j]].T, color=color, linewidth=0.8, alpha=alpha)
     else:
-        world = np.asarray(o.vertices) @ o.pose[:3, :3].T + o.pose[:3, 3]  # the vertices are in the obstacle frame
+        world = o.world_vertices
         ax.scatter(*world.T, s=1, color=color, alpha=alpha)
 
 

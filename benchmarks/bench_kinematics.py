@@ -1,8 +1,10 @@
-"""FK and collision-check throughput on the Gen3: pytorch-kinematics vs the numpy fast path, FCL vs analytic.
+"""FK and collision-check throughput on the Gen3: pytorch-kinematics vs numpy FK, FCL vs analytic (numpy and compiled).
 
 Run: ``python benchmarks/bench_kinematics.py`` (torch with one thread; about a minute).
 The scene is the bartender table plus two random spheres and a random box; configurations are
-uniform within the joint limits. Collision figures include FK for both checkers.
+uniform within the joint limits. Collision figures include FK for every checker; "compiled" is
+the numba kernel of :mod:`bayeskino.robot.kernels` (one configuration at a time, early exits;
+the same verdicts as the numpy analytic checker).
 """
 
 # ruff: noqa: E402  (BLAS thread variables must be set before numpy is imported)
@@ -23,6 +25,7 @@ from rich.table import Table
 from bayeskino import kinematics
 from bayeskino.containers.robot import Obstacle, Scene
 from bayeskino.robot import CollisionChecker, FCLCollisionChecker, Robot
+from bayeskino.robot.compiled import compiled_validity
 from bayeskino.scenes import bartender_table
 
 
@@ -59,25 +62,30 @@ def main() -> None:
     spec = robot.spec
     sc = scene(0)
     fast, oracle = CollisionChecker(spec, sc), FCLCollisionChecker(spec, sc)
+    compiled = compiled_validity(spec, fast, 0.02)[0]  # is_valid: limits (all within here) and collision
     q_all = kinematics.sample_configurations(spec, max(args.batches), seed=1)
     agree = np.mean(fast.in_collision(q_all[:2000]) == oracle.in_collision(q_all[:2000]))
+    same = np.array_equal(compiled(q_all), ~fast.in_collision(q_all))
 
     table = Table(title="Gen3 kinematics and collision throughput (configurations / s, incl. FK)")
-    for col in ("batch", "FK pk", "FK numpy", "numpy / pk", "coll. FCL", "coll. analytic", "analytic / FCL"):
+    for col in ("batch", "FK pk", "FK numpy", "numpy / pk", "coll. FCL", "coll. analytic", "analytic / FCL",
+                "coll. compiled", "compiled / analytic"):  # fmt: skip
         table.add_column(col, justify="right")
     for b in args.batches:
         q = q_all[:b]
         fk_pk, fk_np = rate(robot.fk, q, args.min_time), rate(lambda x: kinematics.fk(spec, x), q, args.min_time)
         c_fcl, c_an = rate(oracle.in_collision, q, args.min_time), rate(fast.in_collision, q, args.min_time)
+        c_jit = rate(compiled, q, args.min_time)
         table.add_row(
             f"{b:,}", f"{fk_pk:,.0f}", f"{fk_np:,.0f}", f"{fk_np / fk_pk:.1f}x", f"{c_fcl:,.0f}", f"{c_an:,.0f}",
-            f"{c_an / c_fcl:.1f}x",
+            f"{c_an / c_fcl:.1f}x", f"{c_jit:,.0f}", f"{c_jit / c_an:.1f}x",
         )  # fmt: skip
-    console = Console()
+    console = Console(width=200)
     console.print(table)
     console.print(
         f"scene: table + 2 spheres + 1 box; {np.mean(fast.in_collision(q_all)):.1%} of the configurations collide; "
-        f"analytic and FCL verdicts agree on {agree:.2%} of 2,000."
+        f"analytic and FCL verdicts agree on {agree:.2%} of 2,000; compiled and numpy analytic verdicts "
+        f"{'are identical' if same else 'DIFFER'} on all {len(q_all):,}."
     )
 
 

@@ -8,7 +8,9 @@ from bayeskino import kinematics as npchain
 from bayeskino.containers.robot import Scene
 from bayeskino.errors import ValidationError
 from bayeskino.interfaces import ClearanceFn, EndEffectorFn, MotionValidator, StateValidityChecker, densify
+from bayeskino.robot._jit import resolve_kernel
 from bayeskino.robot.collision import CollisionChecker, capsule_points, resolve_spec
+from bayeskino.robot.compiled import compiled_clearance, compiled_validity
 from bayeskino.robot.geometry import point_segment_distance2_cf, segment_box_sdf
 from bayeskino.robot.meshes import TriangleMesh, points_inside, segment_mesh_distance
 
@@ -22,6 +24,7 @@ def make_validity(
     margin: float = 0.0,
     step: float = 0.02,
     self_collision: bool = True,
+    kernel: str | None = None,
 ) -> tuple[StateValidityChecker, MotionValidator, EndEffectorFn]:
     """Build ``(is_valid, check_motion, ee_position)`` for the planner (numpy FK + analytic collision).
 
@@ -46,6 +49,10 @@ def make_validity(
         margin: safety margin, m.
         step: densification step for ``check_motion``, rad.
         self_collision: check self-collision pairs.
+        kernel: ``"compiled"`` (numba kernels, :mod:`bayeskino.robot.compiled`: the same
+            verdicts, positions within 1e-12 m) or ``"numpy"`` (the vectorised numpy kernels);
+            None: ``$BAYESKINO_KERNEL``, else ``"compiled"`` where numba is installed
+            (:func:`bayeskino.robot._jit.resolve_kernel`).
 
     Returns:
         The three callables of :mod:`bayeskino.interfaces`.
@@ -53,8 +60,11 @@ def make_validity(
     spec = resolve_spec(robot_or_spec)
     if not (np.isfinite(step) and step > 0):
         raise ValidationError(f"step must be a positive angle in rad, got {step}.")
+    kernel = resolve_kernel(kernel)
     checker = CollisionChecker(spec, scene, margin=margin, self_collision=self_collision)
     nj = spec.num_joints
+    if kernel == "compiled":
+        fast_valid, fast_motion, fast_frame = compiled_validity(spec, checker, step)
 
     def _batch(q: np.ndarray, what: str) -> np.ndarray:
         q = np.asarray(q, dtype=float)
@@ -65,6 +75,8 @@ def make_validity(
     def is_valid(q: np.ndarray, /) -> np.ndarray:
         """(B, J) rad -> (B,) bool: finite, within limits, collision-free."""
         q = _batch(q, "is_valid")
+        if kernel == "compiled":
+            return fast_valid(q)
         ok = np.all(np.isfinite(q), axis=1) & np.all((q >= spec.q_min) & (q <= spec.q_max), axis=1)
         if np.any(ok):
             idx = np.flatnonzero(ok)
@@ -74,12 +86,16 @@ def make_validity(
     def check_motion(q: np.ndarray, /) -> bool:
         """(T, J) rad -> True when the densified path is valid everywhere."""
         q = _batch(q, "check_motion")
+        if kernel == "compiled":
+            return fast_motion(q)  # non-finite waypoints: False
         if not np.all(np.isfinite(q)):
             return False
         return bool(np.all(is_valid(densify(q, step))))
 
     def ee_position(q: np.ndarray, /) -> np.ndarray:
         """(B, J) rad -> (B, 3) m end-effector positions."""
+        if kernel == "compiled":
+            return fast_frame(_batch(q, "ee_position"))[:, 3]
         return npchain.fk_columns(spec, _batch(q, "ee_position"), component_first=True)[spec.ee_index][1].T
 
     def task_points(q: np.ndarray, /) -> np.ndarray:
@@ -87,13 +103,16 @@ def make_validity(
 
         Three points fix the tool pose; the planner's null-space repair keeps them.
         """
+        if kernel == "compiled":
+            f = fast_frame(_batch(q, "task_points"))
+            return np.concatenate([f[:, 3], f[:, 3] + 0.1 * f[:, 0], f[:, 3] + 0.1 * f[:, 2]], axis=1)
         cols, pos = npchain.fk_columns(spec, _batch(q, "task_points"), component_first=True)[spec.ee_index]
         return np.concatenate([pos, pos + 0.1 * cols[0], pos + 0.1 * cols[2]]).T
 
     ee_position.task_points = task_points  # type: ignore[attr-defined]
     is_valid.checker = checker  # type: ignore[attr-defined]
-    is_valid.clearance = make_clearance(spec, scene, margin=margin)  # type: ignore[attr-defined]
-    chance = make_clearance(spec, scene, margin=margin, cap=CHANCE_CAP)
+    is_valid.clearance = make_clearance(spec, scene, margin=margin, kernel=kernel)  # type: ignore[attr-defined]
+    chance = make_clearance(spec, scene, margin=margin, cap=CHANCE_CAP, kernel=kernel)
     chance.lever_arms = lever_arms(spec)  # type: ignore[attr-defined]
     is_valid.chance_clearance = chance  # type: ignore[attr-defined]
     return is_valid, check_motion, ee_position
@@ -142,7 +161,9 @@ def lever_arms(robot_or_spec: object) -> np.ndarray:
     return arms
 
 
-def make_clearance(robot_or_spec: object, scene: Scene, *, margin: float = 0.0, cap: float = 0.05) -> ClearanceFn:
+def make_clearance(
+    robot_or_spec: object, scene: Scene, *, margin: float = 0.0, cap: float = 0.05, kernel: str | None = None
+) -> ClearanceFn:
     """Build ``clearance(q (B, J)) -> (B,)``: signed distance of the arm to the nearest obstacle, minus ``margin``, m.
 
     Spheres and boxes (the table included, not against the base capsules, as in
@@ -159,6 +180,7 @@ def make_clearance(robot_or_spec: object, scene: Scene, *, margin: float = 0.0, 
         scene: obstacles and table.
         margin: safety margin subtracted from the distances, m.
         cap: distance beyond which box pairs report only a lower bound, m (> 0).
+        kernel: ``"compiled"`` or ``"numpy"`` (as in :func:`make_validity`; None: the default).
 
     Returns:
         The clearance callable of :mod:`bayeskino.interfaces` (``ClearanceFn``).
@@ -180,6 +202,11 @@ def make_clearance(robot_or_spec: object, scene: Scene, *, margin: float = 0.0, 
     for o, is_table in boxes:
         caps = np.flatnonzero(~base) if is_table else np.arange(radius.size)
         box_items.append((o.pose[:3, :3], o.pose[:3, 3], 0.5 * np.asarray(o.size, float), caps))
+    fast = (
+        compiled_clearance(spec, box_items, (sph_c, sph_r), meshes, margin=margin, cap=cap)
+        if resolve_kernel(kernel) == "compiled"
+        else None
+    )
 
     def clearance(q: np.ndarray, /) -> np.ndarray:
         """(B, J) rad -> (B,) m signed clearance to the obstacles beyond the margin."""
@@ -189,6 +216,8 @@ def make_clearance(robot_or_spec: object, scene: Scene, *, margin: float = 0.0, 
         out = np.full(q.shape[0], np.inf)
         if q.shape[0] == 0:
             return out
+        if fast is not None:
+            return fast(q)
         a, b = capsule_points(spec, q, component_first=True)  # (3, C, B)
         if sph_r.size:
             d2 = point_segment_distance2_cf(sph_c.T[:, None, :, None], a[:, :, None], b[:, :, None])  # (C, S, B)

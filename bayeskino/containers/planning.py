@@ -204,6 +204,11 @@ class PlannerConfig:
             cannot accept (more when ε is small: ⌈ln(1/α)/ε⌉).
         chance_confidence: 1 − α of the Monte Carlo decision: a primitive with k of n drawn
             paths colliding is accepted when Binom(k; n, ε) ≤ α.
+        legacy_loop: run Algorithm 1's loop as before issue 21's speed-ups: every candidate's
+            check points recomputed from ``q_par + dq`` and SELECT_CHILD drawn by
+            ``Generator.choice`` (instead of a variant's cached check points offset by
+            ``q_par``, equal up to rounding, and :func:`bayeskino.planning.sampling.choice_without_replacement`,
+            the same draws). Kept for the before/after benchmark (``benchmarks/bench_planning.py``).
     """
 
     max_children: int = 10
@@ -235,6 +240,7 @@ class PlannerConfig:
     chance_epsilon: float = 1.0
     chance_samples: int = 64
     chance_confidence: float = 0.95
+    legacy_loop: bool = False
 
     def __post_init__(self) -> None:
         for n in (

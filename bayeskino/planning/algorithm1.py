@@ -52,6 +52,7 @@ from bayeskino.containers import PlanStatus, SampleSpace
 from bayeskino.interfaces import EndEffectorFn, MotionValidator, StateValidityChecker
 from bayeskino.planning.motions import checkpoints
 from bayeskino.planning.nodes import Pool, Tree
+from bayeskino.planning.sampling import CheckpointCache, choice_without_replacement
 from bayeskino.planning.strategies import ChanceCheck, Repair, Strategies
 from bayeskino.planning.termination import Progress, Termination
 
@@ -127,12 +128,18 @@ class GoalTest:
 
 @dataclass(frozen=True)
 class TreeLimits:
-    """K, D and the check resolution of Algorithm 1, and the children drawn per extension."""
+    """K, D and the check resolution of Algorithm 1, the children drawn per extension, and the loop's variant.
+
+    ``legacy``: recompute every candidate's check points and draw with ``Generator.choice``
+    (``PlannerConfig.legacy_loop``); else cached check points and
+    :func:`~bayeskino.planning.sampling.choice_without_replacement` (same draws).
+    """
 
     max_children: int
     max_depth: int
     waypoint_step: float
     batch_children: int = 1
+    legacy: bool = False
 
 
 @dataclass(frozen=True)
@@ -157,18 +164,26 @@ def _in_collision(
     check_motion: MotionValidator,
     repair: Repair | None,
     chance: ChanceCheck | None = None,
+    cache: CheckpointCache | None = None,
 ) -> tuple[list[bool], list[bool], int, int]:
     """Line 11 for the candidates from ``q_par`` (J,): which are valid, which were repaired, the check counts.
 
     One candidate and no repair: ``check_motion`` of its checkpoints (the paper's test). Else one
     ``is_valid`` call over every candidate's checkpoints, and the repair of the failed ones
     (``trajs`` and ``cand_offs`` are updated in place where a repair succeeds). With a chance
-    constraint, a valid (or repaired) candidate must also pass it.
+    constraint, a valid (or repaired) candidate must also pass it. With a ``cache``, an
+    undeformed candidate (offset None: its column's variant) takes its cached check points.
 
     Returns:
         ``(ok, repaired, motion checks, state checks)``.
     """
-    paths = [checkpoints(q_par + t, step) for t in trajs]
+    if cache is None:
+        paths = [checkpoints(q_par + t, step) for t in trajs]
+    else:
+        paths = [
+            cache(q_par, c, t) if o is None else checkpoints(q_par + t, step)
+            for c, o, t in zip(cand_cols, cand_offs, trajs, strict=True)
+        ]
     n_motion, n_state = len(paths), sum(p.shape[0] for p in paths)
     repaired = [False] * len(paths)
     if not paths:  # the extension offered nothing to check
@@ -225,6 +240,7 @@ def grow(
     pool = Pool()
     pool.add(0, nodes.weight(d_root, -1, 0))  # 4: G.init(node)
     progress = Progress(start_time=start_time)
+    cache = None if limits.legacy else CheckpointCache(limits.waypoint_step)
     n_state_checks, n_motion_checks, n_iter = 1, 0, 0
     found = -1
     status = PlanStatus.TIMEOUT
@@ -253,14 +269,19 @@ def grow(
             continue
         # 8: children < K and depth < D hold for every pool node (line 17 and line 20 keep G so)
         b = int(min(limits.batch_children, max_k - tree.children[node], np.count_nonzero(w)))
-        cols = rng.choice(pmf.size, size=b, replace=False, p=w / total)  # 9: k, j = SELECT_CHILD(...), no replacement
+        # 9: k, j = SELECT_CHILD(...), without replacement
+        if limits.legacy:
+            cols = rng.choice(pmf.size, size=b, replace=False, p=w / total)
+        else:
+            cols = choice_without_replacement(rng, w / total, b)
         rem[cols] = False
         q_par = tree.q[node]
         cand_cols, cand_offs, trajs = ext.candidates(cols, q_par, rng)  # 10: Δq = E(k, j)
         # 11: IN_COLLISION(parentN.q + Δq), every waypoint of every candidate; then the repair, if any
         ok, repaired, n_motion, n_state = _in_collision(
-            q_par, cand_cols, cand_offs, trajs, limits.waypoint_step, is_valid, check_motion, repair, strategies.chance
-        )
+            q_par, cand_cols, cand_offs, trajs, limits.waypoint_step, is_valid, check_motion, repair, strategies.chance,
+            cache,
+        )  # fmt: skip
         n_motion_checks += n_motion
         n_state_checks += n_state
         good = [i for i, o in enumerate(ok) if o]  # 12: else (collision-free)

@@ -72,36 +72,50 @@ class Tree:
 
 
 class Pool:
-    """The sampling pool G with O(1) removal and a weight per node."""
+    """The sampling pool G with O(1) removal and a weight per node.
+
+    The weights live in a growing numpy array in the items' order, so a weighted draw costs one
+    ``cumsum`` over it instead of converting a list per draw (the same values in the same order:
+    the same draws).
+    """
 
     def __init__(self) -> None:
         self.items: list[int] = []
-        self.weights: list[float] = []
+        self._w = np.empty(64)
         self.pos: dict[int, int] = {}
 
     def __len__(self) -> int:
         return len(self.items)
 
+    @property
+    def weights(self) -> np.ndarray:
+        """(n,) the items' weights, in the items' order (a view)."""
+        return self._w[: len(self.items)]
+
     def add(self, node: int, weight: float = 1.0) -> None:
         """Put ``node`` in the pool with a selection weight."""
-        self.pos[node] = len(self.items)
+        n = len(self.items)
+        if n == self._w.size:
+            self._w = np.concatenate([self._w, np.empty(n)])
+        self.pos[node] = n
         self.items.append(node)
-        self.weights.append(weight)
+        self._w[n] = weight
 
     def remove(self, node: int) -> None:
         """Take ``node`` out of the pool (no-op when it is not there)."""
         i = self.pos.pop(node, None)
         if i is None:
             return
-        last, lw = self.items.pop(), self.weights.pop()
+        last = self.items.pop()
         if i < len(self.items):
-            self.items[i], self.weights[i] = last, lw
+            self.items[i] = last
+            self._w[i] = self._w[len(self.items)]
             self.pos[last] = i
 
     def choose(self, rng: np.random.Generator, weighted: bool) -> int:
         """A node drawn uniformly (one ``rng.integers``) or by weight (one ``rng.random``)."""
         if not weighted:
             return self.items[int(rng.integers(len(self.items)))]
-        w = np.asarray(self.weights)
-        c = np.cumsum(w)
-        return self.items[int(np.searchsorted(c, rng.random() * c[-1], side="right").clip(0, len(w) - 1))]
+        c = np.cumsum(self.weights)
+        i = int(np.searchsorted(c, rng.random() * c[-1], side="right"))
+        return self.items[min(max(i, 0), len(self.items) - 1)]

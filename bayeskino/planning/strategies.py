@@ -60,7 +60,11 @@ class Extension(Protocol):
     def candidates(
         self, cols: np.ndarray, q_par: np.ndarray, rng: np.random.Generator
     ) -> tuple[list[int], list[np.ndarray | None], list[np.ndarray]]:
-        """Per candidate: its column, its endpoint offset (J,) or None, its trajectory dq (P, J) rad."""
+        """Per candidate: its column, its endpoint offset (J,) or None, its trajectory dq (P, J) rad.
+
+        Offset None means the trajectory is the column's variant itself, undeformed (the loop
+        then reuses the variant's check points, :class:`~bayeskino.planning.sampling.CheckpointCache`).
+        """
         ...
 
     def keep(self, dist: np.ndarray, room: int) -> np.ndarray:

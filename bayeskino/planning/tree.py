@@ -222,7 +222,9 @@ def plan(
         config, space, library, dq, goal, select_child, p_start=p_start, d_root=d_root, is_valid=is_valid,
         check_motion=check_motion, clearance=clearance, chance=chance,
     )  # fmt: skip
-    limits = TreeLimits(config.max_children, config.max_depth, config.waypoint_step, config.batch_children)
+    limits = TreeLimits(
+        config.max_children, config.max_depth, config.waypoint_step, config.batch_children, config.legacy_loop
+    )
     g = grow(
         problem.start_q, d_root, space=space, select_child=select_child, goal=goal, limits=limits,
         strategies=strategies, is_valid=is_valid, check_motion=check_motion, stop=stop, rng=rng, start_time=t_start,

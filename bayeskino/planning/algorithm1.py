@@ -119,7 +119,8 @@ class GoalTest:
 
     def distance(self, q: np.ndarray) -> np.ndarray:
         """(B,) end-effector distance to the goal of (B, J) configurations, m."""
-        return np.linalg.norm(np.asarray(self.ee_position(q), float) - self.position, axis=1)
+        d = np.asarray(self.ee_position(q), float) - self.position
+        return np.sqrt(np.add.reduce(d * d, axis=1))  # np.linalg.norm(d, axis=1)'s own sum, without its checks
 
     def reached(self, dist: float, kidx: int, visits: int) -> bool:
         """Whether a node at ``dist`` m in state index ``kidx`` with path ``visits`` is a goal node."""
@@ -222,12 +223,15 @@ def grow(
     stop: Termination,
     rng: np.random.Generator,
     start_time: float,
+    checkpoint_cache: CheckpointCache | None = None,
 ) -> Growth:
     """Run Algorithm 1 from q0 (J,) rad, ``d_root`` m from the goal, until a goal node or a stop.
 
     ``space`` gives each column's state (``variant_state``) and the dead ends; ``stop`` sees the
     iterations and the tree size (``start_time``: ``time.perf_counter()`` at the start of the
     query). The start must have been checked already (it counts as one state check).
+    ``checkpoint_cache``: the undeformed variants' check points to reuse (a cache of the
+    strategies' variant table at ``limits.waypoint_step``; default a fresh one).
 
     Returns:
         The tree, the path (node indices, root excluded) to the goal node — or, when none was
@@ -240,7 +244,12 @@ def grow(
     pool = Pool()
     pool.add(0, nodes.weight(d_root, -1, 0))  # 4: G.init(node)
     progress = Progress(start_time=start_time)
-    cache = None if limits.legacy else CheckpointCache(limits.waypoint_step)
+    if limits.legacy:
+        cache = None
+    elif checkpoint_cache is not None and checkpoint_cache.step == limits.waypoint_step:
+        cache = checkpoint_cache
+    else:
+        cache = CheckpointCache(limits.waypoint_step)
     n_state_checks, n_motion_checks, n_iter = 1, 0, 0
     found = -1
     status = PlanStatus.TIMEOUT
@@ -268,7 +277,8 @@ def grow(
             pool.remove(node)
             continue
         # 8: children < K and depth < D hold for every pool node (line 17 and line 20 keep G so)
-        b = int(min(limits.batch_children, max_k - tree.children[node], np.count_nonzero(w)))
+        nz = int(np.count_nonzero(w))
+        b = int(min(limits.batch_children, max_k - tree.children[node], nz))
         # 9: k, j = SELECT_CHILD(...), without replacement
         if limits.legacy:
             cols = rng.choice(pmf.size, size=b, replace=False, p=w / total)
@@ -305,7 +315,9 @@ def grow(
         if found >= 0:
             status = PlanStatus.EXACT
             break
-        if tree.children[node] >= max_k or not np.any(pmf * rem > 0):  # 19–20: else G.remove(parentN)
+        # without a tilt w is pmf * rem before the draw, whose b columns all had w > 0: nz - b are left
+        left = nz > b if tilt is None else bool(np.any(pmf * rem > 0))
+        if tree.children[node] >= max_k or not left:  # 19–20: else G.remove(parentN)
             pool.remove(node)
 
     end = found if found >= 0 else int(np.argmin(tree.dist))

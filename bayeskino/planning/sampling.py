@@ -9,15 +9,22 @@
   that a candidate's check points are ``q_par + checkpoints(dq)`` instead of
   ``checkpoints(q_par + dq)``: the same configurations up to floating-point rounding (the
   check points' selection depends only on the differences along the path).
+  :func:`variant_checks` keeps the variant table and its cache of the last few (space, library,
+  step) queries, so that the slices of a task and the restarts of a trial share them.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from bayeskino.planning.motions import checkpoints
+from bayeskino.containers import PrimitiveLibrary, SampleSpace
+from bayeskino.planning.motions import checkpoints, variant_table
 
-__all__ = ["CheckpointCache", "choice_without_replacement"]
+__all__ = ["CheckpointCache", "choice_without_replacement", "variant_checks"]
+
+#: How many (space, library, step) queries :func:`variant_checks` remembers.
+_KEEP = 8
+_RECENT: list[tuple[SampleSpace, PrimitiveLibrary, float, np.ndarray, CheckpointCache]] = []
 
 
 def choice_without_replacement(rng: np.random.Generator, p: np.ndarray, size: int) -> np.ndarray:
@@ -68,3 +75,32 @@ class CheckpointCache:
         if rel is None:
             rel = self._rel[col] = checkpoints(traj, self.step)
         return q_par + rel
+
+
+def variant_checks(space: SampleSpace, library: PrimitiveLibrary, step: float) -> tuple[np.ndarray, CheckpointCache]:
+    """The (V, P, J) variant table of ``space`` and ``library`` and its :class:`CheckpointCache` at ``step``, memoised.
+
+    The last few queries (by identity of the space and the library, both frozen) are kept, so
+    that planning the same slice again (another trial, restart or attempt) reuses the table and
+    the check points already computed.
+
+    Args:
+        space: the sample space.
+        library: the primitive library it was built from.
+        step: the check resolution, rad.
+
+    Returns:
+        ``(dq, cache)``; ``dq`` is read-only.
+
+    Raises:
+        SampleSpaceError: the space and the library disagree (:func:`~bayeskino.planning.motions.variant_table`).
+    """
+    for entry in _RECENT:
+        if entry[0] is space and entry[1] is library and entry[2] == step:
+            return entry[3], entry[4]
+    dq = variant_table(space, library)
+    dq.setflags(write=False)
+    cache = CheckpointCache(step)
+    _RECENT.append((space, library, float(step), dq, cache))
+    del _RECENT[:-_KEEP]
+    return dq, cache

@@ -54,6 +54,7 @@ from bayeskino.planning.informed import Informed
 from bayeskino.planning.motions import path_length, variant_table
 from bayeskino.planning.nodes import Tree
 from bayeskino.planning.sample_space import path_log_prob
+from bayeskino.planning.sampling import variant_checks
 from bayeskino.planning.shortcut import Shortcut
 from bayeskino.planning.strategies import Strategies
 from bayeskino.planning.termination import Termination, from_config
@@ -183,7 +184,12 @@ def plan(
                 "PlannerConfig.repair needs a clearance callable: pass clearance=... to plan(), or build the "
                 "callables with bayeskino.robot.make_validity (it attaches is_valid.clearance)."
             )
-    dq = variant_table(space, library)  # (V, P, J)
+    # (V, P, J); the loop's check points of the undeformed variants, shared by the queries of this slice
+    dq, cache = (
+        (variant_table(space, library), None)
+        if config.legacy_loop
+        else variant_checks(space, library, config.waypoint_step)
+    )
     chance = None
     if config.chance_epsilon < 1.0:
         chance_clearance = next(
@@ -228,6 +234,7 @@ def plan(
     g = grow(
         problem.start_q, d_root, space=space, select_child=select_child, goal=goal, limits=limits,
         strategies=strategies, is_valid=is_valid, check_motion=check_motion, stop=stop, rng=rng, start_time=t_start,
+        checkpoint_cache=cache,
     )  # fmt: skip
     return _make_plan(
         g.tree, g.nodes, dq, space, draw, g.status, g.num_state_checks, g.num_motion_checks, g.num_iterations,

@@ -13,8 +13,9 @@ the work is done, none in the result:
 * mesh obstacles still run through the numpy kernels of :mod:`bayeskino.robot.meshes`, on the
   capsule end points the compiled FK computed (for the configurations not already invalid).
 
-The first call in a fresh environment compiles the kernels (about 10-20 s; ``cache=True``
-keeps the machine code in ``__pycache__`` for the next processes).
+Building the callables compiles the kernels in a fresh environment (20-35 s on the 2-core
+machine; ``cache=True`` keeps the machine code in ``__pycache__``, so later processes load it
+in about 0.3 s), so that the compilation never falls inside a planner's time limit.
 """
 
 from __future__ import annotations
@@ -146,6 +147,9 @@ def compiled_validity(
         kernels.ee_batch(q, robot, ee, out)
         return out
 
+    # compile (or load from numba's cache) now: the first call must not fall inside a planner's time limit
+    q0 = np.zeros((2, spec.num_joints))
+    is_valid(q0), check_motion(q0), frame(q0)
     return is_valid, check_motion, frame
 
 
@@ -197,4 +201,5 @@ def compiled_clearance(
                 out = np.minimum(out, np.minimum(d, cap).reshape(q.shape[0], -1).min(axis=1))
         return np.minimum(out, 1e3) - margin
 
+    clearance(np.zeros((1, spec.num_joints)))  # compile or load now, as in compiled_validity
     return clearance

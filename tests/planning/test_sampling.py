@@ -99,3 +99,27 @@ def _plan(sp, lib, world, problem, config, *, seed, legacy):
     config = PlannerConfig(**{**{f: getattr(config, f) for f in config.__slots__}, "legacy_loop": legacy})
     return plan(problem, sp, lib, is_valid=world.is_valid, check_motion=world.check_motion, ee_position=ee_position,
                 config=config, seed=seed, clearance=world.clearance)  # fmt: skip
+
+
+def test_goal_distance_is_numpy_norm():
+    from bayeskino.planning.algorithm1 import GoalTest
+
+    rng = np.random.default_rng(5)
+    goal = GoalTest(position=np.array([0.3, -0.2, 0.5]), tolerance=0.05, ee_position=lambda q: q[:, :3] * 0.7,
+                    finishing=np.ones(1, bool))  # fmt: skip
+    q = rng.normal(size=(500, 7))
+    np.testing.assert_array_equal(goal.distance(q), np.linalg.norm(q[:, :3] * 0.7 - goal.position, axis=1))
+
+
+def test_variant_checks_are_memoised_per_space_library_and_step():
+    from bayeskino.planning.motions import variant_table
+    from bayeskino.planning.sampling import variant_checks
+
+    sp, lib = reach_space_and_library()
+    dq, cache = variant_checks(sp, lib, 0.05)
+    np.testing.assert_array_equal(dq, variant_table(sp, lib))
+    assert not dq.flags.writeable
+    again = variant_checks(sp, lib, 0.05)
+    assert again[0] is dq and again[1] is cache
+    other = variant_checks(sp, lib, 0.02)
+    assert other[1] is not cache and other[1].step == 0.02

@@ -4,7 +4,8 @@ Mesh obstacles are checked exactly (:mod:`bayeskino.robot.meshes`); a URDF descr
 meshes gets one fitted capsule per link (:func:`spec_from_mesh_urdf`, :mod:`bayeskino.robot.capsule_fit`).
 
 Numpy in, numpy out. ``Robot`` wraps a pytorch-kinematics chain; the hot paths (collision,
-the planner's validity callables) use the numpy kernels of :mod:`bayeskino.kinematics`, tested equal.
+the planner's validity callables) use the numpy kernels of :mod:`bayeskino.kinematics`, tested equal,
+and by default their numba-compiled form (:mod:`bayeskino.robot.kernels`, ``make_validity(kernel=...)``).
 ``Robot``, ``load_robot`` and ``read_urdf`` (a URDF read by ``urdf_parser_py``, the parser
 pytorch-kinematics ships) are imported on first use: they bring in torch and
 pytorch-kinematics (seconds per process), which the numpy checkers never need — the

@@ -46,16 +46,11 @@ def robot_arrays(spec: RobotSpec) -> tuple:
         spec: the robot.
 
     Returns:
-        ``(origins (L-1, 3, 4), terms (L-1, 4, 3) int64, kinds (J,) int64, rod (J, 2, 3, 3), cap_link (C,) int64,
+        ``(origins (L-1, 3, 4), kinds (J,) int64, rod (J, 2, 3, 3), cap_link (C,) int64,
         cap_w (C, 2, 4), q_lo (J,), q_hi (J,), n_frames)``.
     """
     nj = spec.num_joints
     origins = np.ascontiguousarray(np.concatenate([spec.joint_origins, spec.fixed_origins.reshape(-1, 4, 4)])[:, :3])
-    terms = np.full((origins.shape[0], 4, 3), -1, np.int64)
-    for li, o in enumerate(origins):
-        for k in range(4):
-            nz = np.flatnonzero(o[:, k] != 0.0)
-            terms[li, k, : nz.size] = nz
     z = np.array([0.0, 0.0, 1.0])
     kinds = np.array([1 if np.allclose(a, z) else -1 if np.allclose(a, -z) else 0 for a in spec.joint_axes], np.int64)
     rod = np.zeros((nj, 2, 3, 3))
@@ -67,7 +62,6 @@ def robot_arrays(spec: RobotSpec) -> tuple:
     cap_w[:, 0, :3], cap_w[:, 1, :3] = spec.capsule_a, spec.capsule_b
     return (
         _own(origins),
-        _own(terms, np.int64),
         _own(kinds, np.int64),
         _own(rod),
         _own(spec.capsule_link, np.int64),

@@ -14,7 +14,6 @@ configuration of a motion.
 Array layouts (all float64 unless stated, C-contiguous):
 
 * robot: ``origins`` (L - 1, 3, 4) the top rows of the joint origins then the fixed origins;
-  ``terms`` (L - 1, 4, 3) int64 the rows of each origin column's non-zero entries (-1 after);
   ``kinds`` (J,) int64, +1 / -1 for an axis +z / -z, 0 for a general axis; ``rod`` (J, 2, 3, 3)
   the axis's cross-product matrix K and K² (general axes only); ``cap_link`` (C,) int64;
   ``cap_w`` (C, 2, 4) the capsules' homogeneous end points ``[a, 1]`` and ``[b, 1]`` in the
@@ -39,6 +38,7 @@ __all__ = [
     "clearance_batch",
     "coarse_to_fine",
     "collides",
+    "ee_batch",
     "fk_frames",
     "frame_points",
     "segment_box_sdf",
@@ -64,16 +64,12 @@ def _comb(
 
 
 @njit(inline=True)
-def fk_frames(
-    q: np.ndarray, origins: np.ndarray, terms: np.ndarray, kinds: np.ndarray, rod: np.ndarray, frames: np.ndarray
-) -> None:
+def fk_frames(q: np.ndarray, origins: np.ndarray, kinds: np.ndarray, rod: np.ndarray, frames: np.ndarray) -> None:
     """Every frame of a serial chain for one configuration, in place (:func:`bayeskino.kinematics.fk_columns`).
 
     Args:
         q: (J,) joint angles, rad.
         origins: (L - 1, 3, 4) joint origins, then the fixed origins (top three rows).
-        terms: (L - 1, 4, 3) int64, per origin column the rows of its non-zero entries, -1 after the
-            last (unused by this dense form, which gives the same values).
         kinds: (J,) int64 axis kinds (+1: +z, -1: -z, 0: general).
         rod: (J, 2, 3, 3) K and K² of each general axis.
         frames: (L, 4, 3) output: rotation columns then origin per frame, m.
@@ -456,13 +452,13 @@ def valid_batch(
 
     Args:
         q: (B, J) joint angles, rad.
-        robot: ``(origins, terms, kinds, rod, cap_link, cap_w, q_lo, q_hi, n_frames)`` (module docstring).
+        robot: ``(origins, kinds, rod, cap_link, cap_w, q_lo, q_hi, n_frames)`` (module docstring).
         scene: :func:`collides`'s arguments from ``sph_c`` to ``pair_reach``.
         out_ok: (B,) bool output: finite, within the limits, no sphere/box/self collision.
         out_a: (B, C, 3) output capsule starts of every configuration that passed the limits, m.
         out_b: (B, C, 3) output capsule ends, m.
     """
-    origins, terms, kinds, rod, cap_link, cap_w, q_lo, q_hi, n_frames = robot
+    origins, kinds, rod, cap_link, cap_w, q_lo, q_hi, n_frames = robot
     sph_c, sph_reach, box_rot, box_cr, box_h, box_axes, box_mask, reach_c, pairs, pair_reach = scene
     n_caps = cap_link.shape[0]
     frames = np.empty((n_frames, 4, 3))
@@ -472,7 +468,7 @@ def valid_batch(
         x = q[i]
         ok = _within_limits(x, q_lo, q_hi)
         if ok:
-            fk_frames(x, origins, terms, kinds, rod, frames)
+            fk_frames(x, origins, kinds, rod, frames)
             frame_points(frames, cap_link, cap_w, a, b)
             ok = not collides(
                 a, b, sph_c, sph_reach, box_rot, box_cr, box_h, box_axes, box_mask, reach_c, pairs, pair_reach,
@@ -522,7 +518,7 @@ def check_dense(q: np.ndarray, step: float, robot: tuple, scene: tuple) -> bool:
         True when every waypoint is finite and every densified configuration is within the
         limits and collision-free.
     """
-    origins, terms, kinds, rod, cap_link, cap_w, q_lo, q_hi, n_frames = robot
+    origins, kinds, rod, cap_link, cap_w, q_lo, q_hi, n_frames = robot
     sph_c, sph_reach, box_rot, box_cr, box_h, box_axes, box_mask, reach_c, pairs, pair_reach = scene
     n_rows, nj = q.shape
     for s in range(n_rows):
@@ -558,7 +554,7 @@ def check_dense(q: np.ndarray, step: float, robot: tuple, scene: tuple) -> bool:
                 x[j] = q[s, j] + frac * (q[s + 1, j] - q[s, j])
         if not _within_limits(x, q_lo, q_hi):
             return False
-        fk_frames(x, origins, terms, kinds, rod, frames)
+        fk_frames(x, origins, kinds, rod, frames)
         frame_points(frames, cap_link, cap_w, a, b)
         if collides(
             a, b, sph_c, sph_reach, box_rot, box_cr, box_h, box_axes, box_mask, reach_c, pairs, pair_reach,
@@ -605,12 +601,12 @@ def clearance_batch(
         out_a: (B, C, 3) output capsule starts, m.
         out_b: (B, C, 3) output capsule ends, m.
     """
-    origins, terms, kinds, rod, cap_link, cap_w, _, _, n_frames = robot
+    origins, kinds, rod, cap_link, cap_w, _, _, n_frames = robot
     frames = np.empty((n_frames, 4, 3))
     a, b = np.empty((cap_link.shape[0], 3)), np.empty((cap_link.shape[0], 3))
     pa, pb, h = np.empty(3), np.empty(3), np.empty(3)
     for i in range(q.shape[0]):
-        fk_frames(q[i], origins, terms, kinds, rod, frames)
+        fk_frames(q[i], origins, kinds, rod, frames)
         frame_points(frames, cap_link, cap_w, a, b)
         out_a[i] = a
         out_b[i] = b
@@ -640,8 +636,8 @@ def clearance_batch(
 @njit
 def ee_batch(q: np.ndarray, robot: tuple, ee_index: int, out: np.ndarray) -> None:
     """The frame ``ee_index`` of (B, J) configurations: out (B, 4, 3), its rotation columns then its origin."""
-    origins, terms, kinds, rod, _, _, _, _, n_frames = robot
+    origins, kinds, rod, _, _, _, _, n_frames = robot
     frames = np.empty((n_frames, 4, 3))
     for i in range(q.shape[0]):
-        fk_frames(q[i], origins, terms, kinds, rod, frames)
+        fk_frames(q[i], origins, kinds, rod, frames)
         out[i] = frames[ee_index]

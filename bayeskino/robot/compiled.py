@@ -28,7 +28,7 @@ from bayeskino.containers.robot import RobotSpec
 from bayeskino.interfaces import densify
 from bayeskino.robot import kernels
 from bayeskino.robot.collision import CollisionChecker
-from bayeskino.robot.meshes import TriangleMesh, points_inside, segment_mesh_distance
+from bayeskino.robot.meshes import TriangleMesh, capsule_mesh_clearance
 
 __all__ = ["compiled_clearance", "compiled_validity", "robot_arrays"]
 
@@ -187,12 +187,7 @@ def compiled_clearance(
         a, b = np.empty((q.shape[0], n_caps, 3)), np.empty((q.shape[0], n_caps, 3))
         kernels.clearance_batch(q, robot, sph_c, sph_r, radius, rot, centre, half, mask, float(cap), out, a, b)
         if meshes:
-            fa, fb = a.reshape(-1, 3), b.reshape(-1, 3)  # (B C, 3), configuration-major
-            r = np.tile(radius, q.shape[0])
-            for mesh in meshes:
-                d = segment_mesh_distance(fa, fb, mesh, upper=r + cap)
-                d = np.where(points_inside(fa, mesh), -d, d) - r
-                out = np.minimum(out, np.minimum(d, cap).reshape(q.shape[0], -1).min(axis=1))
+            out = np.minimum(out, capsule_mesh_clearance(a, b, radius, meshes, cap))
         return np.minimum(out, 1e3) - margin
 
     clearance(np.zeros((1, spec.num_joints)))  # compile or load now, as in compiled_validity

@@ -23,7 +23,7 @@ import numpy as np
 from bayeskino.containers.robot import Obstacle, is_closed_mesh
 from bayeskino.robot.geometry import point_segment_distance2_cf, segment_triangle_distance2_cf, winding_number
 
-__all__ = ["TriangleMesh", "is_closed_mesh", "points_inside", "segment_mesh_distance"]
+__all__ = ["TriangleMesh", "capsule_mesh_clearance", "is_closed_mesh", "points_inside", "segment_mesh_distance"]
 
 #: Largest number of segment-triangle pairs evaluated at once (memory bound, ~100 MB).
 _CHUNK = 1 << 20
@@ -147,3 +147,28 @@ def points_inside(points: np.ndarray, mesh: TriangleMesh) -> np.ndarray:
     if np.any(box):
         inside[box] = np.abs(winding_number(points[box], mesh.triangles)) > 0.5
     return inside
+
+
+def capsule_mesh_clearance(
+    a: np.ndarray, b: np.ndarray, radius: np.ndarray, meshes: list[TriangleMesh], cap: float
+) -> np.ndarray:
+    """Smallest signed clearance of each configuration's capsules to the meshes, capped at ``cap``.
+
+    Args:
+        a, b: (B, C, 3) capsule segment ends of B configurations (C capsules each), m.
+        radius: (C,) capsule radii, m.
+        meshes: the scene's mesh obstacles (closed ones count as solids: inside is negative).
+        cap: clearances above this are reported as ``cap``, m.
+
+    Returns:
+        (B,) clearance, m (``inf`` when there are no meshes).
+    """
+    num = a.shape[0]
+    out = np.full(num, np.inf)
+    fa, fb = a.reshape(-1, 3), b.reshape(-1, 3)  # (B C, 3), configuration-major
+    r = np.tile(radius, num)
+    for mesh in meshes:
+        d = segment_mesh_distance(fa, fb, mesh, upper=r + cap)
+        d = np.where(points_inside(fa, mesh), -d, d) - r
+        out = np.minimum(out, np.minimum(d, cap).reshape(num, -1).min(axis=1))
+    return out

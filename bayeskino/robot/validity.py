@@ -12,7 +12,7 @@ from bayeskino.robot._jit import resolve_kernel
 from bayeskino.robot.collision import CollisionChecker, capsule_points, resolve_spec
 from bayeskino.robot.compiled import compiled_clearance, compiled_validity
 from bayeskino.robot.geometry import point_segment_distance2_cf, segment_box_sdf
-from bayeskino.robot.meshes import TriangleMesh, points_inside, segment_mesh_distance
+from bayeskino.robot.meshes import TriangleMesh, capsule_mesh_clearance
 
 __all__ = ["CHANCE_CAP", "lever_arms", "make_clearance", "make_validity"]
 
@@ -236,13 +236,9 @@ def make_clearance(
                 exact_d = segment_box_sdf(pa[:, ci, bi].T, pb[:, ci, bi].T, half) - radius[caps][ci]
                 d[ci, bi] = np.minimum(exact_d, cap)
             out = np.minimum(out, d.min(axis=0))
-        if meshes:
-            fa, fb = a.transpose(2, 1, 0).reshape(-1, 3), b.transpose(2, 1, 0).reshape(-1, 3)  # (B C, 3)
-            r = np.tile(radius, q.shape[0])
-            for mesh in meshes:
-                d = segment_mesh_distance(fa, fb, mesh, upper=r + cap)
-                d = np.where(points_inside(fa, mesh), -d, d) - r
-                out = np.minimum(out, np.minimum(d, cap).reshape(q.shape[0], -1).min(axis=1))
+        if meshes:  # the ends are (3, C, B); the helper takes (B, C, 3)
+            ends = a.transpose(2, 1, 0), b.transpose(2, 1, 0)
+            out = np.minimum(out, capsule_mesh_clearance(*ends, radius, meshes, cap))
         return np.minimum(out, 1e3) - margin
 
     return clearance

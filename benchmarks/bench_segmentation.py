@@ -123,6 +123,18 @@ def fit_one(name: str, config, *, key: int, split_merge: bool):
     return hsmm.fit_arrays(x, config, key=key, slice_name=name, dt=dt, split_merge=split_merge), truth
 
 
+def parse_overrides(items: list[str]) -> dict:
+    """``FIELD=VALUE`` strings -> HSMMConfig overrides (values as Python literals, else strings)."""
+    out = {}
+    for item in items:
+        field, value = item.split("=", 1)
+        try:
+            out[field] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            out[field] = value
+    return out
+
+
 def main() -> None:
     import warnings
 
@@ -138,13 +150,7 @@ def main() -> None:
     parser.add_argument("--key", type=int, default=0)
     parser.add_argument("--no-split-merge", action="store_true")
     args = parser.parse_args()
-    overrides = {}
-    for item in args.set:
-        field, value = item.split("=", 1)
-        try:
-            overrides[field] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            overrides[field] = value
+    overrides = parse_overrides(args.set)
     config = dataclasses.replace(
         HSMMConfig(num_chains=args.chains, num_warmup=args.warmup, num_samples=args.samples), **overrides
     )

@@ -35,7 +35,6 @@ wall time. Data sets as ``bench_segmentation.py``.
 from __future__ import annotations
 
 import argparse
-import ast
 import dataclasses
 import os
 import sys
@@ -301,13 +300,7 @@ def main() -> None:
     ap.add_argument("--key", type=int, default=0)
     args = ap.parse_args()
     SUB = args.sub
-    over: dict = {}
-    for item in args.set:
-        k, v = item.split("=", 1)
-        try:
-            over[k] = ast.literal_eval(v)
-        except (ValueError, SyntaxError):
-            over[k] = v
+    over = bs.parse_overrides(args.set)
     cfg = dataclasses.replace(HSMMConfig(num_chains=2, num_warmup=100, num_samples=100), **over)
     if not args.control:
         gibbs_mod.HSMMGibbs = SubHMMGibbs  # fit_arrays imports the kernel class from the module at call time

@@ -35,6 +35,10 @@ class HSMMConfig:
             ``ar_order=0``, the Gibbs sampler and ``float64=True``; a sweep costs about 25 times the AR
             emissions' (1.5 s on the 5-demonstration place slice, CPU). Experimental: it does not
             reach the bartender / LASA accuracy goals (see benchmarks/hsmm_segment_score.py).
+        segment_residual: residual model of ``emission="segmental"``: ``"ar1"`` (the fixed
+            coefficient above) or ``"ar2"`` (:mod:`bayeskino.hsmm.segmental_ar2`: each state draws
+            its own AR(2) residual coefficients from a grid of real and complex roots, so a state
+            can carry an oscillation about its curve). Experimental.
         niw_kappa0, niw_nu0_extra: NIW prior strength; nu0 = F + niw_nu0_extra.
         niw_scale: prior mean covariance ``niw_scale * I`` (standardised units) when
             ``niw_nu0_extra > 1``, i.e. Psi0 = niw_scale (nu0 - F - 1) I; a large ``niw_nu0_extra``
@@ -107,6 +111,7 @@ class HSMMConfig:
     kappa: float = 0.0
     init_concentration: float = 6.0
     emission: Literal["full", "diag", "segmental"] = "full"
+    segment_residual: Literal["ar1", "ar2"] = "ar1"
     niw_kappa0: float = 0.25
     niw_nu0_extra: float = 2.0
     niw_scale: float = 1.0
@@ -169,6 +174,8 @@ class HSMMConfig:
             raise ConfigError(f"HSMMConfig.duration must be poisson, negbin or geometric, got {self.duration!r}.")
         if self.emission not in ("full", "diag", "segmental"):
             raise ConfigError(f"HSMMConfig.emission must be full, diag or segmental, got {self.emission!r}.")
+        if self.segment_residual not in ("ar1", "ar2"):
+            raise ConfigError(f"HSMMConfig.segment_residual must be ar1 or ar2, got {self.segment_residual!r}.")
         if self.emission == "segmental" and (self.ar_order != 0 or self.sampler != "gibbs" or not self.float64):
             raise ConfigError(
                 "HSMMConfig.emission='segmental' needs ar_order=0, sampler='gibbs' and float64=True (its segment "

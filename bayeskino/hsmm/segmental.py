@@ -48,6 +48,7 @@ from bayeskino.hsmm.messages import HSMMSample, _lse, _sample_choice
 __all__ = [
     "SEGMENT_DEGREE",
     "SEGMENT_RHO",
+    "frame_phase",
     "frame_regressors",
     "legendre_monomials",
     "quasi_differenced",
@@ -107,10 +108,10 @@ def quasi_differenced(x: Array, rho: float) -> Array:
     return x - rho * prev
 
 
-def frame_regressors(labels: Array, lengths: Array, degree: int, rho: float) -> Array:
-    """(N, T, K + 1) regressors of every frame given (N, T) labels (runs of one label are segments).
+def frame_phase(labels: Array, lengths: Array) -> tuple[Array, Array]:
+    """(N, T) index tau of every frame within its segment and d of that segment (runs of one label).
 
-    Frames past each length get zeros.
+    Frames past each length get d = 1 and a meaningless tau: mask them.
     """
     t_max = labels.shape[1]
     pos = jnp.arange(t_max)
@@ -124,8 +125,16 @@ def frame_regressors(labels: Array, lengths: Array, degree: int, rho: float) -> 
         seg_len = jnp.zeros((t_max,), jnp.int32).at[jnp.where(valid, seg, t_max)].add(1, mode="drop")
         return pos - first, jnp.where(valid, seg_len[jnp.maximum(seg, 0)], 1)
 
-    tau, dur = jax.vmap(one)(labels, lengths)
-    mask = (pos[None, :] < lengths[:, None])[..., None]
+    return jax.vmap(one)(labels, lengths)
+
+
+def frame_regressors(labels: Array, lengths: Array, degree: int, rho: float) -> Array:
+    """(N, T, K + 1) regressors of every frame given (N, T) labels (runs of one label are segments).
+
+    Frames past each length get zeros.
+    """
+    tau, dur = frame_phase(labels, lengths)
+    mask = (jnp.arange(labels.shape[1])[None, :] < lengths[:, None])[..., None]
     return jnp.where(mask, segment_regressors(tau, dur, degree, rho), 0.0)
 
 

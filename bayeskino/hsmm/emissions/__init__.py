@@ -16,6 +16,7 @@ from bayeskino.hsmm.emissions.base import AbstractEmission
 from bayeskino.hsmm.emissions.gaussian import GaussianEmission
 from bayeskino.hsmm.emissions.paired import LocatedAREmission, PairedAREmission
 from bayeskino.hsmm.emissions.segmental import SegmentalEmission
+from bayeskino.hsmm.emissions.segmental_ar2 import SegmentalAR2Emission
 
 __all__ = [
     "EMISSIONS",
@@ -24,12 +25,14 @@ __all__ = [
     "GaussianEmission",
     "LocatedAREmission",
     "PairedAREmission",
+    "SegmentalAR2Emission",
     "SegmentalEmission",
     "emission_model",
 ]
 
 #: The registered families, tried in order.
 EMISSIONS: tuple[type[AbstractEmission], ...] = (
+    SegmentalAR2Emission,
     SegmentalEmission,
     PairedAREmission,
     LocatedAREmission,

@@ -49,7 +49,7 @@ class SegmentalEmission(AREmission):
 
     @classmethod
     def applies(cls, config: HSMMConfig) -> bool:  # noqa: D102
-        return config.emission == "segmental"
+        return config.emission == "segmental" and config.segment_residual == "ar1"
 
     def setup(self) -> None:
         """Quasi-differenced observations; B_k has prior mean 0 (the curve is the data's)."""

@@ -74,14 +74,17 @@ class Tree:
 class Pool:
     """The sampling pool G with O(1) removal and a weight per node.
 
-    The weights live in a growing numpy array in the items' order, so a weighted draw costs one
-    ``cumsum`` over it instead of converting a list per draw (the same values in the same order:
-    the same draws).
+    The weights live in a growing numpy array in the items' order, and so do their running sums
+    (``numpy.cumsum``'s sequential sums, extended on every add and recomputed from the first
+    changed item after a removal), so a weighted draw costs one ``searchsorted`` instead of a
+    ``cumsum`` over the pool: the same sums of the same values in the same order, the same draws.
     """
 
     def __init__(self) -> None:
         self.items: list[int] = []
         self._w = np.empty(64)
+        self._c = np.empty(64)  # running sums of _w, valid for the first _valid items
+        self._valid = 0
         self.pos: dict[int, int] = {}
 
     def __len__(self) -> int:
@@ -97,9 +100,13 @@ class Pool:
         n = len(self.items)
         if n == self._w.size:
             self._w = np.concatenate([self._w, np.empty(n)])
+            self._c = np.concatenate([self._c, np.empty(n)])
         self.pos[node] = n
         self.items.append(node)
         self._w[n] = weight
+        if self._valid == n:  # extend the running sums: cumsum's next term
+            self._c[n] = self._w[n] if n == 0 else self._c[n - 1] + self._w[n]
+            self._valid = n + 1
 
     def remove(self, node: int) -> None:
         """Take ``node`` out of the pool (no-op when it is not there)."""
@@ -111,11 +118,25 @@ class Pool:
             self.items[i] = last
             self._w[i] = self._w[len(self.items)]
             self.pos[last] = i
+        self._valid = min(self._valid, i)
+
+    def cumulative(self) -> np.ndarray:
+        """(n,) ``numpy.cumsum(self.weights)`` (a view, bit for bit), brought up to date first."""
+        n, v = len(self.items), self._valid
+        if v < n:
+            if v == 0:
+                np.cumsum(self._w[:n], out=self._c[:n])
+            else:  # cumsum from the last valid sum: [c[v-1], w[v], ..., w[n-1]] accumulated
+                seg = self._w[v - 1 : n].copy()
+                seg[0] = self._c[v - 1]
+                self._c[v - 1 : n] = np.cumsum(seg)
+            self._valid = n
+        return self._c[:n]
 
     def choose(self, rng: np.random.Generator, weighted: bool) -> int:
         """A node drawn uniformly (one ``rng.integers``) or by weight (one ``rng.random``)."""
         if not weighted:
             return self.items[int(rng.integers(len(self.items)))]
-        c = np.cumsum(self.weights)
-        i = int(np.searchsorted(c, rng.random() * c[-1], side="right"))
+        c = self.cumulative()
+        i = int(c.searchsorted(rng.random() * c[-1], side="right"))
         return self.items[min(max(i, 0), len(self.items) - 1)]

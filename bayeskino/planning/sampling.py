@@ -39,6 +39,10 @@ def choice_without_replacement(rng: np.random.Generator, p: np.ndarray, size: in
     Returns:
         (size,) int64 entries, in drawing order.
     """
+    if size == 1:  # the loop's single pass, without the copy and the bookkeeping (same uniform, same CDF)
+        cdf = np.cumsum(p)
+        cdf /= cdf[-1]
+        return np.array([cdf.searchsorted(rng.random(), side="right")], np.int64)
     found = np.zeros(size, np.int64)
     p = np.array(p, dtype=np.float64)  # a copy: drawn entries are zeroed in it
     n_uniq = 0

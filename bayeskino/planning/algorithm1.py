@@ -53,7 +53,7 @@ from bayeskino.interfaces import EndEffectorFn, MotionValidator, StateValidityCh
 from bayeskino.planning.motions import checkpoints
 from bayeskino.planning.nodes import Pool, Tree
 from bayeskino.planning.sampling import CheckpointCache, choice_without_replacement
-from bayeskino.planning.strategies import ChanceCheck, Repair, Strategies
+from bayeskino.planning.strategies import ChanceCheck, ChildTilt, Repair, Strategies
 from bayeskino.planning.termination import Progress, Termination
 
 __all__ = ["ChildPMF", "GoalTest", "Growth", "TreeLimits", "grow", "visits_ok"]
@@ -209,6 +209,33 @@ def _in_collision(
     return ok, repaired, n_motion, n_state
 
 
+def _child_distances(
+    goal: GoalTest,
+    q_new: np.ndarray,
+    good: list[int],
+    cand_cols: list[int],
+    cand_offs: list[np.ndarray | None],
+    repaired: list[bool],
+    tilt: ChildTilt | None,
+    node: int,
+) -> np.ndarray:
+    """(n,) goal distances of the valid candidates' ends ``q_new`` (n, J), m.
+
+    An undeformed, unrepaired candidate's distance comes from the tilt's batch of the node's
+    candidate ends when it has one (:meth:`ChildTilt.distances
+    <bayeskino.planning.strategies.ChildTilt.distances>`: the same configuration, the same
+    value); the others are ``goal.distance`` of their ends.
+    """
+    known = tilt.distances(node) if tilt is not None else None
+    if known is None:
+        return goal.distance(q_new)
+    dist = known[[cand_cols[i] for i in good]]
+    fresh = [m for m, i in enumerate(good) if cand_offs[i] is not None or repaired[i]]
+    if fresh:
+        dist[fresh] = goal.distance(q_new[fresh])
+    return dist
+
+
 def grow(
     q0: np.ndarray,
     d_root: float,
@@ -296,8 +323,9 @@ def grow(
         n_state_checks += n_state
         good = [i for i, o in enumerate(ok) if o]  # 12: else (collision-free)
         if good:
-            q_new = np.stack([q_par + trajs[i][-1] for i in good])
-            dist = goal.distance(q_new)
+            ends = [q_par + trajs[i][-1] for i in good]
+            q_new = ends[0][None] if len(ends) == 1 else np.stack(ends)
+            dist = _child_distances(goal, q_new, good, cand_cols, cand_offs, repaired, tilt, node)
             order = ext.keep(dist, max_k - tree.children[node])
             good, q_new, dist = [good[i] for i in order], q_new[order], dist[order]
             for i, qn, dn in zip(good, q_new, dist, strict=True):
@@ -315,8 +343,10 @@ def grow(
         if found >= 0:
             status = PlanStatus.EXACT
             break
-        # without a tilt w is pmf * rem before the draw, whose b columns all had w > 0: nz - b are left
-        left = nz > b if tilt is None else bool(np.any(pmf * rem > 0))
+        # w > 0 implies pmf * rem > 0 before the draw, and the draw took b of the nz such columns: with
+        # nz > b some are left; without a tilt w is pmf * rem, so nz == b means none (a tilt may have
+        # underflowed some to 0: then look)
+        left = nz > b or (tilt is not None and bool(np.any(pmf * rem > 0)))
         if tree.children[node] >= max_k or not left:  # 19–20: else G.remove(parentN)
             pool.remove(node)
 

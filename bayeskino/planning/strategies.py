@@ -53,6 +53,14 @@ class ChildTilt(Protocol):
         """(V,) new weights from ``w`` = ``pmf`` × columns not drawn yet (never modified in place)."""
         ...
 
+    def distances(self, node: int) -> np.ndarray | None:
+        """(V,) goal distances of the node's undeformed candidate endpoints, m, when the tilt has them, else None.
+
+        The loop takes a new child's goal distance from them instead of calling ``ee_position``
+        again; they must equal ``GoalTest.distance`` of those endpoints bit for bit.
+        """
+        ...
+
 
 class Extension(Protocol):
     """Line 10, Δq = E(k, j): the candidate primitives of drawn columns, and which valid ones to keep."""

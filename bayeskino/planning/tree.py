@@ -265,6 +265,7 @@ def _strategies(
         informed = Informed.build(
             space, dq, goal, table=select_child.table(), p_start=p_start, d_root=d_root,
             node_bias=config.node_bias, child_bias=config.informed_bias, per_tree=select_child.draw >= 0,
+            legacy=config.legacy_loop,
         )  # fmt: skip
         out = replace(out, node_choice=informed, child_tilt=informed)
     if deforming:

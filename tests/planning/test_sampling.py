@@ -81,9 +81,19 @@ def test_pool_weighted_draws_equal_the_list_version():
         PlannerConfig(max_iterations=600, time_limit_s=None, waypoint_step=0.05, node_selection="informed"),
         PlannerConfig(max_iterations=300, time_limit_s=None, waypoint_step=0.05, batch_children=3),
         PlannerConfig(max_iterations=300, time_limit_s=None, waypoint_step=0.05, perturbations=2, repair=True),
+        # the informed path's per-node tilt factors, h tables and reused child distances against the
+        # former per-visit tilt: with demands, a draw of T per extension, several children per
+        # extension, deformed and repaired candidates (their distances are computed, the others reused)
+        PlannerConfig(max_iterations=400, time_limit_s=None, waypoint_step=0.05, node_selection="informed",
+                      require_visits=True),
+        PlannerConfig(max_iterations=400, time_limit_s=None, waypoint_step=0.05, node_selection="informed",
+                      draws="per_extension", batch_children=3),
+        PlannerConfig(max_iterations=300, time_limit_s=None, waypoint_step=0.05, node_selection="informed",
+                      perturbations=2, goal_completion=True, repair=True),
     ],
-    ids=["uniform", "informed", "batched", "deformed+repair"],
-)
+    ids=["uniform", "informed", "batched", "deformed+repair", "informed+visits", "informed+per-extension",
+         "informed+deformed+repair"],
+)  # fmt: skip
 def test_legacy_loop_gives_the_same_plans(config):
     sp, lib = reach_space_and_library()
     world = CircleWorld(EASY)

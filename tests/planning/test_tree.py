@@ -111,9 +111,11 @@ def test_tree_respects_k_d_and_sampling_without_replacement(setup):
     assert all(sp.p_start[np.flatnonzero(sp.states == t.state[c])[0]] > 0 for c in np.flatnonzero(t.parent == 0))
 
 
-def test_same_seed_same_plan(setup):
+@pytest.mark.parametrize("selection", ["uniform", "informed"])
+def test_same_seed_same_plan(setup, selection):
     world = CircleWorld(EASY)
-    a, b, c = (_plan(setup, world, seed=s) for s in (7, 7, 8))
+    cfg = PlannerConfig(max_iterations=600, time_limit_s=None, waypoint_step=0.05, node_selection=selection)
+    a, b, c = (_plan(setup, world, seed=s, config=cfg) for s in (7, 7, 8))
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.tree.q_end, b.tree.q_end)
     assert a.num_state_checks == b.num_state_checks and a.draw == b.draw

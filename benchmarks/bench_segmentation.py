@@ -123,6 +123,26 @@ def fit_one(name: str, config, *, key: int, split_merge: bool):
     return hsmm.fit_arrays(x, config, key=key, slice_name=name, dt=dt, split_merge=split_merge), truth
 
 
+def confusion(ref: list[np.ndarray], truth: list[np.ndarray]) -> str:
+    """Markdown table: frames of every labelled phase (rows) in every fitted state (columns), and the
+    mean number of fitted segments that a phase's occurrence is cut into (1 = found whole)."""
+    ph = np.concatenate([np.asarray(t) for t in truth])
+    st = np.concatenate([np.asarray(r) for r in ref])
+    phases, states = np.unique(ph), np.unique(st)
+    cuts: dict = {p: [] for p in phases}
+    for r, t in zip(ref, truth, strict=True):
+        r, t = np.asarray(r), np.asarray(t)
+        starts = np.r_[0, np.flatnonzero(t[1:] != t[:-1]) + 1]
+        for a, b in zip(starts, np.r_[starts[1:], t.size], strict=True):
+            cuts[t[a]].append(1 + int(np.count_nonzero(np.diff(r[a:b]))))
+    head = "| phase \\ state | " + " | ".join(str(k) for k in states) + " | segments per occurrence |"
+    rows = [head, "|" + "---|" * (states.size + 2)]
+    for p in phases:
+        counts = " | ".join(str(int(np.count_nonzero((ph == p) & (st == k)))) for k in states)
+        rows.append(f"| {p} | {counts} | {np.mean(cuts[p]):.1f} |")
+    return "\n".join(rows)
+
+
 def parse_overrides(items: list[str]) -> dict:
     """``FIELD=VALUE`` strings -> HSMMConfig overrides (values as Python literals, else strings)."""
     out = {}
@@ -149,6 +169,7 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=100)
     parser.add_argument("--key", type=int, default=0)
     parser.add_argument("--no-split-merge", action="store_true")
+    parser.add_argument("--confusion", action="store_true", help="also print each fit's phase x state table")
     args = parser.parse_args()
     overrides = parse_overrides(args.set)
     config = dataclasses.replace(
@@ -173,6 +194,8 @@ def main() -> None:
         print(f"| {name} | {s.accuracy:.3f} | {s.num_states} | {s.boundary_f1:.2f} | "
               f"{d.get('rhat_log_likelihood', np.nan):.2f} | {d.get('rhat_num_segments', np.nan):.2f} | "
               f"{float(post.config.coarsening):.3f} | {time.perf_counter() - t0:.0f} |", flush=True)  # fmt: skip
+        if args.confusion:
+            print(f"\n{name}:\n{confusion(list(post.reference_states), truth)}\n", flush=True)
 
 
 if __name__ == "__main__":

@@ -18,6 +18,12 @@ os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".pytest_cache", "jax")
 )
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+# LLVM's expensive optimisation passes off: XLA's CPU compiles of the Gibbs sweep take about 30 % less
+# (test_mcmc's private-sweep test, cold cache: 61 -> 42 s); the numerics are unchanged (no fast-math),
+# every test passes with it. Appended to a user's own XLA_FLAGS, never replacing them.
+os.environ["XLA_FLAGS"] = " ".join(
+    dict.fromkeys([*os.environ.get("XLA_FLAGS", "").split(), "--xla_llvm_disable_expensive_passes=true"])
+)
 # MuJoCo picks its OpenGL backend when it is first imported: use EGL (Mesa's software
 # renderer, headless) where libEGL exists, so every test process renders the same way.
 import ctypes.util

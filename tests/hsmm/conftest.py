@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -27,3 +29,29 @@ def x64():
 
     with jax.enable_x64(True):
         yield
+
+
+def mniw_evidence(xr: np.ndarray, yr: np.ndarray, config) -> float:
+    """Reference log evidence of stacked regression rows under the segmental / AR MNIW prior of ``config``.
+
+    ``yr`` (n, F) on ``xr`` (n, P): ``Sigma ~ IW(nu0, psi_s I)``, ``B | Sigma ~ MN(0, Sigma, (lambda I)^-1)``
+    with ``nu0 = F + niw_nu0_extra``, ``psi_s = ar_noise_scale (nu0 - F - 1)``, ``lambda = ar_prior_precision``.
+    """
+    from scipy.special import multigammaln
+
+    f, p = yr.shape[1], xr.shape[1]
+    nu0 = f + config.niw_nu0_extra
+    psi_s = config.ar_noise_scale * (nu0 - f - 1.0)
+    lam = config.ar_prior_precision
+    kn = lam * np.eye(p) + xr.T @ xr
+    mn = yr.T @ xr @ np.linalg.inv(kn)
+    psin = psi_s * np.eye(f) + yr.T @ yr - mn @ kn @ mn.T
+    nun = nu0 + yr.shape[0]
+    return float(
+        -0.5 * yr.size * math.log(math.pi)
+        + 0.5 * f * (p * math.log(lam) - np.linalg.slogdet(kn)[1])
+        + 0.5 * nu0 * f * math.log(psi_s)
+        - 0.5 * nun * np.linalg.slogdet(psin)[1]
+        + multigammaln(0.5 * nun, f)
+        - multigammaln(0.5 * nu0, f)
+    )

@@ -9,17 +9,16 @@ segments, and a fit recovers planted segments of two curves that differ only in 
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 
 import numpy as np
 import pytest
-from scipy.special import logsumexp, multigammaln
+from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
 from bayeskino.containers.hsmm import HSMMConfig
 from bayeskino.errors import ConfigError
-from tests.hsmm.conftest import tiny_model
+from tests.hsmm.conftest import mniw_evidence, tiny_model
 from tests.hsmm.enumerate import enumerate_all, labels_of
 
 
@@ -152,9 +151,6 @@ def test_collapsed_segmental_marginal_is_the_mniw_evidence_of_the_segments(x64):
     labels[1, 7:] = 2
     got = np.asarray(kern._collapsed_emission(*kern._emission_stats(jnp.asarray(labels))))
     k, rho = sg.SEGMENT_DEGREE, sg.SEGMENT_RHO
-    nu0 = f + cfg.niw_nu0_extra
-    psi_s = cfg.ar_noise_scale * (nu0 - f - 1.0)
-    lam = cfg.ar_prior_precision
     for state in range(3):
         xs, ys = [], []
         for i, n in enumerate(lengths):
@@ -163,19 +159,7 @@ def test_collapsed_segmental_marginal_is_the_mniw_evidence_of_the_segments(x64):
                 if s == state:
                     xs.append(_regressors(b - a, k, rho))
                     ys.append(x[i, a:b] - rho * prev[a:b])
-        xr, yr = np.vstack(xs), np.vstack(ys)
-        kn = lam * np.eye(k + 1) + xr.T @ xr
-        mn = yr.T @ xr @ np.linalg.inv(kn)
-        psin = psi_s * np.eye(f) + yr.T @ yr - mn @ kn @ mn.T
-        nun = nu0 + yr.shape[0]
-        ref = (
-            -0.5 * yr.size * math.log(math.pi)
-            + 0.5 * f * ((k + 1) * math.log(lam) - np.linalg.slogdet(kn)[1])
-            + 0.5 * nu0 * f * math.log(psi_s)
-            - 0.5 * nun * np.linalg.slogdet(psin)[1]
-            + multigammaln(0.5 * nun, f)
-            - multigammaln(0.5 * nu0, f)
-        )
+        ref = mniw_evidence(np.vstack(xs), np.vstack(ys), cfg)
         assert got[state] == pytest.approx(ref, rel=1e-9)
 
 

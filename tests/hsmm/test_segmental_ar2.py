@@ -13,11 +13,12 @@ import math
 
 import numpy as np
 import pytest
-from scipy.special import logsumexp, multigammaln
+from scipy.special import logsumexp
 from scipy.stats import chi2, multivariate_normal
 
 from bayeskino.containers.hsmm import HSMMConfig
 from bayeskino.errors import ConfigError
+from tests.hsmm.conftest import mniw_evidence
 
 
 def _runs(lab: np.ndarray) -> list[tuple[int, int, int]]:
@@ -116,7 +117,7 @@ def _evidence(x, lengths, labels, state, a1, a2, cfg) -> float:
     """MNIW evidence of one state's stacked quasi-differenced segments for one grid row."""
     from bayeskino.hsmm import segmental as sg
 
-    k, f = sg.SEGMENT_DEGREE, x.shape[-1]
+    k = sg.SEGMENT_DEGREE
     xs, ys = [], []
     for i, n in enumerate(lengths):
         yq = _quasi(x[i, :n], a1, a2)
@@ -124,22 +125,7 @@ def _evidence(x, lengths, labels, state, a1, a2, cfg) -> float:
             if s == state:
                 xs.append(_regressors(b - a, k, a1, a2))
                 ys.append(yq[a:b])
-    xr, yr = np.vstack(xs), np.vstack(ys)
-    nu0 = f + cfg.niw_nu0_extra
-    psi_s = cfg.ar_noise_scale * (nu0 - f - 1.0)
-    lam = cfg.ar_prior_precision
-    kn = lam * np.eye(k + 1) + xr.T @ xr
-    mn = yr.T @ xr @ np.linalg.inv(kn)
-    psin = psi_s * np.eye(f) + yr.T @ yr - mn @ kn @ mn.T
-    nun = nu0 + yr.shape[0]
-    return float(
-        -0.5 * yr.size * math.log(math.pi)
-        + 0.5 * f * ((k + 1) * math.log(lam) - np.linalg.slogdet(kn)[1])
-        + 0.5 * nu0 * f * math.log(psi_s)
-        - 0.5 * nun * np.linalg.slogdet(psin)[1]
-        + multigammaln(0.5 * nun, f)
-        - multigammaln(0.5 * nu0, f)
-    )
+    return mniw_evidence(np.vstack(xs), np.vstack(ys), cfg)
 
 
 def test_collapsed_marginal_is_the_grid_average_of_the_mniw_evidence(x64):

@@ -106,8 +106,7 @@ class SegmentalAR2Emission(SegmentalEmission):
             syr.reshape(g * num, *syr.shape[2:]),
             syy.reshape(g * num, *syy.shape[2:]),
         )
-        zeros = self._zero_moments()
-        ev = AREmission.collapsed(self, *(jnp.tile(z, (g,) + (1,) * (z.ndim - 1)) for z in zeros), *flat)
+        ev = AREmission.collapsed(self, None, None, None, *flat)  # the frame moments do not enter it
         return ev.reshape(g, num), (srr, syr, syy)
 
     def collapsed(self, count: Array, sx: Array, sxx: Array, *ar_stats: Array) -> Array:

@@ -99,6 +99,16 @@ class HSMMConfig:
             the unlabelled features (:func:`bayeskino.hsmm.coarsening.coarsening_exponent`) for Gaussian
             emissions, and ζ = 1 for AR and segmental emissions (no rule was validated for them); the
             fitted posterior's config holds the number used.
+        boundary_prior: the boundary prior (:mod:`bayeskino.hsmm.boundaries`): a segment that starts
+            at a frame whose speed has the rank ``u`` in its sequence weighs ``b (1 - u)^(b - 1)``
+            (``Beta(1, b)`` ranks at the cuts against uniform ranks), so with ``b > 1`` cuts gather at
+            the slow frames. The speed is that of the velocity features (``features="q+qd"`` layout)
+            unless the fit is given speeds. ``None``: on for frame emissions (segmental emissions score
+            whole segments), :attr:`uses_boundary_prior`.
+        boundary_concentration: ``b > 0`` (the fixed value, or the start of the resampled one).
+        boundary_hyperprior: Gamma(shape, rate) hyperprior of ``b``; given, ``b`` is resampled every
+            sweep from its conjugate conditional given the cuts (Gibbs sampler), so the data decide how
+            strongly slow frames mark boundaries; ``None`` keeps ``boundary_concentration``.
         ar_noise_scale: prior mean of the innovation covariance ``Sigma_k`` is ``ar_noise_scale * I``
             (standardised units squared; nu0 = F + niw_nu0_extra as for the Gaussian emissions).
     """
@@ -143,6 +153,9 @@ class HSMMConfig:
     kappa_prior: tuple[float, float] | None = None
     demo_offsets: bool | None = None
     offset_scale: float = 1.0
+    boundary_prior: bool | None = False
+    boundary_concentration: float = 10.0
+    boundary_hyperprior: tuple[float, float] | None = (2.0, 0.2)
 
     def __post_init__(self) -> None:
         if self.max_states < 2:
@@ -189,7 +202,12 @@ class HSMMConfig:
                 f"HSMMConfig.coarsening must be 'auto' or a number in (0, 1] (the power of the likelihood), "
                 f"got {self.coarsening!r}."
             )
-        for n in ("alpha_prior", "gamma_prior", "kappa_prior"):
+        if self.boundary_prior and self.emission == "segmental":
+            raise ConfigError(
+                "HSMMConfig.boundary_prior applies to frame emissions; segmental emissions score whole segments: "
+                "set boundary_prior=False (or None)."
+            )
+        for n in ("alpha_prior", "gamma_prior", "kappa_prior", "boundary_hyperprior"):
             v = getattr(self, n)
             if v is not None and not (isinstance(v, tuple) and len(v) == 2 and all(float(x) > 0 for x in v)):
                 raise ConfigError(
@@ -218,6 +236,8 @@ class HSMMConfig:
             raise ConfigError(
                 f"HSMMConfig.init_clusters must be in 0..max_states={self.max_states}, got {self.init_clusters}."
             )
+        if not self.boundary_concentration > 0.0:
+            raise ConfigError(f"HSMMConfig.boundary_concentration must be > 0, got {self.boundary_concentration}.")
         if not 0 <= self.init_changepoints <= self.num_chains:
             raise ConfigError(
                 f"HSMMConfig.init_changepoints must be in 0..num_chains={self.num_chains}, "
@@ -247,6 +267,11 @@ class HSMMConfig:
     @property
     def _gaussian_gibbs(self) -> bool:
         return self.ar_order == 0 and self.emission != "segmental" and self.sampler == "gibbs"
+
+    @property
+    def uses_boundary_prior(self) -> bool:
+        """Whether the fit weighs cuts by the boundary prior (``boundary_prior``, or by default the frame emissions)."""
+        return self.emission != "segmental" if self.boundary_prior is None else bool(self.boundary_prior)
 
     @property
     def uses_offsets(self) -> bool:

@@ -173,6 +173,7 @@ def fit_arrays(
     resume: HSMMPosterior | None = None,
     split_merge: bool = True,
     driver: str = "mcmc",
+    speed: Sequence[np.ndarray] | None = None,
 ) -> HSMMPosterior:
     """Fit the sticky HDP-HSMM to feature sequences and relabel the draws to a reference.
 
@@ -199,6 +200,11 @@ def fit_arrays(
             (compiled blocks of 10 sweeps, moves between blocks on the host), kept as the reference
             the MCMC driver is tested against (the same draws for the same key) and timed against
             (benchmarks/bench_hsmm.py).
+        speed: N arrays (T_n,) of speeds whose ranks place the boundary prior's weights
+            (``config.boundary_prior``, :mod:`bayeskino.hsmm.boundaries`); default: the norm of the
+            standardised velocity features of ``[positions, velocities]`` sequences (the layout of
+            :func:`~bayeskino.hsmm.features.motion_features`, ``config.features="q+qd"``, an even
+            feature count), else of the features' central differences.
 
     Returns:
         :class:`HSMMPosterior` with draws in ``(chain, draw, ...)`` layout, relabelled to the
@@ -237,11 +243,11 @@ def fit_arrays(
             from bayeskino.hsmm.model import run_nuts
 
             draws, last_state = run_nuts(
-                xpad, lengths, config, key=jkey, num_samples=num_samples, progress_bar=progress_bar
+                xpad, lengths, config, key=jkey, num_samples=num_samples, progress_bar=progress_bar, speed=speed
             )
         else:
             draws, last_state = _run_gibbs(
-                xpad, lengths, config, jkey, num_samples, progress_bar, resume, dtype, split_merge, driver
+                xpad, lengths, config, jkey, num_samples, progress_bar, resume, dtype, split_merge, driver, speed
             )
     elapsed = time.perf_counter() - start
     post = _build_posterior(draws, last_state, config, lengths, mu, sd, slice_name, dt, offsets, elapsed)
@@ -300,6 +306,7 @@ def _run_gibbs(
     dtype: jnp.dtype,
     split_merge: bool = True,
     driver: str = "mcmc",
+    speed: Sequence[np.ndarray] | None = None,
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     from bayeskino.hsmm.gibbs import HSMMGibbs
 
@@ -320,6 +327,7 @@ def _run_gibbs(
         config,
         split_merge=split_merge and resume is None,
         moves_seed=None if parallel else _moves_seed(key),
+        speed=speed,
     )
     labels = offset0 = None
     if state is None:
@@ -455,6 +463,10 @@ def _build_posterior(
         diag[f"rhat_{name}"] = rhat
         diag[f"ess_{name}"] = ess
     diag["log_joint_reference"] = float(log_joint[ci, di])
+    if config.uses_boundary_prior and draws.get("boundary") is not None:
+        b = draws["boundary"].astype(np.float64)  # (C, D) the boundary prior's concentration
+        diag["boundary_concentration"] = float(b.mean())
+        diag["rhat_boundary_concentration"] = _split_rhat_ess(b)[0]
     if moves is not None:
         diag["split_merge_merges"] = float(moves[:, 0].sum())
         diag["split_merge_splits"] = float(moves[:, 1].sum())

@@ -33,6 +33,7 @@ iteration counter (see :class:`HSMMGibbs`).
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
@@ -43,7 +44,7 @@ from numpyro.infer.mcmc import MCMCKernel
 
 from bayeskino.containers.hsmm import HSMMConfig
 from bayeskino.errors import HSMMError
-from bayeskino.hsmm import concentrations, offsets
+from bayeskino.hsmm import boundaries, concentrations, offsets
 from bayeskino.hsmm._random import log_dirichlet
 from bayeskino.hsmm.durations import AbstractDuration, duration_family, duration_tables
 from bayeskino.hsmm.emissions import AbstractEmission, emission_model
@@ -80,6 +81,8 @@ class GibbsParams(NamedTuple):
             when the config gives them, :mod:`.concentrations`; else the config's values).
         offset: (N, F) demonstration offsets ``b_n`` (:mod:`.offsets`; zeros unless
             ``config.demo_offsets``).
+        boundary: () concentration ``b`` of the boundary prior (:mod:`.boundaries`; resampled when
+            the config gives ``boundary_hyperprior``; 1 and unused without a boundary prior).
     """
 
     log_beta: Array
@@ -91,6 +94,7 @@ class GibbsParams(NamedTuple):
     ar: Array | None = None
     hyper: Array | None = None
     offset: Array | None = None
+    boundary: Array | None = None
 
 
 class GibbsDraw(NamedTuple):
@@ -114,6 +118,7 @@ class GibbsDraw(NamedTuple):
     ar: Array | None = None
     hyper: Array | None = None
     offset: Array | None = None
+    boundary: Array | None = None
 
 
 class GibbsState(NamedTuple):
@@ -218,6 +223,8 @@ class HSMMGibbs(MCMCKernel):
             order (the k-means seeds of the split proposals; what :func:`~bayeskino.hsmm.fit_arrays`
             passes). ``None``: every chain's moves take their seeds from its own PRNG key, so a
             chain's draws do not depend on the other chains nor on numpyro's chain method.
+        speed: N arrays (T_n,) of speeds for the boundary prior (``config.boundary_prior``);
+            default :func:`~bayeskino.hsmm.boundaries.feature_speed` of ``x``.
 
     ``init_params`` of ``MCMC.run``: initial labels (N, T) ints (or (C, N, T) for C chains), or a
     mapping ``{"labels": ..., "offset": (N, F) starting demonstration offsets}``, or a
@@ -226,6 +233,10 @@ class HSMMGibbs(MCMCKernel):
 
     Attributes:
         emission: the emission family (:func:`bayeskino.hsmm.emissions.emission_model`).
+        rank_gaps: (N, T) ``log(1 - u)`` of every frame's speed rank (the boundary prior,
+            :mod:`bayeskino.hsmm.boundaries`), or None without one.
+        log_boundary: (N, T) log weight of a segment that starts at each frame at the config's
+            ``boundary_concentration`` (:meth:`boundary_weights`), or None.
         family: the duration family (:func:`bayeskino.hsmm.durations.duration_family`).
         move_seconds: host seconds spent in the split-merge moves since the last :meth:`init`.
     """
@@ -241,6 +252,7 @@ class HSMMGibbs(MCMCKernel):
         on_sweep: object = None,
         split_merge: bool = True,
         moves_seed: int | None = None,
+        speed: Sequence[np.ndarray] | None = None,
     ) -> None:
         if config.coarsening == "auto":  # the rule of fit_arrays, on the sampler's own frames
             from bayeskino.hsmm.coarsening import resolve_coarsening
@@ -264,6 +276,10 @@ class HSMMGibbs(MCMCKernel):
             self.x, self.lengths, config, zeta=self.zeta, offsets=self.offsets
         )
         self.mask = self.emission.mask
+        #: (N, T) log weight of a segment starting at each frame (:mod:`bayeskino.hsmm.boundaries`), or None
+        gaps = boundaries.frame_rank_gaps(np.asarray(x), np.asarray(lengths), config, speed)
+        self.rank_gaps = None if gaps is None else jnp.asarray(gaps, self.dtype)
+        self.log_boundary = self.boundary_weights(jnp.asarray(config.boundary_concentration, self.dtype))
         self._init_jit = jax.jit(self._init_impl)
         self._last_move = 0  # set by init from num_warmup
         self._mover = None
@@ -286,14 +302,15 @@ class HSMMGibbs(MCMCKernel):
         """Map one :class:`GibbsDraw` to its label-invariant summary sites (a dict of arrays).
 
         ``log_joint`` (), ``log_likelihood`` (N,) nats, ``num_segments`` (N,), ``num_states`` ()
-        (states that label a frame), and those of ``alpha``, ``gamma``, ``kappa`` () that the
-        config resamples (a hyperprior given; fixed ones are constants). The draws' parameters
+        (states that label a frame), and those of ``alpha``, ``gamma``, ``kappa``, ``boundary`` () that
+        the config resamples (a hyperprior given; fixed ones are constants). The draws' parameters
         themselves are permuted by label switching, so their R-hat and ESS mean nothing before
         relabelling: they are collected unchanged as extra fields (:attr:`default_fields`).
         """
         cfg = self.config
         num = cfg.max_states
         resampled = [j for j, p in enumerate((cfg.alpha_prior, cfg.gamma_prior, cfg.kappa_prior)) if p is not None]
+        boundary = self.rank_gaps is not None and cfg.boundary_hyperprior is not None
 
         def sites(draw: GibbsDraw) -> dict[str, Array]:
             used = jnp.any(jax.nn.one_hot(draw.states, num, dtype=jnp.bool_), axis=(-3, -2))
@@ -305,6 +322,8 @@ class HSMMGibbs(MCMCKernel):
             }
             for j in resampled:
                 out[("alpha", "gamma", "kappa")[j]] = draw.hyper[..., j]
+            if boundary:
+                out["boundary"] = draw.boundary
             return out
 
         return sites
@@ -445,10 +464,14 @@ class HSMMGibbs(MCMCKernel):
             jax.ShapeDtypeStruct(states.shape, jnp.int32),
             jax.ShapeDtypeStruct(state.moves.shape, jnp.int32),
         )
-        labels, counts = io_callback(self._host_moves, shapes, states, state.params.offset, seeds, ordered=False)
+        labels, counts = io_callback(
+            self._host_moves, shapes, states, state.params.offset, state.params.boundary, seeds, ordered=False
+        )
         return state._replace(labels=labels, use_labels=jnp.ones_like(state.use_labels), moves=state.moves + counts)
 
-    def _host_moves(self, states: np.ndarray, offset: np.ndarray, seeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _host_moves(
+        self, states: np.ndarray, offset: np.ndarray, boundary: np.ndarray, seeds: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Host side of :meth:`_moves`: (…, N, T) labels and (…, 2) accepted merges / splits per chain."""
         t0 = time.perf_counter()
         cur = np.maximum(np.asarray(states), 0).astype(np.int32)
@@ -456,6 +479,7 @@ class HSMMGibbs(MCMCKernel):
         cur = cur[None] if single else cur
         offs = np.asarray(offset).reshape(cur.shape[0], *np.shape(offset)[-2:]) if self.offsets else None
         seeds = np.asarray(seeds).reshape(cur.shape[0])
+        bs = np.asarray(boundary, np.float64).reshape(cur.shape[0])
         labels = np.empty_like(cur)
         counts = np.zeros((cur.shape[0], 2), np.int32)
         with jax.enable_x64(self._x64):
@@ -468,13 +492,20 @@ class HSMMGibbs(MCMCKernel):
                     rng = self._moves_rng
                 else:
                     rng = np.random.default_rng(int(seeds[ci]))
-                res = self._mover.improve(cur[ci], rng, offset=None if offs is None else jnp.asarray(offs[ci]))
+                off = None if offs is None else jnp.asarray(offs[ci])
+                res = self._mover.improve(cur[ci], rng, offset=off, boundary=float(bs[ci]))
                 labels[ci] = res.labels
                 counts[ci] = (res.merges, res.splits)
         self.move_seconds += time.perf_counter() - t0
         return (labels[0], counts[0]) if single else (labels, counts)
 
     # ----------------------------------------------------------------------------- pieces
+    def boundary_weights(self, concentration: Array) -> Array | None:
+        """(N, T) log weight of a segment that starts at each frame for the concentration ``b``, or None."""
+        if self.rank_gaps is None:
+            return None
+        return boundaries.weights_from_gaps(self.rank_gaps, concentration)
+
     def emission_log_likelihoods(self, params: GibbsParams) -> Array:
         """(N, T, L) emission log densities of the kernel's data under ``params`` (the emission family's).
 
@@ -515,7 +546,8 @@ class HSMMGibbs(MCMCKernel):
             mean, cov, ar = (jnp.zeros(a.shape, a.dtype) for a in shapes)
             cov = cov + jnp.eye(cov.shape[-1], dtype=cov.dtype)
         offset = jnp.zeros((self.x.shape[0], f), dt)
-        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper, offset)
+        b = jnp.asarray(cfg.boundary_concentration if self.rank_gaps is not None else 1.0, dt)
+        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper, offset, b)
 
     def _empty_draw(self, params: GibbsParams) -> GibbsDraw:
         n, t, _ = self.x.shape
@@ -533,6 +565,7 @@ class HSMMGibbs(MCMCKernel):
             params.ar,
             params.hyper,
             params.offset,
+            params.boundary,
         )
 
     def _sample_emissions(self, key: Array, *stats: Array) -> tuple[Array, Array, Array]:
@@ -604,9 +637,23 @@ class HSMMGibbs(MCMCKernel):
         )
         log_initial = log_dirichlet(k_init, cfg.init_concentration / num + init_counts)
         hyper = jnp.stack([alpha, gamma, kappa]).astype(dt)
-        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper, offset)
+        b = params.boundary
+        if self.rank_gaps is not None and cfg.boundary_hyperprior is not None:
+            cut = seg_valid & (pos > 0)  # every segment but a sequence's first starts at a boundary
+            b = boundaries.sample_concentration(
+                jax.random.fold_in(key, 0xB0), self.rank_gaps, segs.seg_start, cut, cfg.boundary_hyperprior
+            )
+        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper, offset, b)
 
-    def _log_joint(self, params: GibbsParams, log_tr: Array, tables: tuple, stats: tuple, smp: HSMMSample) -> Array:
+    def _log_joint(
+        self,
+        params: GibbsParams,
+        log_tr: Array,
+        tables: tuple,
+        stats: tuple,
+        smp: HSMMSample,
+        log_boundary: Array | None = None,
+    ) -> Array:
         """Reference score of one draw.
 
         ``log p(y, z)`` with the emissions integrated out, plus the complete-data log density of
@@ -629,7 +676,11 @@ class HSMMGibbs(MCMCKernel):
         lp_tr = jnp.sum(jnp.where(valid & ~last, log_tr[st, nxt], 0.0))
         lp_init = jnp.sum(params.log_initial[st[:, 0]])
         lp_off = offsets.offset_log_prior(params.offset, cfg.offset_scale) if self.offsets else 0.0
-        return lp_emis + lp_dur + lp_tr + lp_init + lp_off
+        lp_bound = 0.0
+        if log_boundary is not None:  # every segment but a sequence's first starts at a boundary
+            at = jnp.take_along_axis(log_boundary, jnp.clip(smp.seg_start, 0, t_max - 1), axis=1)
+            lp_bound = jnp.sum(jnp.where(valid & (pos > 0), at, 0.0))
+        return lp_emis + lp_dur + lp_tr + lp_init + lp_off + lp_bound
 
     def _sweep_impl(self, state: GibbsState, given: Array | None = None, use_given: Array | bool = False) -> GibbsState:
         """One sweep: a segmentation drawn by FFBS, then every parameter given it.
@@ -643,10 +694,12 @@ class HSMMGibbs(MCMCKernel):
         key, k_ffbs, k_upd = jax.random.split(state.rng_key, 3)
         log_tr = _hsmm_transition(params.log_rows)
         tables = duration_tables(self.family, params.duration, cfg.max_duration)
+        lb = self.boundary_weights(params.boundary)
 
         def ffbs(_: None) -> tuple[HSMMSample, Array]:
+            kw = {} if lb is None else {"log_boundary": lb}
             return self.emission.sample_segmentation(
-                k_ffbs, params, params.log_initial, log_tr, tables[0], tables[1], censored=cfg.censored
+                k_ffbs, params, params.log_initial, log_tr, tables[0], tables[1], censored=cfg.censored, **kw
             )
 
         if given is None:
@@ -663,7 +716,7 @@ class HSMMGibbs(MCMCKernel):
             smp, loglik = jax.lax.cond(use_given, from_given, ffbs, None)
         labels = jnp.maximum(smp.states, 0)
         stats = self._emission_stats(labels, params.offset)
-        log_joint = self._log_joint(params, log_tr, tables, stats, smp)
+        log_joint = self._log_joint(params, log_tr, tables, stats, smp, lb)
         draw = GibbsDraw(
             jnp.exp(params.log_beta),
             jnp.exp(log_tr),
@@ -678,6 +731,7 @@ class HSMMGibbs(MCMCKernel):
             params.ar,
             params.hyper,
             params.offset,
+            params.boundary,
         )
         new_params = self._update_params(k_upd, params, labels, smp, stats)
         if self.on_sweep is not None:

@@ -114,8 +114,12 @@ def _forward(
     length: Array | int | None,
     censored: bool,
     reduce: object,
+    log_boundary: Array | None = None,
 ) -> HSMMFiltered:
-    """Batched time-major forward pass: ``log_likelihoods`` (N, T, L), ``length`` (N,) or None."""
+    """Batched time-major forward pass: ``log_likelihoods`` (N, T, L), ``length`` (N,) or None.
+
+    ``log_boundary`` (N, T) or None: a segment that starts at ``s >= 1`` adds ``log_boundary[:, s]``.
+    """
     num_seq, t_max, num_states = log_likelihoods.shape
     d_max = log_duration.shape[1]
     dtype = log_likelihoods.dtype
@@ -137,17 +141,24 @@ def _forward(
     rev2 = jnp.concatenate([rev, rev], axis=0)  # (2D, N L)
     window0 = jnp.full((d_max, num_seq * num_states), -jnp.inf, dtype).at[0].set(g0.reshape(-1))
 
-    def step(carry: tuple[Array, Array], c_e: Array) -> tuple[tuple[Array, Array], tuple[Array, Array]]:
+    def step(carry: tuple[Array, Array], inputs: tuple[Array, Array]) -> tuple[tuple, tuple[Array, Array]]:
         window, e = carry
+        c_e, b_e = inputs
         dur_e = lax.dynamic_slice_in_dim(rev2, (-e) % d_max, d_max, axis=0)
         a_e = c_e + reduce(window + dur_e, 0).reshape(num_seq, num_states)  # a segment of j ends at e
-        start_e = reduce(a_e[:, :, None] + log_tr[None], 1)  # (N, L) a segment of j starts at e
+        start_e = reduce(a_e[:, :, None] + log_tr[None], 1) + b_e[:, None]  # (N, L) a segment of j starts at e
         g_e = start_e - c_e
         window = lax.dynamic_update_slice_in_dim(window, g_e.reshape(1, -1), e % d_max, axis=0)
         return (window, e + 1), (a_e, g_e)
 
     cum_tm = jnp.swapaxes(cum[:, 1:], 0, 1)  # (T, N, L)
-    _, (log_end, g_rest) = lax.scan(step, (window0, jnp.asarray(1, jnp.int32)), cum_tm)
+    # step e (1..T) starts segments at e: it reads log_boundary[:, e] (nothing starts at T)
+    if log_boundary is None:
+        b_tm = jnp.zeros((t_max, num_seq), dtype)
+    else:
+        lb = jnp.where(valid, log_boundary.astype(dtype), 0.0)
+        b_tm = jnp.swapaxes(jnp.concatenate([lb[:, 1:], jnp.zeros((num_seq, 1), dtype)], axis=1), 0, 1)
+    _, (log_end, g_rest) = lax.scan(step, (window0, jnp.asarray(1, jnp.int32)), (cum_tm, b_tm))
     log_end = jnp.swapaxes(log_end, 0, 1)
     g_rest = jnp.swapaxes(g_rest, 0, 1)
     log_start = jnp.concatenate([g0[:, None], g_rest[:, :-1]], axis=1)  # (N, T, L), rows s = 0..T-1
@@ -174,6 +185,14 @@ def _batched(fn_name: str, log_likelihoods: Array, length: Array | int | None) -
     return log_likelihoods, length, False
 
 
+def _batched_boundary(log_boundary: Array | None, single: bool) -> Array | None:
+    """(N, T) boundary weights (a (T,) vector for one sequence gains the batch axis), or None."""
+    if log_boundary is None:
+        return None
+    lb = jnp.asarray(log_boundary)
+    return lb[None] if single and lb.ndim == 1 else lb
+
+
 def _unbatch(tree: object, single: bool) -> object:
     return jax.tree_util.tree_map(lambda x: x[0], tree) if single else tree
 
@@ -196,6 +215,7 @@ def hsmm_filter(
     *,
     length: Array | int | None = None,
     censored: bool = True,
+    log_boundary: Array | None = None,
 ) -> HSMMFiltered:
     """Forward filter of an explicit-duration HSMM in log space.
 
@@ -208,13 +228,17 @@ def hsmm_filter(
             of padded sequences (one time-major scan for all); the dtype sets the precision.
         length: valid samples per sequence, () or (N,) ints ``<= T``; ``None`` means ``T``.
         censored: the last segment is right-censored (may continue past the end).
+        log_boundary: (T,) or (N, T) log weight of a segment boundary before each sample: a segment
+            that starts at ``s >= 1`` multiplies the joint by ``exp(log_boundary[s])`` (the
+            boundary prior of :mod:`bayeskino.hsmm.boundaries`); None adds nothing.
 
     Returns:
         :class:`HSMMFiltered` (with a leading N axis for batched input); ``log_likelihood`` is the
         marginal log-likelihood of ``y[:length]``.
     """
     ll, ln, single = _batched("hsmm_filter", log_likelihoods, length)
-    out = _forward(log_initial, log_transition, log_duration, log_survival, ll, ln, censored, _lse)
+    lb = _batched_boundary(log_boundary, single)
+    out = _forward(log_initial, log_transition, log_duration, log_survival, ll, ln, censored, _lse, lb)
     return _unbatch(out, single)
 
 
@@ -227,6 +251,7 @@ def hsmm_log_likelihood(
     *,
     length: Array | int | None = None,
     censored: bool = True,
+    log_boundary: Array | None = None,
 ) -> Array:
     """Marginal log-likelihood only (see :func:`hsmm_filter`); differentiable, for ``numpyro.factor``.
 
@@ -241,6 +266,7 @@ def hsmm_log_likelihood(
         log_likelihoods,
         length=length,
         censored=censored,
+        log_boundary=log_boundary,
     ).log_likelihood
 
 
@@ -377,19 +403,21 @@ def hsmm_sample(
     *,
     length: Array | int | None = None,
     censored: bool = True,
+    log_boundary: Array | None = None,
 ) -> tuple[HSMMSample, Array]:
     """Forward-filter backward-sample one segmentation per sequence from its exact posterior.
 
     Args:
         key: JAX PRNG key.
-        log_initial, log_transition, log_duration, log_survival, log_likelihoods, length, censored:
-            as in :func:`hsmm_filter` (one (T, L) sequence or an (N, T, L) batch).
+        log_initial, log_transition, log_duration, log_survival, log_likelihoods, length, censored,
+            log_boundary: as in :func:`hsmm_filter` (one (T, L) sequence or an (N, T, L) batch).
 
     Returns:
         ``(sample, log_likelihood)``: the drawn segmentation(s) and the marginal log-likelihood(s).
     """
     ll, ln, single = _batched("hsmm_sample", log_likelihoods, length)
-    filt = _forward(log_initial, log_transition, log_duration, log_survival, ll, ln, censored, _lse)
+    lb = _batched_boundary(log_boundary, single)
+    filt = _forward(log_initial, log_transition, log_duration, log_survival, ll, ln, censored, _lse, lb)
     smp = _decode(filt, log_transition, log_duration, log_survival, ln, censored, _sample_choice, _lse, key)
     return _unbatch((smp, filt.log_likelihood), single)
 
@@ -403,18 +431,20 @@ def hsmm_viterbi(
     *,
     length: Array | int | None = None,
     censored: bool = True,
+    log_boundary: Array | None = None,
 ) -> tuple[HSMMSample, Array]:
     """Most probable segmentation (max-product forward, argmax backtrack).
 
     Args:
-        log_initial, log_transition, log_duration, log_survival, log_likelihoods, length, censored:
-            as in :func:`hsmm_filter`.
+        log_initial, log_transition, log_duration, log_survival, log_likelihoods, length, censored,
+            log_boundary: as in :func:`hsmm_filter`.
 
     Returns:
         ``(segmentation, log_joint)``: the MAP segmentation(s) and the log joint density with ``y``.
     """
     ll, ln, single = _batched("hsmm_viterbi", log_likelihoods, length)
-    filt = _forward(log_initial, log_transition, log_duration, log_survival, ll, ln, censored, _max)
+    lb = _batched_boundary(log_boundary, single)
+    filt = _forward(log_initial, log_transition, log_duration, log_survival, ll, ln, censored, _max, lb)
     smp = _decode(
         filt, log_transition, log_duration, log_survival, ln, censored, _argmax_choice, _max, jax.random.key(0)
     )

@@ -27,6 +27,7 @@ from jax import lax
 
 from bayeskino.containers.hsmm import HSMMConfig
 from bayeskino.errors import ConfigError
+from bayeskino.hsmm.boundaries import frame_rank_gaps, weights_from_gaps
 from bayeskino.hsmm.durations import duration_family, duration_tables
 from bayeskino.hsmm.emissions.ar import ar_emission_log_likelihoods, ar_prior_mean, lagged_regressors
 from bayeskino.hsmm.emissions.gaussian import emission_log_likelihoods
@@ -131,6 +132,7 @@ def hsmm_model(
     lengths: Array,
     config: HSMMConfig,
     num_features: int,
+    rank_gaps: Array | None = None,
 ) -> None:
     """The HDP-HSMM: parameters, then the marginal likelihood of ``x`` or simulated data.
 
@@ -139,6 +141,9 @@ def hsmm_model(
         lengths: (N,) valid samples per sequence (with ``x=None``: lengths to simulate; T = max).
         config: model settings (static).
         num_features: F.
+        rank_gaps: (N, T) ``log(1 - u)`` of the frames' speed ranks for the boundary prior
+            (:func:`bayeskino.hsmm.boundaries.frame_rank_gaps`; site ``boundary`` ~ Gamma when the
+            config gives ``boundary_hyperprior``), or None.
     """
     p = model_parameters(config, num_features)
     tables = duration_tables(duration_family(config.duration), p["duration"], config.max_duration)
@@ -149,8 +154,18 @@ def hsmm_model(
                 "bayeskino.hsmm.coarsening.resolve_coarsening(config, sequences) first (fit_arrays and run_nuts do)."
             )
         ll = float(config.coarsening) * _emission_ll(x, p, config)  # the coarsened likelihood (1: the ordinary one)
+        log_boundary = None
+        if rank_gaps is not None:
+            log_boundary = weights_from_gaps(rank_gaps, _boundary_concentration(config, x.dtype))
         total = hsmm_log_likelihood(
-            p["log_initial"], p["log_transition"], tables[0], tables[1], ll, length=lengths, censored=config.censored
+            p["log_initial"],
+            p["log_transition"],
+            tables[0],
+            tables[1],
+            ll,
+            length=lengths,
+            censored=config.censored,
+            log_boundary=log_boundary,
         )
         numpyro.factor("hsmm", jnp.sum(total))
         return
@@ -208,6 +223,14 @@ def _simulate(
     return states, jnp.swapaxes(obs, 0, 1)
 
 
+def _boundary_concentration(config: HSMMConfig, dtype: jnp.dtype) -> Array:
+    """The boundary prior's ``b``: a Gamma site under ``config.boundary_hyperprior``, else the config's value."""
+    if config.boundary_hyperprior is None:
+        return jnp.asarray(config.boundary_concentration, dtype)
+    shape, rate = config.boundary_hyperprior
+    return numpyro.sample("boundary", dist.Gamma(shape, rate))
+
+
 def run_nuts(
     xpad: np.ndarray,
     lengths: np.ndarray,
@@ -216,8 +239,11 @@ def run_nuts(
     key: Array,
     num_samples: int,
     progress_bar: bool = False,
+    speed: list[np.ndarray] | None = None,
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """NUTS on the marginal likelihood, initialised from a short Gibbs run (small data only).
+
+    ``speed``: per sequence, the speeds of the boundary prior (see :func:`~bayeskino.hsmm.fit_arrays`).
 
     Returns:
         ``(draws, {})`` with the same fields as the Gibbs draws (state sequences drawn by FFBS
@@ -233,7 +259,10 @@ def run_nuts(
     k_init, k_run, k_ffbs = jax.random.split(key, 3)
     f = xpad.shape[2]
     warm = HSMMConfig(**{**_asdict(config), "num_chains": 1, "num_warmup": 50, "sampler": "gibbs"})
-    gdraws, _ = _run_gibbs(xpad, lengths, warm, k_init, 1, False, None, jnp.float64 if config.float64 else jnp.float32)
+    dtype = jnp.float64 if config.float64 else jnp.float32
+    gdraws, _ = _run_gibbs(xpad, lengths, warm, k_init, 1, False, None, dtype, speed=speed)
+    gaps = frame_rank_gaps(xpad, lengths, config, speed)
+    gaps = None if gaps is None else jnp.asarray(gaps, dtype)
     init = {
         "beta": np.clip(gdraws["beta"][0, -1], 1e-6, None),
         "initial": np.clip(gdraws["initial"][0, -1], 1e-6, None),
@@ -257,6 +286,8 @@ def run_nuts(
         init["alpha"] = float(gdraws["hyper"][0, -1, 0])
     if config.gamma_prior is not None:
         init["gamma"] = float(gdraws["hyper"][0, -1, 1])
+    if gaps is not None and config.boundary_hyperprior is not None:
+        init["boundary"] = float(gdraws["boundary"][0, -1])
     if config.emission == "full":
         init["cov"] = gdraws["cov"][0, -1]
     else:
@@ -272,7 +303,7 @@ def run_nuts(
     )
     x = jnp.asarray(xpad)
     lens = jnp.asarray(lengths)
-    mcmc.run(k_run, x, lens, config, f, extra_fields=("potential_energy",))
+    mcmc.run(k_run, x, lens, config, f, gaps, extra_fields=("potential_energy",))
     s = jax.block_until_ready(mcmc.get_samples(group_by_chain=True))
     pe = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["potential_energy"])
     flat = {k: v.reshape((-1, *v.shape[2:])) for k, v in s.items()}
@@ -283,6 +314,9 @@ def run_nuts(
             par = p(config, f)
         tables = duration_tables(duration_family(config.duration), par["duration"], config.max_duration)
         ll = float(config.coarsening) * _emission_ll(x, par, config)
+        lb = None
+        if gaps is not None:
+            lb = weights_from_gaps(gaps, sample.get("boundary", jnp.asarray(config.boundary_concentration, x.dtype)))
         smp, loglik = hsmm_sample(
             k,
             par["log_initial"],
@@ -292,6 +326,7 @@ def run_nuts(
             ll,
             length=lens,
             censored=config.censored,
+            log_boundary=lb,
         )
         return par, smp, loglik
 
@@ -314,6 +349,7 @@ def run_nuts(
         "log_joint": -pe,
         "num_segments": shaped(smp.num_segments),
         "hyper": shaped(par["hyper"]),
+        "boundary": shaped(flat["boundary"]) if "boundary" in flat else np.full(pe.shape, 1.0),
     }
     if config.ar_order > 0:
         draws["ar"] = shaped(par["ar"])

@@ -135,6 +135,11 @@ class SplitMerge:
         self.num = self.config.max_states
         self.min_frames = int(min_frames)
         self.lengths = np.asarray(kernel.lengths)
+        gaps = getattr(kernel, "rank_gaps", None)
+        #: (N, T) log(1 - u) of the frames' speed ranks (the boundary prior), or None
+        self._gaps = None if gaps is None else np.asarray(gaps, np.float64)
+        #: concentration b of the boundary prior that the scores use (the chain's, set by :meth:`improve`)
+        self.boundary = float(self.config.boundary_concentration)
         x = np.asarray(kernel.x, np.float64)
         self._xflat = np.concatenate([x[i, : self.lengths[i]] for i in range(self.lengths.size)])
         num = self.num
@@ -194,6 +199,11 @@ class SplitMerge:
         init = np.bincount(state[first], minlength=num).astype(float)
         ok = ~last if cfg.censored else np.ones_like(last)
         lp = self._duration_marginal(state[ok], length[ok] - 1.0)
+        if self._gaps is not None:  # the boundary prior at every segment start but a sequence's first
+            start = np.cumsum(length) - length
+            start = start - np.repeat(start[first], np.diff(np.r_[np.flatnonzero(first), seq.size]))
+            b = self.boundary
+            lp += float(np.sum(math.log(b) + (b - 1.0) * self._gaps[seq[~first], start[~first]]))
         # Transitions: rows without the diagonal, Dir(alpha beta_j), j != i.
         entries = np.bincount(state, minlength=num).astype(float)
         beta = (entries + cfg.gamma / num) / (entries.sum() + cfg.gamma)
@@ -269,7 +279,13 @@ class SplitMerge:
         return [m for m in out if self.min_frames <= m.sum() <= idx.size - self.min_frames]
 
     def improve(
-        self, labels: np.ndarray, rng: np.random.Generator, *, max_moves: int = 3, offset: object = None
+        self,
+        labels: np.ndarray,
+        rng: np.random.Generator,
+        *,
+        max_moves: int = 3,
+        offset: object = None,
+        boundary: float | None = None,
     ) -> MoveResult:
         """Greedily apply the best-scoring merge or split while it raises :meth:`score`.
 
@@ -278,12 +294,14 @@ class SplitMerge:
             rng: numpy generator (the k-means seeds of the split proposals).
             max_moves: most moves accepted in this call.
             offset: (N, F) the chain's demonstration offsets (``config.demo_offsets``), or None.
+            boundary: the chain's boundary-prior concentration ``b`` (default the config's).
 
         Returns:
             :class:`MoveResult` with the new labels.
         """
         labels = np.asarray(labels, np.int32).copy()
         self.offset = offset
+        self.boundary = float(self.config.boundary_concentration if boundary is None else boundary)
         merges = splits = 0
         gain = 0.0
         for _ in range(max_moves):

@@ -30,11 +30,13 @@ def segmentations(n: int, num_states: int, d_max: int, *, censored: bool = True)
             yield durs, states
 
 
-def log_joint(durs, states, log_pi, log_a, log_dur, log_surv, ll, *, censored: bool = True) -> float:
-    """log p(y, segmentation)."""
+def log_joint(durs, states, log_pi, log_a, log_dur, log_surv, ll, *, censored: bool = True, boundary=None) -> float:
+    """log p(y, segmentation); ``boundary`` (T,): log weight added for every segment starting at t >= 1."""
     total = log_pi[states[0]]
     t = 0
     for k, (d, j) in enumerate(zip(durs, states)):
+        if k > 0 and boundary is not None:
+            total += boundary[t]
         last = k == len(durs) - 1
         total += log_surv[j, d - 1] if (last and censored) else log_dur[j, d - 1]
         total += ll[t : t + d, j].sum()
@@ -44,11 +46,13 @@ def log_joint(durs, states, log_pi, log_a, log_dur, log_surv, ll, *, censored: b
     return float(total)
 
 
-def enumerate_all(log_pi, log_a, log_dur, log_surv, ll, *, censored: bool = True):
-    """Return (list of (durs, states)), array of log joints."""
+def enumerate_all(log_pi, log_a, log_dur, log_surv, ll, *, censored: bool = True, boundary=None):
+    """Return (list of (durs, states)), array of log joints (``boundary``: see :func:`log_joint`)."""
     n, num_states = ll.shape
     segs = list(segmentations(n, num_states, log_dur.shape[1], censored=censored))
-    lj = np.array([log_joint(d, s, log_pi, log_a, log_dur, log_surv, ll, censored=censored) for d, s in segs])
+    lj = np.array(
+        [log_joint(d, s, log_pi, log_a, log_dur, log_surv, ll, censored=censored, boundary=boundary) for d, s in segs]
+    )
     return segs, lj
 
 

@@ -97,6 +97,7 @@ class AbstractEmission(abc.ABC):
         log_survival: Array,
         *,
         censored: bool,
+        log_boundary: Array | None = None,
     ) -> tuple[HSMMSample, Array]:
         """One segmentation per sequence by forward-filter backward-sample.
 
@@ -107,6 +108,7 @@ class AbstractEmission(abc.ABC):
             log_transition: (L, L) log HSMM transition (zero diagonal).
             log_pmf, log_survival: (L, D) truncated duration tables.
             censored: whether the last segment of a sequence is right-censored.
+            log_boundary: (N, T) log weight of a segment starting at each frame (the boundary prior), or None.
 
         Returns:
             ``(segmentation, log_likelihood (N,))``.
@@ -120,6 +122,7 @@ class AbstractEmission(abc.ABC):
             self.zeta * self.log_likelihoods(params),
             length=self.lengths,
             censored=censored,
+            log_boundary=log_boundary,
         )
 
     # ------------------------------------------------------------------ helpers for subclasses

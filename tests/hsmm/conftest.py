@@ -1,4 +1,4 @@
-"""Fixtures of the HSMM tests: tiny random models in float64 numpy."""
+"""Fixtures of the HSMM tests: tiny random models in float64 numpy, one small fit shared by test_fit and test_mcmc."""
 
 from __future__ import annotations
 
@@ -6,6 +6,13 @@ import math
 
 import numpy as np
 import pytest
+
+from bayeskino.containers.hsmm import HSMMConfig
+
+#: 2 chains x (15 + 10) sweeps; one warm-up split-merge move (before sweep 10, as 10 <= 0.7 * 15)
+SMALL = HSMMConfig(
+    max_states=4, max_duration=12, num_chains=2, num_warmup=15, num_samples=10, emission="diag", duration_rate=0.2
+)
 
 
 def tiny_model(rng: np.random.Generator, t: int, num_states: int, d_max: int, *, zero_diag: bool = True):
@@ -20,6 +27,34 @@ def tiny_model(rng: np.random.Generator, t: int, num_states: int, d_max: int, *,
     ll = rng.normal(size=(t, num_states)) * 2.0
     with np.errstate(divide="ignore"):
         return np.log(pi), np.log(a), np.log(dur), np.log(surv), ll
+
+
+def planted(rng: np.random.Generator, n: int = 2, seg: int = 20) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Sequences of 3 planted states (one-hot means, noise 0.3), segments of ``seg`` samples, and their labels."""
+    seqs, labels = [], []
+    for _ in range(n):
+        z = np.repeat(rng.permutation(3), seg)
+        seqs.append(np.eye(3)[z] * 3.0 + 0.3 * rng.normal(size=(z.size, 3)))
+        labels.append(z)
+    return seqs, labels
+
+
+@pytest.fixture(scope="session")
+def small_fit():
+    """``(seqs, labels, posterior)`` of ``fit_arrays(planted(default_rng(0)), SMALL, key=0)``.
+
+    One fit (its sweep's compile is most of its time) for the tests of tests/hsmm/test_fit.py and
+    those of test_mcmc.py that compare other drivers with it: they share the xdist group
+    ``"hsmm_fit"``, so one worker computes it. It warns of D_max (segments of 20 samples,
+    max_duration 12); any other warning fails it (the test configuration's filters).
+    """
+    from bayeskino import hsmm
+    from bayeskino.errors import HSMMDurationWarning
+
+    seqs, labels = planted(np.random.default_rng(0))
+    with pytest.warns(HSMMDurationWarning):
+        post = hsmm.fit_arrays(seqs, SMALL, key=0)
+    return seqs, labels, post
 
 
 @pytest.fixture

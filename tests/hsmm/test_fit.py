@@ -14,33 +14,11 @@ from bayeskino.errors import (
     InsufficientDataError,
     ValidationError,
 )
+from tests.hsmm.conftest import SMALL
 
-#: one worker: the module-scoped small_fit fixture is then computed once, not once per xdist worker
+#: one worker: the session-scoped small_fit of conftest.py (shared with test_mcmc.py) is then computed once, not
+#: once per xdist worker
 pytestmark = pytest.mark.xdist_group("hsmm_fit")
-
-SMALL = HSMMConfig(
-    max_states=4, max_duration=12, num_chains=2, num_warmup=15, num_samples=10, emission="diag", duration_rate=0.2
-)
-
-
-def planted(rng: np.random.Generator, n: int = 2, seg: int = 20):
-    """Sequences of 3 planted states (one-hot means, noise 0.3), segments of ``seg`` samples."""
-    seqs, labels = [], []
-    for _ in range(n):
-        z = np.repeat(rng.permutation(3), seg)
-        seqs.append(np.eye(3)[z] * 3.0 + 0.3 * rng.normal(size=(z.size, 3)))
-        labels.append(z)
-    return seqs, labels
-
-
-@pytest.fixture(scope="module")
-def small_fit():
-    from bayeskino import hsmm
-
-    seqs, labels = planted(np.random.default_rng(0))
-    with pytest.warns(HSMMDurationWarning):  # segments of 20 samples, max_duration 12
-        post = hsmm.fit_arrays(seqs, SMALL, key=0)
-    return seqs, labels, post
 
 
 @pytest.mark.parametrize(

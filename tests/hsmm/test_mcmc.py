@@ -13,23 +13,20 @@ import warnings
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from bayeskino.containers.hsmm import HSMMConfig
 from bayeskino.errors import HSMMConvergenceWarning, HSMMDurationWarning
+from tests.hsmm.conftest import SMALL, planted
 
-#: 25 warm-up sweeps: one split-merge move (before sweep 10, as 10 <= 0.7 * 25 < 20)
-TINY = HSMMConfig(
-    max_states=4, max_duration=12, num_chains=2, num_warmup=25, num_samples=6, emission="diag", duration_rate=0.2
-)
+#: the model and data of tests/hsmm/test_fit.py (conftest.SMALL: one warm-up split-merge move), so that
+#: their fit (conftest.small_fit, key 0) is also the MCMC fit the other drivers are compared with
+TINY = SMALL
 
 
 def _data(seed: int = 0, n: int = 2, seg: int = 20) -> list[np.ndarray]:
     """Sequences of 3 planted states (one-hot means, noise 0.3)."""
-    rng = np.random.default_rng(seed)
-    return [
-        np.eye(3)[z] * 3.0 + 0.3 * rng.normal(size=(z.size, 3))
-        for z in (np.repeat(rng.permutation(3), seg) for _ in range(n))
-    ]
+    return planted(np.random.default_rng(seed), n, seg)[0]
 
 
 def _kernel(config: HSMMConfig = TINY, **kw):
@@ -47,7 +44,7 @@ def _fit(config: HSMMConfig, **kw):
     with warnings.catch_warnings():  # segments of 20 samples > max_duration 12; 6 draws: R-hat noise
         warnings.simplefilter("ignore", HSMMDurationWarning)
         warnings.simplefilter("ignore", HSMMConvergenceWarning)
-        return hsmm.fit_arrays(_data(), config, key=3, **kw)
+        return hsmm.fit_arrays(_data(), config, key=0, **kw)
 
 
 def _same(a, b) -> None:
@@ -67,7 +64,8 @@ def test_sample_is_one_private_sweep_with_the_same_key():
     labels = (np.arange(x.shape[1]) // 20 % 3)[None].repeat(x.shape[0], 0)
     state = kernel.init(jax.random.key(5), 0, jnp.asarray(labels), (), {})
     assert bool(state.use_labels) and int(state.iteration) == 0
-    one = jax.jit(lambda s: kernel.sample(s, (), {}))(state)
+    step = jax.jit(lambda s: kernel.sample(s, (), {}))
+    one = step(state)
     ref = jax.jit(lambda s: kernel._sweep_impl(s, s.labels, s.use_labels))(state)
     for a, b in zip(jax.tree.leaves((one.params, one.draw)), jax.tree.leaves((ref.params, ref.draw)), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
@@ -75,7 +73,7 @@ def test_sample_is_one_private_sweep_with_the_same_key():
     assert int(one.iteration) == 1 and not bool(one.use_labels)
     # the first sweep took the starting labels instead of an FFBS draw
     np.testing.assert_array_equal(np.asarray(one.draw.states), labels)
-    two = jax.jit(lambda s: kernel.sample(s, (), {}))(one)
+    two = step(one)
     assert int(two.iteration) == 2 and not np.array_equal(np.asarray(two.draw.states), labels)
 
 
@@ -98,8 +96,15 @@ def test_postprocess_fn_gives_the_summary_sites_of_a_draw():
     assert kernel.default_fields == ("draw", *DRAW_FIELDS)
 
 
-def test_mcmc_fit_is_bit_identical_to_the_former_block_driver():
-    new = _fit(TINY)
+@pytest.fixture(scope="module")
+def tiny_fit(small_fit):
+    """The MCMC fit ``_fit(TINY)``: test_fit's (one compile of its sweep serves both files)."""
+    return small_fit[2]
+
+
+@pytest.mark.xdist_group("hsmm_fit")  # with test_fit.py, the other user of the shared fit: one worker computes it
+def test_mcmc_fit_is_bit_identical_to_the_former_block_driver(tiny_fit):
+    new = tiny_fit
     old = _fit(TINY, driver="blocks")
     assert new.diagnostics["split_merge_s"] > 0.0  # the warm-up move ran (inside the kernel)
     assert new.diagnostics["split_merge_merges"] == old.diagnostics["split_merge_merges"]
@@ -111,27 +116,55 @@ def test_mcmc_fit_with_thinning_and_one_chain_is_bit_identical_to_the_block_driv
     _same(_fit(cfg), _fit(cfg, driver="blocks"))
 
 
-def test_get_samples_by_chain_shapes_and_print_summary(capsys):
+#: numpyro's run of the kernel below: 21 warm-up sweeps (one move in each chain), 4 draws (print_summary's minimum)
+VEC_WARMUP, VEC_SAMPLES = 21, 4
+
+
+def _chain_labels(t: int, n: int) -> np.ndarray:
+    """(2, N, T) starting labels that differ between the two chains."""
+    labels = np.zeros((2, n, t), np.int32)
+    labels[0, :, t // 3 :] = 1
+    labels[1, :, t // 2 :] = 2
+    return labels
+
+
+def _numpyro_run(kernel, x, method: str):
     from numpyro.infer import MCMC
 
-    kernel, x = _kernel()
     n, t, _ = x.shape
-    labels = np.zeros((2, n, t), np.int32)
-    labels[:, :, t // 2 :] = 1
-    mcmc = MCMC(kernel, num_warmup=12, num_samples=4, num_chains=2, chain_method="vectorized", progress_bar=False)
-    mcmc.run(jax.random.split(jax.random.key(0), 2), init_params=labels)
+    mcmc = MCMC(kernel, num_warmup=VEC_WARMUP, num_samples=VEC_SAMPLES, num_chains=2, chain_method=method,
+                progress_bar=False)  # fmt: skip
+    mcmc.run(jax.random.split(jax.random.key(7), 2), init_params=_chain_labels(t, n))
+    return mcmc
+
+
+@pytest.fixture(scope="module")
+def vectorized_run():
+    """numpyro's ``"vectorized"`` run of a kernel whose chains seed their own moves, with that kernel and data.
+
+    One compile of its program serves the shape test and the chain-method comparison.
+    """
+    kernel, x = _kernel(moves_seed=None)
+    return kernel, x, _numpyro_run(kernel, x, "vectorized")
+
+
+@pytest.mark.xdist_group("mcmc_vectorized")  # with the other user of vectorized_run: one worker computes it
+def test_get_samples_by_chain_shapes_and_print_summary(vectorized_run, capsys):
+    _, x, mcmc = vectorized_run
+    n, t, _ = x.shape
+    d = VEC_SAMPLES
     s = mcmc.get_samples(group_by_chain=True)
     assert {k: v.shape for k, v in s.items()} == {
-        "log_joint": (2, 4), "log_likelihood": (2, 4, n), "num_segments": (2, 4, n), "num_states": (2, 4),
-        "alpha": (2, 4), "gamma": (2, 4),
+        "log_joint": (2, d), "log_likelihood": (2, d, n), "num_segments": (2, d, n), "num_states": (2, d),
+        "alpha": (2, d), "gamma": (2, d),
     }  # fmt: skip
-    assert mcmc.get_samples()["log_joint"].shape == (8,)
+    assert mcmc.get_samples()["log_joint"].shape == (2 * d,)
     extra = mcmc.get_extra_fields(group_by_chain=True)
-    assert extra["draw.states"].shape == (2, 4, n, t)
-    assert extra["draw.transition"].shape == (2, 4, 4, 4)
-    assert extra["draw.cov"].shape == (2, 4, 4, 3, 3)
+    assert extra["draw.states"].shape == (2, d, n, t)
+    assert extra["draw.transition"].shape == (2, d, 4, 4)
+    assert extra["draw.cov"].shape == (2, d, 4, 3, 3)
     assert np.all(np.asarray(s["log_likelihood"]) == np.asarray(extra["draw.log_likelihood"]))
-    assert np.all(np.asarray(mcmc.last_state.iteration) == 16)
+    assert np.all(np.asarray(mcmc.last_state.iteration) == VEC_WARMUP + VEC_SAMPLES)
     with warnings.catch_warnings():  # numpyro's ESS of a site constant over 4 draws divides by zero
         warnings.simplefilter("ignore", RuntimeWarning)
         mcmc.print_summary()
@@ -140,30 +173,21 @@ def test_get_samples_by_chain_shapes_and_print_summary(capsys):
     assert "states" not in out.replace("num_states", "")  # the (N, T) labels are not summarised
 
 
-def test_numpyro_chain_methods_agree_for_per_chain_move_seeds():
-    from numpyro.infer import MCMC
-
-    kernel, x = _kernel(moves_seed=None)
-    n, t, _ = x.shape
-    labels = np.zeros((2, n, t), np.int32)
-    labels[0, :, t // 3 :] = 1
-    labels[1, :, t // 2 :] = 2
-    keys = jax.random.split(jax.random.key(7), 2)
-    out = {}
-    for method in ("sequential", "vectorized"):
-        mcmc = MCMC(kernel, num_warmup=21, num_samples=3, num_chains=2, chain_method=method, progress_bar=False)
-        mcmc.run(keys, init_params=labels)
-        out[method] = (mcmc.get_extra_fields(group_by_chain=True), mcmc.last_state)
-        assert np.asarray(out[method][1].moves).shape == (2, 2)
-    (a, la), (b, lb) = out["sequential"], out["vectorized"]
+@pytest.mark.xdist_group("mcmc_vectorized")
+def test_numpyro_chain_methods_agree_for_per_chain_move_seeds(vectorized_run):
+    kernel, x, vec = vectorized_run
+    seq = _numpyro_run(kernel, x, "sequential")
+    (a, la), (b, lb) = ((m.get_extra_fields(group_by_chain=True), m.last_state) for m in (seq, vec))
+    assert np.asarray(la.moves).shape == (2, 2) and np.asarray(lb.moves).shape == (2, 2)
     # one chain per kernel call vs both chains in one: the same per-chain arithmetic, the same draws
     for k in a:
         np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b[k]), err_msg=k)
     np.testing.assert_array_equal(np.asarray(la.moves), np.asarray(lb.moves))
 
 
-def test_config_chain_method_vectorized_matches_sequential_to_float_tolerance():
-    seq = _fit(TINY)
+@pytest.mark.xdist_group("hsmm_fit")
+def test_config_chain_method_vectorized_matches_sequential_to_float_tolerance(tiny_fit):
+    seq = tiny_fit
     vec = _fit(dataclasses.replace(TINY, chain_method="vectorized"))
     # vmap batches the sweep's arithmetic: the same labels, parameters within float32 rounding
     for x, y in zip(seq.state_draws, vec.state_draws, strict=True):

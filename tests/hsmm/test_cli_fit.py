@@ -12,6 +12,10 @@ from bayeskino.demos import make_bartender_demos
 _register()
 runner = CliRunner()
 FAST = ["--chains", "1", "--warmup", "6", "--samples", "4", "--slice", "reset"]
+#: one worker: every test fits the same data with FAST (no warm-up moves, so no host callback), so the
+#: first fit's compiled sweep serves the others from the persistent compilation cache instead of two
+#: workers compiling it at once
+pytestmark = pytest.mark.xdist_group("cli_fit")
 
 
 @pytest.fixture(scope="module")

@@ -102,13 +102,17 @@ class HSMMConfig:
         boundary_prior: the boundary prior (:mod:`bayeskino.hsmm.boundaries`): a segment that starts
             at a frame whose speed has the rank ``u`` in its sequence weighs ``b (1 - u)^(b - 1)``
             (``Beta(1, b)`` ranks at the cuts against uniform ranks), so with ``b > 1`` cuts gather at
-            the slow frames. The speed is that of the velocity features (``features="q+qd"`` layout)
-            unless the fit is given speeds. ``None``: on for frame emissions (segmental emissions score
-            whole segments), :attr:`uses_boundary_prior`.
-        boundary_concentration: ``b > 0`` (the fixed value, or the start of the resampled one).
+            the slow frames. The speed is that of the velocity features (``features="q+qd"`` layout,
+            an even count; ``"qd"``) unless the fit is given speeds; other features get none.
+            ``None``: on for frame emissions (segmental emissions score whole segments),
+            :attr:`uses_boundary_prior`.
+        boundary_concentration: ``b > 0`` (the fixed value, or the start of the resampled one). The
+            default 10 says a cut's speed rank is ``Beta(1, 10)``, mean 1/11: cuts are expected among
+            the slowest tenth of a recording's frames (docs/segmenting.md, "Boundary prior").
         boundary_hyperprior: Gamma(shape, rate) hyperprior of ``b``; given, ``b`` is resampled every
-            sweep from its conjugate conditional given the cuts (Gibbs sampler), so the data decide how
-            strongly slow frames mark boundaries; ``None`` keeps ``boundary_concentration``.
+            sweep from its conjugate conditional given the cuts (and is a NUTS site); ``None``
+            (default) keeps ``boundary_concentration`` (resampling measured worse: the over-split
+            cuts of an early sweep pull ``b`` down, docs/segmenting.md).
         ar_noise_scale: prior mean of the innovation covariance ``Sigma_k`` is ``ar_noise_scale * I``
             (standardised units squared; nu0 = F + niw_nu0_extra as for the Gaussian emissions).
     """
@@ -153,9 +157,9 @@ class HSMMConfig:
     kappa_prior: tuple[float, float] | None = None
     demo_offsets: bool | None = None
     offset_scale: float = 1.0
-    boundary_prior: bool | None = False
+    boundary_prior: bool | None = None
     boundary_concentration: float = 10.0
-    boundary_hyperprior: tuple[float, float] | None = (2.0, 0.2)
+    boundary_hyperprior: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.max_states < 2:

@@ -14,15 +14,17 @@ At the slowest frame that is ``log b`` nats in favour of a cut; at the median sp
 ``log b - (b - 1) log 2``. ``b = 1`` is no prior at all. Ranks (not speeds) make the term free of
 units and of the recording's speed scale, and the same for every data set.
 
-With ``HSMMConfig.boundary_hyperprior`` (default Gamma(2, 0.2), mean 10) ``b`` is resampled every
-sweep from its conjugate Gamma conditional given the cuts (:func:`sample_concentration`): where
-the speed marks no boundaries (data drawn i.i.d. given the state) the cuts' ranks are uniform
-and ``b`` falls to about 1, which switches the prior off by itself.
+The default ``b = 10`` (``HSMMConfig.boundary_concentration``) is fixed. With
+``HSMMConfig.boundary_hyperprior`` (e.g. Gamma(2, 0.2), mean 10) ``b`` is resampled every sweep
+from its conjugate Gamma conditional given the cuts (:func:`sample_concentration`); measured, that
+is worse on smooth recordings (the cuts of an over-split early sweep lie at ordinary speeds and
+pull ``b`` down, which admits more such cuts), so it is an option, not the default.
 
 The speed (:func:`feature_speed`) is the Euclidean norm of the standardised velocity features
 where the features are ``[positions, velocities]`` (``HSMMConfig.features == "q+qd"`` and an even
 count: the demonstrations' layout and that of :func:`~bayeskino.hsmm.features.motion_features`),
-otherwise the norm of the features' central differences; or a speed the caller passes per sequence.
+or a speed the caller passes per sequence; features of another layout (an odd count) get no
+boundary prior unless the caller passes a speed.
 """
 
 from __future__ import annotations
@@ -57,21 +59,20 @@ def velocity_speed(x: np.ndarray) -> np.ndarray:
     return np.linalg.norm(x[:, f // 2 :], axis=1)
 
 
-def feature_speed(x: np.ndarray, layout: str = "q+qd") -> np.ndarray:
-    """(T,) speed of one sequence of (T, F) standardised features.
+def feature_speed(x: np.ndarray, layout: str = "q+qd") -> np.ndarray | None:
+    """(T,) speed of one sequence of (T, F) standardised features, or None where the layout has no velocities.
 
     ``layout == "q+qd"`` with an even F: :func:`velocity_speed`; ``"qd"`` (velocities only): the
-    features' norm; otherwise the norm of the central differences of all features (per frame,
-    feature units).
+    features' norm. Other layouts (positions only, an odd F) give None: their frame differences
+    peak at a jump between states instead of dipping at a movement's end, so no speed is
+    guessed from them (pass one to the fit instead).
     """
     x = np.asarray(x, np.float64)
     if layout == "q+qd" and x.shape[1] % 2 == 0:
         return velocity_speed(x)
     if layout == "qd":
         return np.linalg.norm(x, axis=1)
-    if x.shape[0] < 2:
-        return np.zeros(x.shape[0])
-    return np.linalg.norm(np.gradient(x, axis=0), axis=1)
+    return None
 
 
 def speed_ranks(speed: np.ndarray) -> np.ndarray:
@@ -151,7 +152,10 @@ def sample_concentration(
 def frame_rank_gaps(
     x: np.ndarray, lengths: np.ndarray, config: HSMMConfig, speed: Sequence[np.ndarray] | None = None
 ) -> np.ndarray | None:
-    """The boundary prior's (N, T) :func:`log_rank_gaps` of a fit, or None where the config has no boundary prior.
+    """The boundary prior's (N, T) :func:`log_rank_gaps` of a fit, or None without one.
+
+    None where the config has no boundary prior, or where no ``speed`` is given and the features
+    have no velocities to take it from (:func:`feature_speed`).
 
     Args:
         x: (N, T, F) padded standardised features (what the sampler sees).
@@ -168,6 +172,8 @@ def frame_rank_gaps(
     xs, ls = np.asarray(x), np.asarray(lengths)
     if speed is None:
         speed = [feature_speed(xs[i, : ls[i]], config.features) for i in range(ls.size)]
+        if any(v is None for v in speed):
+            return None
     elif len(speed) != ls.size or any(np.shape(v) != (n,) for v, n in zip(speed, ls, strict=False)):
         got = [np.shape(v) for v in speed]
         raise ValidationError(f"speed: one (T_n,) array per sequence expected for lengths {ls.tolist()}, got {got}.")

@@ -204,7 +204,7 @@ def fit_arrays(
             (``config.boundary_prior``, :mod:`bayeskino.hsmm.boundaries`); default: the norm of the
             standardised velocity features of ``[positions, velocities]`` sequences (the layout of
             :func:`~bayeskino.hsmm.features.motion_features`, ``config.features="q+qd"``, an even
-            feature count), else of the features' central differences.
+            feature count); features without velocities get no boundary prior unless given speeds.
 
     Returns:
         :class:`HSMMPosterior` with draws in ``(chain, draw, ...)`` layout, relabelled to the

@@ -276,8 +276,9 @@ class HSMMGibbs(MCMCKernel):
             self.x, self.lengths, config, zeta=self.zeta, offsets=self.offsets
         )
         self.mask = self.emission.mask
-        #: (N, T) log weight of a segment starting at each frame (:mod:`bayeskino.hsmm.boundaries`), or None
-        gaps = boundaries.frame_rank_gaps(np.asarray(x), np.asarray(lengths), config, speed)
+        gaps = None  # the boundary prior's speed ranks are host data (a kernel built under jit has none)
+        if config.uses_boundary_prior:
+            gaps = boundaries.frame_rank_gaps(np.asarray(x), np.asarray(lengths), config, speed)
         self.rank_gaps = None if gaps is None else jnp.asarray(gaps, self.dtype)
         self.log_boundary = self.boundary_weights(jnp.asarray(config.boundary_concentration, self.dtype))
         self._init_jit = jax.jit(self._init_impl)

@@ -135,7 +135,13 @@ def test_structure_score_adds_the_boundary_weight_of_every_cut():
     x = rng.normal(size=(2, 12, 4))
     lengths = np.array([12, 9])
     cfg = HSMMConfig(
-        max_states=4, max_duration=8, num_chains=1, emission="diag", coarsening=1.0, boundary_concentration=6.0
+        max_states=4,
+        max_duration=8,
+        num_chains=1,
+        emission="diag",
+        coarsening=1.0,
+        boundary_prior=False,
+        boundary_concentration=6.0,
     )
     labels = np.zeros((2, 12), np.int32)
     labels[0, 4:9], labels[0, 9:] = 1, 2
@@ -176,7 +182,7 @@ def test_log_joint_adds_the_boundary_weights_at_the_cuts():
     rng = np.random.default_rng(1)
     x = jnp.asarray(rng.normal(size=(2, 12, 4)), jnp.float32)
     lengths = jnp.asarray([12, 9])
-    cfg = HSMMConfig(max_states=4, max_duration=8, num_chains=1, emission="diag", coarsening=1.0)
+    cfg = HSMMConfig(max_states=4, max_duration=8, num_chains=1, emission="diag", coarsening=1.0, boundary_prior=False)
     labels = np.zeros((2, 12), np.int32)
     labels[0, 5:], labels[1, 2:6], labels[1, 6:] = 2, 1, 3
     speed = [rng.uniform(size=12), rng.uniform(size=9)]
@@ -227,7 +233,15 @@ def test_resampled_concentration_finds_the_speed_marks_boundaries():
     x = jnp.asarray(np.eye(3)[labels] * 4.0 + 0.3 * rng.normal(size=(n, t, 3)), jnp.float32)
     slow = [np.abs(np.arange(t) % 20 - 0.0) + rng.uniform(size=t) for _ in range(n)]  # minima at the cuts 20, 40
     flat = [rng.uniform(size=t) for _ in range(n)]
-    cfg = HSMMConfig(max_states=4, max_duration=30, num_chains=1, emission="diag", coarsening=1.0, boundary_prior=True)
+    cfg = HSMMConfig(
+        max_states=4,
+        max_duration=30,
+        num_chains=1,
+        emission="diag",
+        coarsening=1.0,
+        boundary_prior=True,
+        boundary_hyperprior=(2.0, 0.2),
+    )
     means = []
     for speed in (slow, flat):
         kernel = HSMMGibbs(x, jnp.full((n,), t), cfg, speed=speed)

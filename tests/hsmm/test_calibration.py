@@ -99,6 +99,7 @@ def test_sbc_ranks_uniform():
         gamma_prior=None,
         coarsening=1.0,
         demo_offsets=False,
+        boundary_prior=False,  # _simulate draws cuts without it
     )
 
     def one(key):
@@ -149,6 +150,7 @@ def test_sbc_three_states_beta_transitions_and_concentrations():
         niw_scale=0.05,
         coarsening=1.0,  # SBC holds for the ordinary posterior
         demo_offsets=False,  # _simulate has no offsets
+        boundary_prior=False,  # nor a boundary prior
     )
 
     def one(key):

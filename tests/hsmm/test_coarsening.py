@@ -16,9 +16,12 @@ from tests.hsmm.enumerate import enumerate_all, labels_of
 
 
 @pytest.mark.statistical
-@pytest.mark.parametrize("zeta", [0.3, 1.0])
-def test_kernel_segmentation_draws_follow_the_tempered_posterior(x64, zeta):
-    """The sweep's FFBS draws z ~ p(z) prod_t p(x_t | z_t, theta)^zeta (chi-square, alpha = 1e-3)."""
+@pytest.mark.parametrize(("zeta", "boundary"), [(0.3, False), (1.0, False), (0.3, True)])
+def test_kernel_segmentation_draws_follow_the_tempered_posterior(x64, zeta, boundary):
+    """The sweep's FFBS draws z ~ p(z) prod_t p(x_t | z_t, theta)^zeta (chi-square, alpha = 1e-3).
+
+    With ``boundary``: times the boundary prior's weight of every cut (b = 10, a given speed).
+    """
     import jax
     import jax.numpy as jnp
 
@@ -27,14 +30,25 @@ def test_kernel_segmentation_draws_follow_the_tempered_posterior(x64, zeta):
 
     t, num, d_max = 6, 3, 4
     x = jnp.asarray(np.array([-1.2, -0.8, 0.9, 1.4, 0.1, -0.3])[None, :, None])
-    cfg = HSMMConfig(max_states=num, max_duration=d_max, emission="diag", coarsening=zeta, float64=True, min_length=2)
-    kernel = HSMMGibbs(x, jnp.asarray([t]), cfg)
+    cfg = HSMMConfig(
+        max_states=num,
+        max_duration=d_max,
+        emission="diag",
+        coarsening=zeta,
+        float64=True,
+        min_length=2,
+        boundary_prior=boundary,
+    )
+    speed = [np.array([0.5, 0.1, 0.9, 0.3, 0.05, 0.7])]
+    kernel = HSMMGibbs(x, jnp.asarray([t]), cfg, speed=speed)
+    bw = None if not boundary else np.asarray(kernel.log_boundary)[0]
+    assert (bw is None) == (not boundary)
     state = kernel._init_impl(jax.random.key(5), None)
     params = state.params
     log_tr = np.asarray(_hsmm_transition(params.log_rows))
     log_pmf, log_surv, _ = (np.asarray(a) for a in duration_tables(kernel.family, params.duration, d_max))
     ll = zeta * np.asarray(kernel.emission_log_likelihoods(params))[0]
-    segs, lj = enumerate_all(np.asarray(params.log_initial), log_tr, log_pmf, log_surv, ll, censored=True)
+    segs, lj = enumerate_all(np.asarray(params.log_initial), log_tr, log_pmf, log_surv, ll, censored=True, boundary=bw)
     probs = np.exp(lj - logsumexp(lj))
     index = {labels_of(*s): i for i, s in enumerate(segs)}
 
@@ -52,9 +66,14 @@ def test_kernel_segmentation_draws_follow_the_tempered_posterior(x64, zeta):
     assert chi2.sf(stat, keep.sum() - 1) > 1e-3
     # and zeta matters: the untempered posterior is a different distribution here
     if zeta != 1.0:
-        _, lj1 = enumerate_all(np.asarray(params.log_initial), log_tr, log_pmf, log_surv, ll / zeta, censored=True)
+        _, lj1 = enumerate_all(
+            np.asarray(params.log_initial), log_tr, log_pmf, log_surv, ll / zeta, censored=True, boundary=bw
+        )
         p1 = np.exp(lj1 - logsumexp(lj1))
         assert 0.5 * np.abs(p1 - probs).sum() > 0.05
+    if boundary:  # and so does the prior: without its weights the posterior is another one
+        _, lj0 = enumerate_all(np.asarray(params.log_initial), log_tr, log_pmf, log_surv, ll, censored=True)
+        assert 0.5 * np.abs(np.exp(lj0 - logsumexp(lj0)) - probs).sum() > 0.05
 
 
 @pytest.mark.parametrize("zeta", [0.25, 1.0])

@@ -3,7 +3,7 @@
 Kinematic segmentation has long cut demonstrations at minima of the speed (zero-velocity
 crossings, Fod, Matarić & Jenkins 2002; the end points of minimum-jerk submovements, Flash &
 Hogan 1985). The HSMM uses that knowledge softly. Every frame ``t`` of a sequence gets its
-speed's rank ``u_t`` in (0, 1) among the frames of that sequence (``(rank + 1/2) / n``: 0 the
+speed's rank ``u_t`` in (0, 1) among the frames of that sequence (``(rank - 1/2) / n``: 0 the
 slowest frame, 1 the fastest); the rank at a segment boundary is modelled as drawn from
 ``Beta(1, b)``, piled near the slow frames, against the uniform ranks of all frames, so a
 segment that starts at frame ``s >= 1`` multiplies the joint density by the likelihood ratio
@@ -34,6 +34,7 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy.stats import rankdata
 
 from bayeskino.containers.hsmm import HSMMConfig
 from bayeskino.errors import ValidationError
@@ -76,16 +77,9 @@ def feature_speed(x: np.ndarray, layout: str = "q+qd") -> np.ndarray | None:
 
 
 def speed_ranks(speed: np.ndarray) -> np.ndarray:
-    """(T,) mid-ranks ``(rank + 1/2) / T`` in (0, 1) of one sequence's (T,) speeds (ties share a rank)."""
+    """(T,) mid-ranks ``(rank - 1/2) / T`` in (0, 1) of one sequence's (T,) speeds (ties share their mean rank)."""
     s = np.asarray(speed, np.float64)
-    order = np.argsort(s, kind="stable")
-    ranks = np.empty(s.size)
-    ranks[order] = np.arange(s.size)
-    # ties: the mean rank of the tied frames, so that a resting plateau gets one weight
-    uniq, inv = np.unique(s, return_inverse=True)
-    if uniq.size < s.size:
-        ranks = np.bincount(inv, ranks)[inv] / np.bincount(inv)[inv]
-    return (ranks + 0.5) / s.size
+    return (rankdata(s, method="average") - 0.5) / s.size
 
 
 def log_rank_gaps(speeds: Sequence[np.ndarray], t_max: int) -> np.ndarray:

@@ -409,8 +409,9 @@ def hsmm_sample(
 
     Args:
         key: JAX PRNG key.
-        log_initial, log_transition, log_duration, log_survival, log_likelihoods, length, censored,
-            log_boundary: as in :func:`hsmm_filter` (one (T, L) sequence or an (N, T, L) batch).
+        log_initial, log_transition, log_duration, log_survival, log_likelihoods: as in :func:`hsmm_filter`
+            (one (T, L) sequence or an (N, T, L) batch).
+        length, censored, log_boundary: as in :func:`hsmm_filter`.
 
     Returns:
         ``(sample, log_likelihood)``: the drawn segmentation(s) and the marginal log-likelihood(s).
@@ -436,8 +437,8 @@ def hsmm_viterbi(
     """Most probable segmentation (max-product forward, argmax backtrack).
 
     Args:
-        log_initial, log_transition, log_duration, log_survival, log_likelihoods, length, censored,
-            log_boundary: as in :func:`hsmm_filter`.
+        log_initial, log_transition, log_duration, log_survival, log_likelihoods: as in :func:`hsmm_filter`.
+        length, censored, log_boundary: as in :func:`hsmm_filter`.
 
     Returns:
         ``(segmentation, log_joint)``: the MAP segmentation(s) and the log joint density with ``y``.

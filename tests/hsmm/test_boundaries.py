@@ -253,3 +253,17 @@ def test_resampled_concentration_finds_the_speed_marks_boundaries():
             bs.append(float(state.params.boundary))
         means.append(np.mean(bs))
     assert means[0] > 8.0 and means[1] < 3.0
+
+
+def test_fit_arrays_checks_the_speeds_it_is_given():
+    """A speed of the wrong length or with NaN is refused before any sampling, with the lengths in the message."""
+    from bayeskino import hsmm
+    from bayeskino.errors import ValidationError
+
+    rng = np.random.default_rng(0)
+    seqs = [rng.normal(size=(30, 4)), rng.normal(size=(25, 4))]
+    cfg = HSMMConfig(max_states=3, max_duration=10, num_chains=1, num_warmup=2, num_samples=1, emission="diag")
+    with pytest.raises(ValidationError, match=r"lengths \[30, 25\]"):
+        hsmm.fit_arrays(seqs, cfg, key=0, speed=[np.ones(30), np.ones(24)])
+    with pytest.raises(ValidationError, match="NaN"):
+        hsmm.fit_arrays(seqs, cfg, key=0, speed=[np.ones(30), np.full(25, np.nan)])

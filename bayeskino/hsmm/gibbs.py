@@ -276,9 +276,8 @@ class HSMMGibbs(MCMCKernel):
             self.x, self.lengths, config, zeta=self.zeta, offsets=self.offsets
         )
         self.mask = self.emission.mask
-        gaps = None  # the boundary prior's speed ranks are host data (a kernel built under jit has none)
-        if config.uses_boundary_prior:
-            gaps = boundaries.frame_rank_gaps(np.asarray(x), np.asarray(lengths), config, speed)
+        # the boundary prior's speed ranks are host data (a kernel built under jit has no prior)
+        gaps = boundaries.frame_rank_gaps(x, lengths, config, speed)
         self.rank_gaps = None if gaps is None else jnp.asarray(gaps, self.dtype)
         self.log_boundary = self.boundary_weights(jnp.asarray(config.boundary_concentration, self.dtype))
         self._init_jit = jax.jit(self._init_impl)
@@ -698,9 +697,8 @@ class HSMMGibbs(MCMCKernel):
         lb = self.boundary_weights(params.boundary)
 
         def ffbs(_: None) -> tuple[HSMMSample, Array]:
-            kw = {} if lb is None else {"log_boundary": lb}
             return self.emission.sample_segmentation(
-                k_ffbs, params, params.log_initial, log_tr, tables[0], tables[1], censored=cfg.censored, **kw
+                k_ffbs, params, params.log_initial, log_tr, tables[0], tables[1], censored=cfg.censored, log_boundary=lb
             )
 
         if given is None:

@@ -146,16 +146,17 @@ def _forward(
         c_e, b_e = inputs
         dur_e = lax.dynamic_slice_in_dim(rev2, (-e) % d_max, d_max, axis=0)
         a_e = c_e + reduce(window + dur_e, 0).reshape(num_seq, num_states)  # a segment of j ends at e
-        start_e = reduce(a_e[:, :, None] + log_tr[None], 1) + b_e[:, None]  # (N, L) a segment of j starts at e
+        start_e = reduce(a_e[:, :, None] + log_tr[None], 1)  # (N, L) a segment of j starts at e
+        if b_e is not None:
+            start_e = start_e + b_e[:, None]
         g_e = start_e - c_e
         window = lax.dynamic_update_slice_in_dim(window, g_e.reshape(1, -1), e % d_max, axis=0)
         return (window, e + 1), (a_e, g_e)
 
     cum_tm = jnp.swapaxes(cum[:, 1:], 0, 1)  # (T, N, L)
     # step e (1..T) starts segments at e: it reads log_boundary[:, e] (nothing starts at T)
-    if log_boundary is None:
-        b_tm = jnp.zeros((t_max, num_seq), dtype)
-    else:
+    b_tm = None  # no boundary prior: nothing scanned, nothing added
+    if log_boundary is not None:
         lb = jnp.where(valid, log_boundary.astype(dtype), 0.0)
         b_tm = jnp.swapaxes(jnp.concatenate([lb[:, 1:], jnp.zeros((num_seq, 1), dtype)], axis=1), 0, 1)
     _, (log_end, g_rest) = lax.scan(step, (window0, jnp.asarray(1, jnp.int32)), (cum_tm, b_tm))

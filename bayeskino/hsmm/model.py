@@ -349,7 +349,10 @@ def run_nuts(
         "log_joint": -pe,
         "num_segments": shaped(smp.num_segments),
         "hyper": shaped(par["hyper"]),
-        "boundary": shaped(flat["boundary"]) if "boundary" in flat else np.full(pe.shape, 1.0),
+        # b of every draw, as the Gibbs draws hold it: the Gamma site, the fixed value, or 1 without a prior
+        "boundary": shaped(flat["boundary"])
+        if "boundary" in flat
+        else np.full(pe.shape, config.boundary_concentration if gaps is not None else 1.0),
     }
     if config.ar_order > 0:
         draws["ar"] = shaped(par["ar"])

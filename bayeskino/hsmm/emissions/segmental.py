@@ -87,8 +87,11 @@ class SegmentalEmission(AREmission):
         log_survival: Array,
         *,
         censored: bool,
+        log_boundary: Array | None = None,
     ) -> tuple[HSMMSample, Array]:
         """One segmentation per sequence by FFBS on the segment log-likelihoods (see the base class)."""
+        if log_boundary is not None:  # HSMMConfig refuses the combination; a direct caller gets told too
+            raise HSMMError("segmental emissions score whole segments: they take no boundary prior (log_boundary).")
         return segmental.segment_sample(
             key,
             log_initial,

@@ -20,11 +20,13 @@ from its conjugate Gamma conditional given the cuts (:func:`sample_concentration
 is worse on smooth recordings (the cuts of an over-split early sweep lie at ordinary speeds and
 pull ``b`` down, which admits more such cuts), so it is an option, not the default.
 
-The speed (:func:`feature_speed`) is the Euclidean norm of the standardised velocity features
-where the features are ``[positions, velocities]`` (``HSMMConfig.features == "q+qd"`` and an even
-count: the demonstrations' layout and that of :func:`~bayeskino.hsmm.features.motion_features`),
-or a speed the caller passes per sequence; features of another layout (an odd count) get no
-boundary prior unless the caller passes a speed.
+The speed (:func:`feature_speed`) is the Euclidean norm of the velocity features, each divided by
+its standard deviation but **not centred** (:func:`scaled_speeds`: a velocity's zero is where the
+motion stops; centred on its mean, a slice that moves mostly one way has its slowest "speed" in
+the middle of a deceleration, not at rest), where the features are ``[positions, velocities]``
+(``HSMMConfig.features == "q+qd"`` and an even count: the demonstrations' layout and that of
+:func:`~bayeskino.hsmm.features.motion_features`), or a speed the caller passes per sequence;
+features of another layout (an odd count) get no boundary prior unless the caller passes a speed.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ __all__ = [
     "frame_rank_gaps",
     "log_rank_gaps",
     "sample_concentration",
+    "scaled_speeds",
     "speed_ranks",
     "velocity_speed",
     "weights_from_gaps",
@@ -74,6 +77,28 @@ def feature_speed(x: np.ndarray, layout: str = "q+qd") -> np.ndarray | None:
     if layout == "qd":
         return np.linalg.norm(x, axis=1)
     return None
+
+
+def scaled_speeds(sequences: Sequence[np.ndarray], scale: np.ndarray, layout: str = "q+qd") -> list[np.ndarray] | None:
+    """Per sequence, the (T_n,) :func:`feature_speed` of the features divided by ``scale``, uncentred.
+
+    What :func:`~bayeskino.hsmm.fit_arrays` ranks by default: standardisation divides by each
+    feature's standard deviation (so every joint's velocity weighs alike) but the speed must keep
+    the velocities' own zero; the fit's centred features would put it at the velocities' mean.
+
+    Args:
+        sequences: N arrays (T_n, F) of unstandardised features (velocities in their own units).
+        scale: (F,) per-feature standard deviations (ones for features given standardised).
+        layout: ``HSMMConfig.features``.
+
+    Returns:
+        N arrays (T_n,), or None where the layout has no velocities (:func:`feature_speed`).
+    """
+    sc = np.asarray(scale, np.float64)
+    out = [feature_speed(np.asarray(s, np.float64) / sc, layout) for s in sequences]
+    if any(v is None for v in out):
+        return None
+    return out  # type: ignore[return-value]
 
 
 def speed_ranks(speed: np.ndarray) -> np.ndarray:

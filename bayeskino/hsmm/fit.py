@@ -25,6 +25,7 @@ from bayeskino.errors import (
     InsufficientDataError,
     ValidationError,
 )
+from bayeskino.hsmm.boundaries import scaled_speeds
 from bayeskino.hsmm.coarsening import resolve_coarsening
 from bayeskino.hsmm.moves import changepoint_labels, kmeans_labels
 from bayeskino.hsmm.relabel import reference_order, relabel_draws
@@ -202,7 +203,8 @@ def fit_arrays(
             (benchmarks/bench_hsmm.py).
         speed: N arrays (T_n,) of speeds whose ranks place the boundary prior's weights
             (``config.boundary_prior``, :mod:`bayeskino.hsmm.boundaries`); default: the norm of the
-            standardised velocity features of ``[positions, velocities]`` sequences (the layout of
+            velocity features divided by their standard deviations, not centred
+            (:func:`~bayeskino.hsmm.boundaries.scaled_speeds`), of ``[positions, velocities]`` sequences (the layout of
             :func:`~bayeskino.hsmm.features.motion_features`, ``config.features="q+qd"``, an even
             feature count); features without velocities get no boundary prior unless given speeds.
 
@@ -228,6 +230,8 @@ def fit_arrays(
         sd = np.where(sd > 1e-12 * max(1.0, float(np.abs(allx).max())), sd, 1.0)
     else:
         mu, sd = np.zeros(f), np.ones(f)
+    if speed is None and config.uses_boundary_prior:
+        speed = scaled_speeds(seqs, sd, config.features)  # scaled, not centred: a velocity's zero is rest
     lengths = np.array([s.shape[0] for s in seqs])
     t_max = int(lengths.max())
     n = len(seqs)
@@ -640,6 +644,7 @@ def fit(
         standardise=False,
         progress_bar=progress_bar,
         split_merge=split_merge,
+        speed=scaled_speeds(seqs, sd, config.features) if config.uses_boundary_prior else None,
     )
     w = np.ones_like(sd)
     if config.features == "q+qd":

@@ -224,7 +224,8 @@ class HSMMGibbs(MCMCKernel):
             passes). ``None``: every chain's moves take their seeds from its own PRNG key, so a
             chain's draws do not depend on the other chains nor on numpyro's chain method.
         speed: N arrays (T_n,) of speeds for the boundary prior (``config.boundary_prior``);
-            default :func:`~bayeskino.hsmm.boundaries.feature_speed` of ``x``.
+            default :func:`~bayeskino.hsmm.boundaries.feature_speed` of ``x`` (pass uncentred speeds,
+            :func:`~bayeskino.hsmm.boundaries.scaled_speeds`, where ``x`` is centred, as the fits do).
 
     ``init_params`` of ``MCMC.run``: initial labels (N, T) ints (or (C, N, T) for C chains), or a
     mapping ``{"labels": ..., "offset": (N, F) starting demonstration offsets}``, or a

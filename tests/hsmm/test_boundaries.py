@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib
 
 import numpy as np
 import pytest
@@ -267,3 +268,69 @@ def test_fit_arrays_checks_the_speeds_it_is_given():
         hsmm.fit_arrays(seqs, cfg, key=0, speed=[np.ones(30), np.ones(24)])
     with pytest.raises(ValidationError, match="NaN"):
         hsmm.fit_arrays(seqs, cfg, key=0, speed=[np.ones(30), np.full(25, np.nan)])
+
+
+class _Captured(Exception):
+    pass
+
+
+def _one_way_movement() -> list[np.ndarray]:
+    """Two sequences (T, 2) of [position, velocity]: a minimum-jerk move one way, then rest at its end."""
+    out = []
+    for n, t_move in enumerate((60, 70)):
+        tau = np.linspace(0.0, 1.0, t_move)
+        q = np.r_[10 * tau**3 - 15 * tau**4 + 6 * tau**5, np.ones(40)]
+        v = np.r_[30 * tau**2 * (1 - tau) ** 2, np.zeros(40)]
+        out.append(np.column_stack([q, v + 1e-3 * np.random.default_rng(n).normal(size=v.size)]))
+    return out
+
+
+def test_scaled_speeds_keep_the_velocities_zero():
+    """The default speed divides by the scale but is not centred: a one-way move's slowest frames are at rest."""
+    from bayeskino.hsmm.boundaries import scaled_speeds, velocity_speed
+
+    seqs = _one_way_movement()
+    sd = np.concatenate(seqs).std(0)
+    got = scaled_speeds(seqs, sd)
+    for s, x in zip(got, seqs, strict=True):
+        np.testing.assert_allclose(s, np.abs(x[:, 1]) / sd[1])
+        assert np.all(s[-40:] < s[10:-45].min())  # every rest frame slower than the move's middle
+        # centred on the mean velocity (what the fit's features are), the slowest frames would be mid-move
+        centred = velocity_speed((x - np.concatenate(seqs).mean(0)) / sd)
+        assert np.argmin(centred) < x.shape[0] - 40
+    assert scaled_speeds(seqs, sd, "q") is None  # no velocities in the layout: no speed
+
+
+@pytest.mark.parametrize("entry", ["fit_arrays", "fit"])
+def test_fits_rank_uncentred_speeds(monkeypatch, entry):
+    """fit_arrays and fit hand the sampler the uncentred scaled speed (fit's features arrive centred)."""
+    from bayeskino import hsmm
+    from bayeskino.containers.demos import Demonstration, DemoSet
+    from bayeskino.hsmm.boundaries import scaled_speeds
+
+    fit_module = importlib.import_module("bayeskino.hsmm.fit")  # the module (hsmm.fit is the function)
+
+    seen = {}
+
+    def capture(*args):
+        seen["speed"] = args[-1]
+        raise _Captured
+
+    monkeypatch.setattr(fit_module, "_run_gibbs", capture)
+    seqs = _one_way_movement()
+    cfg = HSMMConfig(max_states=3, max_duration=20, num_chains=1, num_warmup=2, num_samples=1, emission="diag")
+    with pytest.raises(_Captured):
+        if entry == "fit_arrays":
+            hsmm.fit_arrays(seqs, cfg, key=0)
+        else:
+            demos = [
+                Demonstration(
+                    t=0.02 * np.arange(len(x)), q=x[:, :1], qd=x[:, 1:], phase=np.zeros(len(x), int), demo_id=f"d{i}"
+                )
+                for i, x in enumerate(seqs)
+            ]
+            ds = DemoSet(demos=tuple(demos), joint_names=("j1",), slices={"all": tuple((0, len(x)) for x in seqs)})
+            hsmm.fit(ds, cfg, key=0, slice_name="all")
+    want = scaled_speeds(seqs, np.concatenate(seqs).std(0))
+    for got, w in zip(seen["speed"], want, strict=True):
+        np.testing.assert_allclose(got, w, rtol=1e-9)

@@ -87,9 +87,12 @@ def test_bartender_states_and_shake(bartender_fits):
 @pytest.mark.xdist_group("pipeline")
 @pytest.mark.xfail(
     strict=True,
-    reason="goal 0.95 not met. With the boundary prior (2026-12-25 default, b = 10) this fixture gives pick 0.93 "
-    "(the first slice checked); 2 chains x (100 + 100) on demo seeds 0-2: pick 0.93-0.94, place 0.91-0.92 (5 "
-    "states, all phases found), reset 0.885-0.90 (cuts at the speed minima, 13-20 frames from the labels). Before "
+    reason="goal 0.95 not met. With the boundary prior ranking uncentred speeds (2026-12-25, second session) this "
+    "fixture gives pick 0.968 / place 0.817 (7 states) / reset 0.930; 2 chains x (100 + 100) on demo seeds 0-2: "
+    "pick 0.96-0.98, place 0.84 / 0.93 / 0.94 (seed 0: lift and to_shake one state, keys 0-1 and 4 chains alike), "
+    "reset 0.93-0.95. With the boundary prior on centred speeds (2026-12-25, first session): this fixture pick 0.93; "
+    "2 chains: pick 0.93-0.94, place 0.91-0.92, reset 0.885-0.90 (cuts at the speed minima, 13-20 frames from the "
+    "labels). Before "
     "it, the default since issue 18 (coarsened likelihood with the autocorrelation rule, "
     "demonstration offsets, resampled concentrations, split-merge): this fixture (the quick pipeline, 1 chain x "
     "(30 + 20) sweeps) 0.67/0.79/0.79 on pick/place/reset with 9/6/4 states (0.80/0.78/0.75 with 4/7/4 under the "

@@ -132,8 +132,9 @@ def test_chained_sequences_have_known_boundaries() -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="goal 0.9 not met. Autoregressive emissions (ar_order=1, this test) with the boundary prior "
-    "(2026-12-25 default) 0.69; the Gaussian default with it 0.705 with 5 states, chains agreeing (R-hat 1.00; "
-    "bench_segmentation.py). Before the boundary prior, AR(1) emissions held a whole stroke in one "
+    "(2026-12-25 default) 0.69; the Gaussian default with it 0.686 with 5 states on the uncentred speed (0.705 on "
+    "the centred one), chains agreeing (R-hat 1.01; bench_segmentation.py): Angle and CShape cut at their "
+    "corners, where the pen slows down. Before the boundary prior, AR(1) emissions held a whole stroke in one "
     "state: matched accuracy 0.78 (key 0, this test), 0.53-0.87 (keys 0-1) with earlier k-means starts, 0.81 at "
     "ar_prior_precision=1.0; change-point starts (init_changepoints=1, split-merge) 0.786/0.781/0.790 on keys "
     "0/1/2, 4 states. The ground truth scores 243-259 nats below the fit (key 0, benchmarks/hsmm_truth_score.py): "

@@ -132,7 +132,8 @@ def test_chained_sequences_have_known_boundaries() -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="goal 0.9 not met. Autoregressive emissions (ar_order=1, this test) with the boundary prior on the "
-    "uncentred speed (2026-12-25, second session) 0.821 with 4 states (0.69 on the centred speed); the Gaussian default with it 0.686 with 5 states on the uncentred speed (0.705 on "
+    "uncentred speed (2026-12-25, second session) 0.821 with 4 states (0.69 on the centred speed); the Gaussian "
+    "default with it 0.686 with 5 states on the uncentred speed (0.705 on "
     "the centred one), chains agreeing (R-hat 1.01; bench_segmentation.py): Angle and CShape cut at their "
     "corners, where the pen slows down. Before the boundary prior, AR(1) emissions held a whole stroke in one "
     "state: matched accuracy 0.78 (key 0, this test), 0.53-0.87 (keys 0-1) with earlier k-means starts, 0.81 at "

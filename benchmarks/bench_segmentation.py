@@ -178,8 +178,8 @@ def main() -> None:
     names = expand(args.data or ["bartender", "lasa", "fender", "peeling", "anchor"])
     print(f"config overrides: {overrides or 'none (the default)'}; {args.chains} chains x ({args.warmup} + "
           f"{args.samples}) sweeps, key {args.key}, split-merge {'off' if args.no_split_merge else 'on'}")  # fmt: skip
-    print("| data | accuracy | states | boundary F1 | R-hat ll | R-hat segments | ζ | b | fit s |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| data | accuracy | states | boundary F1 | R-hat ll | R-hat segments | ζ | b | offset sd | fit s |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for name in names:
         t0 = time.perf_counter()
         try:
@@ -187,13 +187,14 @@ def main() -> None:
                 warnings.simplefilter("ignore")  # the R-hat columns say what the convergence warning says
                 post, truth = fit_one(name, config, key=args.key, split_merge=not args.no_split_merge)
         except (FileNotFoundError, ImportError) as err:
-            print(f"| {name} | skipped: {err} ||||||||")
+            print(f"| {name} | skipped: {err} |||||||||")
             continue
         s = hsmm.segmentation_scores(list(post.reference_states), truth)
         d = post.diagnostics
         print(f"| {name} | {s.accuracy:.3f} | {s.num_states} | {s.boundary_f1:.2f} | "
               f"{d.get('rhat_log_likelihood', np.nan):.2f} | {d.get('rhat_num_segments', np.nan):.2f} | "
               f"{float(post.config.coarsening):.3f} | {d.get('boundary_concentration', np.nan):.1f} | "
+              f"{d.get('offset_scale', post.config.offset_scale if post.config.uses_offsets else np.nan):.2f} | "
               f"{time.perf_counter() - t0:.0f} |", flush=True)  # fmt: skip
         if args.confusion:
             print(f"\n{name}:\n{confusion(list(post.reference_states), truth)}\n", flush=True)

@@ -147,6 +147,11 @@ def _state_from_numpy(flat: dict[str, np.ndarray], num_chains: int, dtype: jnp.d
     from bayeskino.hsmm.gibbs import GibbsDraw, GibbsParams, GibbsState
 
     def arr(k: str) -> jax.Array:
+        if k not in flat:
+            raise ValidationError(
+                f"resume: the saved sampler state has no {k!r} (it was saved by an older bayeskino); refit "
+                "without resume."
+            )
         v = np.asarray(flat[k])
         if v.shape[0] != num_chains:
             raise ValidationError(
@@ -471,6 +476,10 @@ def _build_posterior(
         b = draws["boundary"].astype(np.float64)  # (C, D) the boundary prior's concentration
         diag["boundary_concentration"] = float(b.mean())
         diag["rhat_boundary_concentration"] = _split_rhat_ess(b)[0]
+    if config.uses_offsets and config.offset_scale_prior is not None and draws.get("offset_var") is not None:
+        s = np.sqrt(draws["offset_var"].astype(np.float64))  # (C, D) the offsets' prior sd
+        diag["offset_scale"] = float(s.mean())
+        diag["rhat_offset_scale"] = _split_rhat_ess(s)[0]
     if moves is not None:
         diag["split_merge_merges"] = float(moves[:, 0].sum())
         diag["split_merge_splits"] = float(moves[:, 1].sum())

@@ -83,6 +83,8 @@ class GibbsParams(NamedTuple):
             ``config.demo_offsets``).
         boundary: () concentration ``b`` of the boundary prior (:mod:`.boundaries`; resampled when
             the config gives ``boundary_hyperprior``; 1 and unused without a boundary prior).
+        offset_var: () variance ``s^2`` of the offsets' prior (resampled when the config gives
+            ``offset_scale_prior``; else ``offset_scale ** 2``).
     """
 
     log_beta: Array
@@ -95,6 +97,7 @@ class GibbsParams(NamedTuple):
     hyper: Array | None = None
     offset: Array | None = None
     boundary: Array | None = None
+    offset_var: Array | None = None
 
 
 class GibbsDraw(NamedTuple):
@@ -119,6 +122,7 @@ class GibbsDraw(NamedTuple):
     hyper: Array | None = None
     offset: Array | None = None
     boundary: Array | None = None
+    offset_var: Array | None = None
 
 
 class GibbsState(NamedTuple):
@@ -303,15 +307,16 @@ class HSMMGibbs(MCMCKernel):
         """Map one :class:`GibbsDraw` to its label-invariant summary sites (a dict of arrays).
 
         ``log_joint`` (), ``log_likelihood`` (N,) nats, ``num_segments`` (N,), ``num_states`` ()
-        (states that label a frame), and those of ``alpha``, ``gamma``, ``kappa``, ``boundary`` () that
-        the config resamples (a hyperprior given; fixed ones are constants). The draws' parameters
-        themselves are permuted by label switching, so their R-hat and ESS mean nothing before
-        relabelling: they are collected unchanged as extra fields (:attr:`default_fields`).
+        (states that label a frame), and those of ``alpha``, ``gamma``, ``kappa``, ``boundary``,
+        ``offset_scale`` () that the config resamples (a hyperprior given; fixed ones are constants).
+        The draws' parameters themselves are permuted by label switching, so their R-hat and ESS mean
+        nothing before relabelling: they are collected unchanged as extra fields (:attr:`default_fields`).
         """
         cfg = self.config
         num = cfg.max_states
         resampled = [j for j, p in enumerate((cfg.alpha_prior, cfg.gamma_prior, cfg.kappa_prior)) if p is not None]
         boundary = self.rank_gaps is not None and cfg.boundary_hyperprior is not None
+        offset_scale = self.offsets and cfg.offset_scale_prior is not None
 
         def sites(draw: GibbsDraw) -> dict[str, Array]:
             used = jnp.any(jax.nn.one_hot(draw.states, num, dtype=jnp.bool_), axis=(-3, -2))
@@ -325,6 +330,8 @@ class HSMMGibbs(MCMCKernel):
                 out[("alpha", "gamma", "kappa")[j]] = draw.hyper[..., j]
             if boundary:
                 out["boundary"] = draw.boundary
+            if offset_scale:
+                out["offset_scale"] = jnp.sqrt(draw.offset_var)
             return out
 
         return sites
@@ -548,7 +555,8 @@ class HSMMGibbs(MCMCKernel):
             cov = cov + jnp.eye(cov.shape[-1], dtype=cov.dtype)
         offset = jnp.zeros((self.x.shape[0], f), dt)
         b = jnp.asarray(cfg.boundary_concentration if self.rank_gaps is not None else 1.0, dt)
-        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper, offset, b)
+        var = jnp.asarray(cfg.offset_scale**2, dt)
+        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper, offset, b, var)
 
     def _empty_draw(self, params: GibbsParams) -> GibbsDraw:
         n, t, _ = self.x.shape
@@ -567,6 +575,7 @@ class HSMMGibbs(MCMCKernel):
             params.hyper,
             params.offset,
             params.boundary,
+            params.offset_var,
         )
 
     def _sample_emissions(self, key: Array, *stats: Array) -> tuple[Array, Array, Array]:
@@ -597,11 +606,13 @@ class HSMMGibbs(MCMCKernel):
         k_hyp = jax.random.fold_in(k_crt, 1)
         stats = self._emission_stats(labels, params.offset) if stats is None else stats
         mean, cov, ar = self._sample_emissions(k_em, *stats)
-        offset = params.offset
+        offset, var = params.offset, params.offset_var
         if self.offsets:
             offset = offsets.sample_offsets(
-                jax.random.fold_in(k_em, 7), self.x, self.zeta * self.mask, labels, mean, cov, cfg.offset_scale
+                jax.random.fold_in(k_em, 7), self.x, self.zeta * self.mask, labels, mean, cov, jnp.sqrt(var)
             )
+            if cfg.offset_scale_prior is not None:
+                var = offsets.sample_offset_variance(jax.random.fold_in(k_em, 8), offset, cfg.offset_scale_prior)
 
         t_max = labels.shape[1]
         pos = jnp.arange(t_max)[None, :]
@@ -644,7 +655,7 @@ class HSMMGibbs(MCMCKernel):
             b = boundaries.sample_concentration(
                 jax.random.fold_in(key, 0xB0), self.rank_gaps, segs.seg_start, cut, cfg.boundary_hyperprior
             )
-        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper, offset, b)
+        return GibbsParams(log_beta, log_rows, log_initial, duration, mean, cov, ar, hyper, offset, b, var)
 
     def _log_joint(
         self,
@@ -676,7 +687,11 @@ class HSMMGibbs(MCMCKernel):
         nxt = jnp.concatenate([st[:, 1:], st[:, :1]], axis=1)
         lp_tr = jnp.sum(jnp.where(valid & ~last, log_tr[st, nxt], 0.0))
         lp_init = jnp.sum(params.log_initial[st[:, 0]])
-        lp_off = offsets.offset_log_prior(params.offset, cfg.offset_scale) if self.offsets else 0.0
+        lp_off = 0.0
+        if self.offsets:
+            lp_off = offsets.offset_log_prior(params.offset, jnp.sqrt(params.offset_var))
+            if cfg.offset_scale_prior is not None:
+                lp_off = lp_off + offsets.offset_variance_log_prior(params.offset_var, cfg.offset_scale_prior)
         lp_bound = 0.0
         if log_boundary is not None:  # every segment but a sequence's first starts at a boundary
             at = jnp.take_along_axis(log_boundary, jnp.clip(smp.seg_start, 0, t_max - 1), axis=1)
@@ -732,6 +747,7 @@ class HSMMGibbs(MCMCKernel):
             params.hyper,
             params.offset,
             params.boundary,
+            params.offset_var,
         )
         new_params = self._update_params(k_upd, params, labels, smp, stats)
         if self.on_sweep is not None:

@@ -15,6 +15,14 @@ frame weighted by ζ):
 ``c_nk`` the frames of sequence n in state k and ``S_nk`` their sum. The sampler alternates it
 with the segmentation and the emission parameters (which then see ``x - b_n``): exact blocked
 Gibbs for the extended model.
+
+With a hyperprior ``s^2 ~ InvGamma(a, c)`` (``HSMMConfig.offset_scale_prior``) the variance is a
+random effect's variance like any other: given the N offsets of F components its conditional is
+
+    s^2 | b ~ InvGamma(a + N F / 2, c + sum_n |b_n|^2 / 2),
+
+drawn after the offsets in every sweep. The offsets are not coarsened (they are parameters, not
+frames), so their variance's conditional is the ordinary one.
 """
 
 from __future__ import annotations
@@ -26,7 +34,7 @@ import jax.numpy as jnp
 
 from bayeskino.hsmm import _linalg
 
-__all__ = ["offset_log_prior", "sample_offsets"]
+__all__ = ["offset_log_prior", "offset_variance_log_prior", "sample_offset_variance", "sample_offsets"]
 
 Array = jax.Array
 
@@ -67,7 +75,25 @@ def sample_offsets(
     return centre + _linalg.solve_triangular(chol, z, lower=True, trans=1)[..., 0]
 
 
-def offset_log_prior(offset: Array, prior_scale: float) -> Array:
-    """() log density of the (N, F) offsets under their N(0, s^2 I) prior."""
+def offset_log_prior(offset: Array, prior_scale: float | Array) -> Array:
+    """() log density of the (N, F) offsets under their N(0, s^2 I) prior (``prior_scale`` s, () or float)."""
     n = offset.size
-    return -0.5 * jnp.sum(offset**2) / prior_scale**2 - n * (math.log(prior_scale) + 0.5 * math.log(2 * math.pi))
+    return -0.5 * jnp.sum(offset**2) / prior_scale**2 - n * (jnp.log(prior_scale) + 0.5 * math.log(2 * math.pi))
+
+
+def sample_offset_variance(key: Array, offset: Array, prior: tuple[float, float]) -> Array:
+    """() draw of the offsets' variance s^2 from its InvGamma conditional given the (N, F) offsets.
+
+    ``prior``: (shape a, scale c) of the InvGamma hyperprior; the draw is
+    ``(c + sum b^2 / 2) / G`` with ``G ~ Gamma(a + N F / 2, 1)``.
+    """
+    a, c = prior
+    shape = a + 0.5 * offset.size
+    g = jax.random.gamma(key, jnp.asarray(shape, offset.dtype), dtype=offset.dtype)
+    return (c + 0.5 * jnp.sum(offset**2)) / g
+
+
+def offset_variance_log_prior(var: Array, prior: tuple[float, float]) -> Array:
+    """() log density of the variance ``var`` (s^2) under its InvGamma(shape a, scale c) hyperprior."""
+    a, c = prior
+    return a * math.log(c) - math.lgamma(a) - (a + 1.0) * jnp.log(var) - c / var

@@ -92,7 +92,15 @@ class HSMMConfig:
             mean (:mod:`bayeskino.hsmm.offsets`): the same phase recorded at another place or posture
             shares its state. Gaussian emissions and the Gibbs sampler only; ``None`` (default): on
             exactly there (:attr:`uses_offsets`).
-        offset_scale: prior standard deviation of the offsets, standardised feature units.
+        offset_scale: prior standard deviation of the offsets, standardised feature units (with
+            ``offset_scale_prior``: the chains' starting value).
+        offset_scale_prior: InvGamma(shape, scale) hyperprior of the offsets' variance ``s^2``; given,
+            ``s^2`` is resampled every sweep from its conjugate conditional
+            ``InvGamma(shape + N F / 2, scale + sum b^2 / 2)`` (:mod:`bayeskino.hsmm.offsets`), so the
+            data say how far demonstrations differ; ``None`` keeps ``offset_scale`` fixed. Default
+            InvGamma(1, 1): heavy-tailed, its median 1.44 near the former fixed ``s = 1``; with N
+            sequences of F features the conditional's shape grows by N F / 2 (35 for five
+            demonstrations of 14 features), so the data dominate it.
         coarsening: exponent ζ of the coarsened (power) likelihood, ``p(x_t | z_t, theta)^zeta`` per frame
             (Miller & Dunson 2019; :mod:`bayeskino.hsmm.coarsening`): 1 is the ordinary posterior;
             ``"auto"`` (default) sets ζ = min(1, 1 / tau) from the residual autocorrelation time tau of
@@ -157,6 +165,7 @@ class HSMMConfig:
     kappa_prior: tuple[float, float] | None = None
     demo_offsets: bool | None = None
     offset_scale: float = 1.0
+    offset_scale_prior: tuple[float, float] | None = (1.0, 1.0)
     boundary_prior: bool | None = None
     boundary_concentration: float = 10.0
     boundary_hyperprior: tuple[float, float] | None = None
@@ -211,12 +220,11 @@ class HSMMConfig:
                 "HSMMConfig.boundary_prior applies to frame emissions; segmental emissions score whole segments: "
                 "set boundary_prior=False (or None)."
             )
-        for n in ("alpha_prior", "gamma_prior", "kappa_prior", "boundary_hyperprior"):
+        for n in ("alpha_prior", "gamma_prior", "kappa_prior", "boundary_hyperprior", "offset_scale_prior"):
             v = getattr(self, n)
             if v is not None and not (isinstance(v, tuple) and len(v) == 2 and all(float(x) > 0 for x in v)):
-                raise ConfigError(
-                    f"HSMMConfig.{n} must be None or a (shape, rate) pair of positive numbers, got {v!r}."
-                )
+                pair = "(shape, scale)" if n == "offset_scale_prior" else "(shape, rate)"
+                raise ConfigError(f"HSMMConfig.{n} must be None or a {pair} pair of positive numbers, got {v!r}.")
         if self.demo_offsets and not self._gaussian_gibbs:
             raise ConfigError(
                 "HSMMConfig.demo_offsets works with Gaussian emissions and the Gibbs sampler (ar_order=0, emission "

@@ -86,13 +86,15 @@ def test_postprocess_fn_gives_the_summary_sites_of_a_draw():
         states=jnp.asarray(np.r_[[0] * 10, [3] * 50][None].repeat(2, 0), jnp.int8),
         log_likelihood=jnp.asarray([-1.5, -2.0]),
         hyper=jnp.asarray([6.0, 5.0, 0.5]),
+        offset_var=jnp.asarray(0.25),
     )
     sites = kernel.postprocess_fn((), {})(draw)
-    # alpha and gamma have hyperpriors (resampled), kappa none (fixed at 0: no site)
-    assert set(sites) == {"log_joint", "log_likelihood", "num_segments", "num_states", "alpha", "gamma"}
+    # alpha, gamma and the offsets' variance have hyperpriors (resampled), kappa none (fixed at 0: no site)
+    assert set(sites) == {"log_joint", "log_likelihood", "num_segments", "num_states", "alpha", "gamma", "offset_scale"}
     assert int(sites["num_states"]) == 2  # states 0 and 3 label frames
     np.testing.assert_array_equal(np.asarray(sites["log_likelihood"]), [-1.5, -2.0])
     assert (float(sites["alpha"]), float(sites["gamma"])) == (6.0, 5.0)
+    assert float(sites["offset_scale"]) == 0.5  # the sd, the square root of the variance drawn
     assert kernel.default_fields == ("draw", *DRAW_FIELDS)
 
 
@@ -156,7 +158,7 @@ def test_get_samples_by_chain_shapes_and_print_summary(vectorized_run, capsys):
     s = mcmc.get_samples(group_by_chain=True)
     assert {k: v.shape for k, v in s.items()} == {
         "log_joint": (2, d), "log_likelihood": (2, d, n), "num_segments": (2, d, n), "num_states": (2, d),
-        "alpha": (2, d), "gamma": (2, d),
+        "alpha": (2, d), "gamma": (2, d), "offset_scale": (2, d),
     }  # fmt: skip
     assert mcmc.get_samples()["log_joint"].shape == (2 * d,)
     extra = mcmc.get_extra_fields(group_by_chain=True)

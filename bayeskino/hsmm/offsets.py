@@ -31,6 +31,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpyro.distributions as dist
 
 from bayeskino.hsmm import _linalg
 
@@ -95,5 +96,4 @@ def sample_offset_variance(key: Array, offset: Array, prior: tuple[float, float]
 
 def offset_variance_log_prior(var: Array, prior: tuple[float, float]) -> Array:
     """() log density of the variance ``var`` (s^2) under its InvGamma(shape a, scale c) hyperprior."""
-    a, c = prior
-    return a * math.log(c) - math.lgamma(a) - (a + 1.0) * jnp.log(var) - c / var
+    return dist.InverseGamma(*prior).log_prob(var)

@@ -92,7 +92,7 @@ def run_blocks(
         use[:] = True
         num_warmup = config.num_warmup
     mover = None
-    moves = np.zeros((c, 2), np.int64)
+    moves = np.zeros((c, 3), np.int64)
     rng = np.random.default_rng(_moves_seed(key))
     done, move_s = 0, 0.0
     while done < num_warmup:
@@ -112,7 +112,7 @@ def run_blocks(
             for ci in range(c):
                 res = mover.improve(cur[ci], rng, offset=None if offs is None else jnp.asarray(offs[ci]))
                 labels[ci] = res.labels
-                moves[ci] += (res.merges, res.splits)
+                moves[ci] += (res.merges, res.splits, res.transfers)
             use[:] = True
             move_s += time.perf_counter() - t0
     if use.any():  # no warm-up sweep took the starting labels (num_warmup = 0): one sweep, not kept

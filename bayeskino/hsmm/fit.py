@@ -383,8 +383,8 @@ def _run_mcmc(
 
     Returns:
         ``(draws, sampler_state)``: draws by :class:`GibbsDraw` field, (C, num_samples, ...);
-        the final chain-stacked sampler state as numpy arrays (plus ``"moves"``: (C, 2)
-        accepted merges and splits, and ``"moves_s"``: seconds spent in the moves).
+        the final chain-stacked sampler state as numpy arrays (plus ``"moves"``: (C, 3)
+        accepted merges, splits and transfers, and ``"moves_s"``: seconds spent in the moves).
     """
     from numpyro.infer import MCMC
 
@@ -483,6 +483,7 @@ def _build_posterior(
     if moves is not None:
         diag["split_merge_merges"] = float(moves[:, 0].sum())
         diag["split_merge_splits"] = float(moves[:, 1].sum())
+        diag["split_merge_transfers"] = float(moves[:, 2].sum()) if moves.shape[1] > 2 else 0.0
         diag["split_merge_s"] = float(moves_s)
     diag["reference_chain"] = float(ci)
     post = HSMMPosterior(

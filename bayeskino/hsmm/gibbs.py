@@ -137,7 +137,7 @@ class GibbsState(NamedTuple):
         labels: (N, T) int32 labels the next sweep takes instead of its FFBS draw when
             ``use_labels`` holds (the starting labels, then each split-merge move's result).
         use_labels: () bool, see ``labels``.
-        moves: (2,) int32 split-merge moves accepted so far (merges, splits).
+        moves: (3,) int32 split-merge moves accepted so far (merges, splits, transfers).
 
     The last four are ``None`` in a bare state (e.g. ``GibbsState(params, draw, key)``);
     :meth:`HSMMGibbs.sample` fills them in. Under ``chain_method="vectorized"`` every field has a
@@ -400,7 +400,7 @@ class HSMMGibbs(MCMCKernel):
             "iteration": lambda: jnp.zeros(batch, jnp.int32),
             "labels": lambda: jnp.zeros((*batch, n, t), jnp.int32),
             "use_labels": lambda: jnp.zeros(batch, bool),
-            "moves": lambda: jnp.zeros((*batch, 2), jnp.int32),
+            "moves": lambda: jnp.zeros((*batch, 3), jnp.int32),
         }
         return state._replace(**{k: f() for k, f in fill.items() if getattr(state, k) is None})
 
@@ -480,7 +480,7 @@ class HSMMGibbs(MCMCKernel):
     def _host_moves(
         self, states: np.ndarray, offset: np.ndarray, boundary: np.ndarray, seeds: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Host side of :meth:`_moves`: (…, N, T) labels and (…, 2) accepted merges / splits per chain."""
+        """Host side of :meth:`_moves`: (…, N, T) labels and (…, 3) accepted merges / splits / transfers per chain."""
         t0 = time.perf_counter()
         cur = np.maximum(np.asarray(states), 0).astype(np.int32)
         single = cur.ndim == 2
@@ -489,7 +489,7 @@ class HSMMGibbs(MCMCKernel):
         seeds = np.asarray(seeds).reshape(cur.shape[0])
         bs = np.asarray(boundary, np.float64).reshape(cur.shape[0])
         labels = np.empty_like(cur)
-        counts = np.zeros((cur.shape[0], 2), np.int32)
+        counts = np.zeros((cur.shape[0], 3), np.int32)
         with jax.enable_x64(self._x64):
             if self._mover is None:
                 from bayeskino.hsmm.moves import SplitMerge
@@ -503,7 +503,7 @@ class HSMMGibbs(MCMCKernel):
                 off = None if offs is None else jnp.asarray(offs[ci])
                 res = self._mover.improve(cur[ci], rng, offset=off, boundary=float(bs[ci]))
                 labels[ci] = res.labels
-                counts[ci] = (res.merges, res.splits)
+                counts[ci] = (res.merges, res.splits, res.transfers)
         self.move_seconds += time.perf_counter() - t0
         return (labels[0], counts[0]) if single else (labels, counts)
 

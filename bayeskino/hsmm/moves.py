@@ -1,10 +1,10 @@
-"""Greedy split-merge moves of an HSMM labelling, applied between Gibbs blocks in warm-up only.
+"""Greedy split-merge-transfer moves of an HSMM labelling, applied between Gibbs blocks in warm-up only.
 
 The blocked Gibbs sampler moves the segmentation one FFBS draw at a time given the parameters,
 so a chain rarely changes its number of states: two true states merged into one (or one split
 in two) by the k-means start stay that way for hundreds of sweeps. :class:`SplitMerge` scores
 labellings by an approximately collapsed joint density and greedily applies the best merge of
-two states or split of one state while the score rises:
+two states, split of one state or transfer between two while the score rises:
 
 * emissions: the exact NIW (NIG) marginal ``HSMMGibbs._collapsed_emission`` of each state's
   frames (statistics from ``HSMMGibbs._emission_stats``, so any emission model of the kernel
@@ -18,8 +18,13 @@ two states or split of one state while the score rises:
   Dirichlet-multinomial of approximate table counts under ``Dir(gamma / L)`` (the price of a
   state).
 
-Split proposals are 2-means of the state's frames (smoothed within each segment) and 2-means of
-its segments' mean features. The moves are greedy and not reversible, so they are a warm-up
+The moves are merges of two states, splits of one into a free state and **transfers** of part of
+one state into another used state (a boundary in the wrong place between two movements: the end
+of one labelled as the start of the next, which a merge or a split mends only by first lowering
+the score). The parts come from three split proposals: 2-means of the state's frames (smoothed
+within each segment), 2-means of its segments' mean features and, with the boundary prior's
+speeds, every segment cut at its slowest interior frame (a state that holds two consecutive
+movements; neither 2-means sees the order in time). The moves are greedy and not reversible, so they are a warm-up
 heuristic only: :func:`bayeskino.hsmm.fit.fit_arrays` applies them before the last part of the
 warm-up and never while draws are collected, so the collected chain is the exact Gibbs sampler.
 """
@@ -112,12 +117,14 @@ class MoveResult:
         merges: accepted merges.
         splits: accepted splits.
         gain: total rise of the score, nats.
+        transfers: accepted transfers (part of a state moved into another used state).
     """
 
     labels: np.ndarray
     merges: int
     splits: int
     gain: float
+    transfers: int = 0
 
 
 class SplitMerge:
@@ -127,9 +134,10 @@ class SplitMerge:
         kernel: the :class:`~bayeskino.hsmm.gibbs.HSMMGibbs` kernel of the fit (data, config,
             emission statistics and their collapsed marginal).
         min_frames: smallest state (frames) a split may create.
+        transfers: also propose moving part of a state into another used state.
     """
 
-    def __init__(self, kernel: object, *, min_frames: int = 10) -> None:
+    def __init__(self, kernel: object, *, min_frames: int = 10, transfers: bool = True) -> None:
         self.kernel = kernel
         self.config = kernel.config
         self.num = self.config.max_states
@@ -142,8 +150,18 @@ class SplitMerge:
         self.boundary = float(self.config.boundary_concentration)
         x = np.asarray(kernel.x, np.float64)
         self._xflat = np.concatenate([x[i, : self.lengths[i]] for i in range(self.lengths.size)])
+        self._seq_flat = np.repeat(np.arange(self.lengths.size), self.lengths)
+        self._gap_flat = (
+            None
+            if self._gaps is None
+            else np.concatenate([self._gaps[i, : self.lengths[i]] for i in range(self.lengths.size)])
+        )
         num = self.num
         self._pairs = np.array([(i, j) for i in range(num) for j in range(i + 1, num)], np.int64).reshape(-1, 2)
+        self._ordered = np.array([(i, j) for i in range(num) for j in range(num) if i != j], np.int64).reshape(-1, 2)
+        self._ordered_index = np.full((num, num), -1, np.int64)
+        self._ordered_index[self._ordered[:, 0], self._ordered[:, 1]] = np.arange(self._ordered.shape[0])
+        self.transfers = bool(transfers)
 
         # The kernel's collapsed marginal takes the statistics tuple (or, in older kernels, its parts).
         sig = list(inspect.signature(kernel._collapsed_emission).parameters.values())
@@ -276,7 +294,27 @@ class SplitMerge:
             means = np.stack([x[idx[run == r]].mean(0) for r in range(run[-1] + 1)])
             seg = kmeans_labels(means, 2, seed=int(rng.integers(2**31 - 1)), iterations=10).astype(bool)
             out.append(seg[run])
+        if self._gap_flat is not None:
+            out.append(self._slowest_cuts(idx))
         return [m for m in out if self.min_frames <= m.sum() <= idx.size - self.min_frames]
+
+    def _slowest_cuts(self, idx: np.ndarray) -> np.ndarray:
+        """Mask over a state's frames ``idx``: every segment cut at its slowest interior frame, the later parts.
+
+        A state that holds two consecutive movements has a speed dip inside each of its segments
+        where one movement ends and the next begins (the boundary prior's premise); neither
+        2-means split sees that order in time. Segments shorter than ``2 * min_frames`` stay whole.
+        """
+        seq = self._seq_flat[idx]
+        cut = np.r_[0, np.flatnonzero((np.diff(idx) != 1) | (np.diff(seq) != 0)) + 1, idx.size]
+        mask = np.zeros(idx.size, bool)
+        m = self.min_frames
+        for a, b in itertools.pairwise(cut):
+            if b - a < 2 * m:
+                continue
+            inner = self._gap_flat[idx[a + m : b - m + 1]]  # log(1 - u): largest at the slowest frame
+            mask[a + m + int(np.argmax(inner)) : b] = True
+        return mask
 
     def improve(
         self,
@@ -287,7 +325,7 @@ class SplitMerge:
         offset: object = None,
         boundary: float | None = None,
     ) -> MoveResult:
-        """Greedily apply the best-scoring merge or split while it raises :meth:`score`.
+        """Greedily apply the best-scoring merge, split or transfer while it raises :meth:`score`.
 
         Args:
             labels: (N, T) int labels (padding beyond each length is ignored and kept).
@@ -302,7 +340,7 @@ class SplitMerge:
         labels = np.asarray(labels, np.int32).copy()
         self.offset = offset
         self.boundary = float(self.config.boundary_concentration if boundary is None else boundary)
-        merges = splits = 0
+        merges = splits = transfers = 0
         gain = 0.0
         for _ in range(max_moves):
             stats, em = self.emission_scores(labels)
@@ -327,19 +365,93 @@ class SplitMerge:
                         d = self.score(np.where(labels == j, i, labels).astype(np.int32)) - base
                     if d > best:
                         best, kind, best_labels = d, "merge", np.where(labels == j, i, labels).astype(np.int32)
+            props = self._proposals(flat, used, rng)
             free = np.setdiff1d(np.arange(self.num), used)
             if free.size:
                 u = int(free[0])
-                for cand, d in self._split_candidates(labels, flat, used, u, stats, em, base, rng):
+                for cand, d in self._split_candidates(labels, flat, used, u, stats, em, base, rng, props):
                     if d > best:
                         best, kind, best_labels = d, "split", cand
+            if self.transfers and best_labels is None:  # only where no merge or split raises the score
+                for cand, d in self._transfer_candidates(labels, flat, used, props, stats, em, base):
+                    if d > best:
+                        best, kind, best_labels = d, "transfer", cand
             if best_labels is None:
                 break
             labels = best_labels
             gain += best
             merges += kind == "merge"
             splits += kind == "split"
-        return MoveResult(labels, merges, splits, gain)
+            transfers += kind == "transfer"
+        return MoveResult(labels, merges, splits, gain, transfers)
+
+    def _proposals(self, flat: np.ndarray, used: np.ndarray, rng: np.random.Generator) -> dict[int, list[np.ndarray]]:
+        """Frame indices (into ``flat``) of the part to move, per used state and split proposal."""
+        props: dict[int, list[np.ndarray]] = {}
+        for s in used:
+            sel = np.flatnonzero(flat == s)
+            props[int(s)] = [sel[m] for m in self._split_proposals(flat, int(s), rng)]
+        return props
+
+    def _added(self, stats: tuple, moved: tuple) -> np.ndarray:
+        """(L (L - 1),) collapsed emission scores of ordered pairs (s, t): state t plus row s of ``moved``."""
+        src, dst = self._ordered[:, 0], self._ordered[:, 1]
+        return np.asarray(self._score(tuple(a[dst] + b[src] for a, b in zip(stats, moved, strict=True))), np.float64)
+
+    def _transfer_candidates(
+        self,
+        labels: np.ndarray,
+        flat: np.ndarray,
+        used: np.ndarray,
+        props: dict[int, list[np.ndarray]],
+        stats: tuple,
+        em: np.ndarray,
+        base: float,
+    ) -> list[tuple[np.ndarray, float]]:
+        """(labels, score gain) of moving either part of a split proposal of a state into another used state.
+
+        A merge moves a whole state and a split a part into a free state; a transfer moves a part
+        into an existing one. It mends a boundary that sits in the wrong place between two states
+        (the end of one movement labelled as the start of the next), which neither a merge nor a
+        split can without first lowering the score.
+        """
+        if used.size < 2:
+            return []
+        out = []
+        num = self.num
+        for kind in range(max((len(p) for p in props.values()), default=0)):
+            todo = {s: p[kind] for s, p in props.items() if len(p) > kind}
+            if not todo:
+                continue
+            if self.additive:
+                part = np.full(flat.size, num, np.int32)  # label ``num``: frames not in any moved part
+                for s, idx in todo.items():
+                    part[idx] = s
+                part_stats = self._stats(jnp.asarray(self._unflat(part, labels), jnp.int32), self.offset)
+                rest_stats = tuple(a - b for a, b in zip(stats, part_stats, strict=True))
+                with np.errstate(invalid="ignore"):
+                    em_part = np.asarray(self._score(part_stats), np.float64)
+                    em_rest = np.asarray(self._score(rest_stats), np.float64)
+                # every ordered (source, target) pair at once: the source's part (or rest) added to the target
+                into = {"part": self._added(stats, part_stats), "rest": self._added(stats, rest_stats)}
+            for s, idx in todo.items():
+                rest = np.setdiff1d(np.flatnonzero(flat == s), idx, assume_unique=True)
+                for t in used:
+                    if t == s:
+                        continue
+                    for which, moved in (("part", idx), ("rest", rest)):
+                        cf = flat.copy()
+                        cf[moved] = t
+                        cand = self._unflat(cf, labels)
+                        if self.additive:
+                            p = self._ordered_index[s, t]
+                            kept = em_rest[s] if which == "part" else em_part[s]
+                            d = kept + into[which][p] - em[s] - em[t] + self.structure_score(cand) - (base - em.sum())
+                        else:
+                            d = self.score(cand) - base
+                        if np.isfinite(d):
+                            out.append((cand, float(d)))
+        return out
 
     def _split_candidates(
         self,
@@ -351,14 +463,13 @@ class SplitMerge:
         em: np.ndarray,
         base: float,
         rng: np.random.Generator,
+        props: dict[int, list[np.ndarray]] | None = None,
     ) -> list[tuple[np.ndarray, float]]:
         """(labels, score gain) of every split proposal of every used state, the new state ``u``."""
-        props: dict[int, list[np.ndarray]] = {}
-        for s in used:
-            sel = np.flatnonzero(flat == s)
-            props[int(s)] = [sel[m] for m in self._split_proposals(flat, int(s), rng)]
+        if props is None:
+            props = self._proposals(flat, used, rng)
         out = []
-        for kind in range(2):
+        for kind in range(max((len(p) for p in props.values()), default=0)):
             todo = {s: p[kind] for s, p in props.items() if len(p) > kind}
             if not todo:
                 continue

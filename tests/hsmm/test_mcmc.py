@@ -109,7 +109,8 @@ def test_mcmc_fit_is_bit_identical_to_the_former_block_driver(tiny_fit):
     new = tiny_fit
     old = _fit(TINY, driver="blocks")
     assert new.diagnostics["split_merge_s"] > 0.0  # the warm-up move ran (inside the kernel)
-    assert new.diagnostics["split_merge_merges"] == old.diagnostics["split_merge_merges"]
+    for kind in ("merges", "splits", "transfers"):
+        assert new.diagnostics[f"split_merge_{kind}"] == old.diagnostics[f"split_merge_{kind}"]
     _same(new, old)
 
 
@@ -180,7 +181,7 @@ def test_numpyro_chain_methods_agree_for_per_chain_move_seeds(vectorized_run):
     kernel, x, vec = vectorized_run
     seq = _numpyro_run(kernel, x, "sequential")
     (a, la), (b, lb) = ((m.get_extra_fields(group_by_chain=True), m.last_state) for m in (seq, vec))
-    assert np.asarray(la.moves).shape == (2, 2) and np.asarray(lb.moves).shape == (2, 2)
+    assert np.asarray(la.moves).shape == (2, 3) and np.asarray(lb.moves).shape == (2, 3)  # merges, splits, transfers
     # one chain per kernel call vs both chains in one: the same per-chain arithmetic, the same draws
     for k in a:
         np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b[k]), err_msg=k)

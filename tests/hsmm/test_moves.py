@@ -68,6 +68,79 @@ def test_improve_repairs(planted, case):
     assert again.merges == again.splits == 0
 
 
+def test_improve_transfers_a_misplaced_boundary(planted):
+    """The state that most often follows state i takes the last 8 frames of every such segment of i:
+    one transfer of part of state j back into state i mends it."""
+    from bayeskino.hsmm.relabel import frame_accuracy
+
+    z, mover = planted
+    pairs = np.concatenate([np.stack([r[:-1], r[1:]], 1)[r[:-1] != r[1:]] for r in z])
+    values, counts = np.unique(pairs, axis=0, return_counts=True)
+    i, j = values[np.argmax(counts)]
+    start = z.copy()
+    for row in start:
+        for e in np.flatnonzero((row[:-1] == i) & (row[1:] == j)):
+            row[max(e - 7, 0) : e + 1] = j
+    moved = int(np.sum(start != z))
+    assert moved >= 24, moved
+    # the best transfer candidate puts the frames back, and its gain is the score's rise
+    flat = mover._flat(start)
+    used = np.flatnonzero(np.bincount(flat, minlength=mover.num) > 0)
+    stats, em = mover.emission_scores(start)
+    base = mover.score(start)
+    props = mover._proposals(flat, used, np.random.default_rng(0))
+    cands = mover._transfer_candidates(start, flat, used, props, stats, em, base)
+    best, gain = max(cands, key=lambda c: c[1])
+    assert gain > 0 and np.sum(best != z) <= moved // 4
+    assert gain == pytest.approx(mover.score(best) - base, abs=0.05)  # float32 statistics: rest = all - part
+    # improve() mends it (a transfer, or a split and a merge: it takes merges and splits first)
+    res = mover.improve(start, np.random.default_rng(0))
+    assert frame_accuracy(list(res.labels), list(z)) >= 0.99
+
+
+def test_transfers_off_keeps_the_moves_of_before(planted):
+    from bayeskino.hsmm.moves import SplitMerge
+
+    z, mover = planted
+    plain = SplitMerge(mover.kernel, min_frames=5, transfers=False)
+    start = np.where(z == 1, 0, z)
+    res = plain.improve(start, np.random.default_rng(0))
+    assert res.transfers == 0 and res.splits == 1
+
+
+def test_slowest_cut_proposal_splits_consecutive_movements_at_the_speed_dip():
+    """Two min-jerk moves back to back (A -> B -> C, 60 samples each) in one state: the third split
+    proposal cuts every segment within 2 samples of the stop at B, where the speed rank is lowest."""
+    import jax.numpy as jnp
+
+    from bayeskino.hsmm.gibbs import HSMMGibbs
+    from bayeskino.hsmm.moves import SplitMerge
+
+    rng = np.random.default_rng(4)
+    s = np.linspace(0.0, 1.0, 60, endpoint=False)
+    mj = s**3 * (10 - 15 * s + 6 * s**2)
+    a, b, c = np.array([0.0, 0.0]), np.array([2.0, 1.0]), np.array([0.5, 3.0])
+    pos = np.vstack([a + mj[:, None] * (b - a), b + mj[:, None] * (c - b), np.repeat(c[None], 30, 0)])
+    seqs = []
+    for _ in range(3):
+        p = pos + 0.002 * rng.normal(size=pos.shape)
+        v = np.gradient(p, axis=0) * 20.0
+        seqs.append(np.hstack([p, v]))
+    x = np.stack(seqs)
+    cfg = HSMMConfig(max_states=6, max_duration=150, duration_rate=0.02)
+    kernel = HSMMGibbs(jnp.asarray(x, jnp.float32), jnp.full((3,), 150), cfg)
+    mover = SplitMerge(kernel, min_frames=10)
+    labels = np.where(np.arange(150) < 120, 0, 1)[None].repeat(3, 0).astype(np.int32)
+    flat = mover._flat(labels)
+    props = mover._split_proposals(flat, 0, np.random.default_rng(0))
+    idx = np.flatnonzero(flat == 0)
+    cut = props[-1]  # the slowest-cut proposal comes last
+    for n in range(3):
+        first_moved = int(np.flatnonzero(cut[n * 120 : (n + 1) * 120])[0])
+        assert abs(first_moved - 60) <= 2, first_moved
+    assert cut.sum() == pytest.approx(idx.size / 2, abs=6)
+
+
 def test_changepoint_labels_cut_at_speed_minima_and_cluster_by_place():
     """Min-jerk point-to-point moves between three goals (A -> B -> C -> A -> B), each 60 samples,
     noisy: the cuts land at the stops (within 3 samples) and moves to the same goal share a label."""

@@ -197,10 +197,12 @@ def fit_arrays(
             whole run is one compiled loop).
         resume: a previous Gibbs posterior of the same data and config; its chains continue
             from their saved sampler state without warm-up.
-        split_merge: Gibbs only: apply the greedy split-merge moves of :mod:`.moves` before every
+        split_merge: Gibbs only: apply the greedy split-merge(-transfer) moves of :mod:`.moves` before every
             tenth sweep of the first ``MOVE_FRACTION`` (0.7) of the warm-up (never while collecting
             draws; :class:`~bayeskino.hsmm.gibbs.HSMMGibbs` schedules them from its iteration
             counter), and spread the chains' k-means starts over L/4 .. 3L/4 instead of L/3 .. L/2.
+            ``diagnostics["split_merge_merges"]``, ``["split_merge_splits"]``, ``["split_merge_transfers"]``
+            count the accepted moves over all chains.
         driver: Gibbs only: ``"mcmc"`` (default), ``numpyro.infer.MCMC`` runs the
             :class:`~bayeskino.hsmm.gibbs.HSMMGibbs` kernel; ``"blocks"``, the former driver
             (compiled blocks of 10 sweeps, moves between blocks on the host), kept as the reference

@@ -87,7 +87,10 @@ def test_bartender_states_and_shake(bartender_fits):
 @pytest.mark.xdist_group("pipeline")
 @pytest.mark.xfail(
     strict=True,
-    reason="goal 0.95 not met. With the offsets' variance learnt (InvGamma(1, 1), 2026-12-25, third session) this "
+    reason="goal 0.95 not met. With the warm-up's transfer moves and slowest-cut split proposal (2026-12-25, fourth "
+    "session) this fixture is unchanged (pick 0.968 / place 0.814 (6 states) / reset 0.935: its one chain gets two "
+    "move calls); 2 chains x (100 + 100) on seed 0's placing slice, keys 0-2: 0.938 / 0.944 / 0.823 (before: 0.938 / "
+    "0.693 / 0.761). With the offsets' variance learnt (InvGamma(1, 1), 2026-12-25, third session) this "
     "fixture gives pick 0.968 / place 0.814 (6 states) / reset 0.935; 2 chains x (100 + 100) on demo seeds 0-2: "
     "pick 0.96-0.98, place 0.93-0.94 (5 states each), reset 0.93-0.95. "
     "With the boundary prior ranking uncentred speeds (2026-12-25, second session) this "

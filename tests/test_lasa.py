@@ -129,26 +129,19 @@ def test_chained_sequences_have_known_boundaries() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="goal 0.9 not met. Autoregressive emissions (ar_order=1, this test) with the boundary prior on the "
-    "uncentred speed (2026-12-25, second session) 0.821 with 4 states (0.69 on the centred speed); the Gaussian "
-    "default with it 0.686 with 5 states on the uncentred speed (0.705 on "
-    "the centred one), chains agreeing (R-hat 1.01; bench_segmentation.py): Angle and CShape cut at their "
-    "corners, where the pen slows down. Before the boundary prior, AR(1) emissions held a whole stroke in one "
-    "state: matched accuracy 0.78 (key 0, this test), 0.53-0.87 (keys 0-1) with earlier k-means starts, 0.81 at "
-    "ar_prior_precision=1.0; change-point starts (init_changepoints=1, split-merge) 0.786/0.781/0.790 on keys "
-    "0/1/2, 4 states. The ground truth scores 243-259 nats below the fit (key 0, benchmarks/hsmm_truth_score.py): "
-    "the model prefers a fourth state shared by about 15 samples of each of the second and third shape (near "
-    "their junction) to one state per shape, a model limit that no sampler change fixes. "
-    "Per-joint AR (ar_structure='paired') 0.79, with a location term 0.46; "
-    "Gaussian emissions 0.45 before issue 18; the Gaussian default since (coarsening rule, offsets, resampled "
-    "concentrations, L=20) 0.54 with 7 states, chains disagreeing (R-hat 2.3). Segmental-regression emissions "
-    "(emission='segmental') 0.41, 8 states, truth 265 "
-    "nats below the fit; the same with a fixed coarsening zeta = 0.15 (no rule for it yet) 0.937 with 3 states "
-    "(R-hat 12), but it cuts the bartender shake into half-oscillations (docs/segmenting.md). Issue 8",
-)
 def test_hsmm_segments_chained_shapes() -> None:
+    """Three LASA shapes chained per drawing, AR(1) emissions (issue 8's configuration): matched accuracy >= 0.9.
+
+    Passes since the warm-up's transfer moves and slowest-cut split proposal (2026-12-25, fourth
+    session): 0.927 with 3 states at this key; keys 1 / 2 / 3 give 0.733 / 0.885 / 0.930 (before the
+    moves 0.821 / 0.733 / 0.700 / 0.931 on keys 0-3), so one chain of 60 warm-up sweeps does not
+    always find it. The Gaussian default (2 chains, bench_segmentation.py) gives 0.602 with 6 states:
+    it cuts Angle and CShape at their corners, where the pen slows down. Earlier: AR(1) with the
+    boundary prior on the centred speed 0.69; before the boundary prior 0.78; the ground truth scored
+    243-259 nats below the fit under AR(1) (benchmarks/hsmm_truth_score.py); per-joint AR 0.79;
+    segmental-regression emissions 0.41 (0.937 at a fixed zeta = 0.15, which cuts the bartender shake
+    into half-oscillations). Issue 8, issue 18.
+    """
     hsmm = pytest.importorskip("bayeskino.hsmm")
     from bayeskino.containers import HSMMConfig
 

@@ -485,7 +485,7 @@ def _build_posterior(
     if moves is not None:
         diag["split_merge_merges"] = float(moves[:, 0].sum())
         diag["split_merge_splits"] = float(moves[:, 1].sum())
-        diag["split_merge_transfers"] = float(moves[:, 2].sum()) if moves.shape[1] > 2 else 0.0
+        diag["split_merge_transfers"] = float(moves[:, 2].sum())
         diag["split_merge_s"] = float(moves_s)
     diag["reference_chain"] = float(ci)
     post = HSMMPosterior(

@@ -151,11 +151,7 @@ class SplitMerge:
         x = np.asarray(kernel.x, np.float64)
         self._xflat = np.concatenate([x[i, : self.lengths[i]] for i in range(self.lengths.size)])
         self._seq_flat = np.repeat(np.arange(self.lengths.size), self.lengths)
-        self._gap_flat = (
-            None
-            if self._gaps is None
-            else np.concatenate([self._gaps[i, : self.lengths[i]] for i in range(self.lengths.size)])
-        )
+        self._gap_flat = None if self._gaps is None else self._flat(self._gaps)
         num = self.num
         self._pairs = np.array([(i, j) for i in range(num) for j in range(i + 1, num)], np.int64).reshape(-1, 2)
         self._ordered = np.array([(i, j) for i in range(num) for j in range(num) if i != j], np.int64).reshape(-1, 2)
@@ -366,14 +362,15 @@ class SplitMerge:
                     if d > best:
                         best, kind, best_labels = d, "merge", np.where(labels == j, i, labels).astype(np.int32)
             props = self._proposals(flat, used, rng)
+            parts = self._parts(labels, flat, props, stats)  # splits and transfers move the same parts
             free = np.setdiff1d(np.arange(self.num), used)
             if free.size:
                 u = int(free[0])
-                for cand, d in self._split_candidates(labels, flat, used, u, stats, em, base, rng, props):
+                for cand, d in self._split_candidates(labels, flat, used, u, stats, em, base, rng, props, parts):
                     if d > best:
                         best, kind, best_labels = d, "split", cand
             if self.transfers and best_labels is None:  # only where no merge or split raises the score
-                for cand, d in self._transfer_candidates(labels, flat, used, props, stats, em, base):
+                for cand, d in self._transfer_candidates(labels, flat, used, props, stats, em, base, parts):
                     if d > best:
                         best, kind, best_labels = d, "transfer", cand
             if best_labels is None:
@@ -393,6 +390,32 @@ class SplitMerge:
             props[int(s)] = [sel[m] for m in self._split_proposals(flat, int(s), rng)]
         return props
 
+    def _parts(self, labels: np.ndarray, flat: np.ndarray, props: dict[int, list[np.ndarray]], stats: tuple) -> list:
+        """Per proposal kind: ``(todo, scored)``, ``todo`` the part to move of every state that has one.
+
+        ``scored`` (additive statistics only, else None): statistics and collapsed emission scores of
+        every state's moved part and of its rest, ``(part_stats, rest_stats, em_part, em_rest)``, from one
+        labelling of all states' parts at once (the states' frames are disjoint).
+        """
+        out = []
+        for kind in range(max((len(p) for p in props.values()), default=0)):
+            todo = {s: p[kind] for s, p in props.items() if len(p) > kind}
+            if not todo:
+                continue
+            scored = None
+            if self.additive:
+                part = np.full(flat.size, self.num, np.int32)  # label L: frames in no moved part (no state's)
+                for s, idx in todo.items():
+                    part[idx] = s
+                part_stats = self._stats(jnp.asarray(self._unflat(part, labels), jnp.int32), self.offset)
+                rest_stats = tuple(a - b for a, b in zip(stats, part_stats, strict=True))
+                em_part = np.asarray(self._score(part_stats), np.float64)
+                with np.errstate(invalid="ignore"):
+                    em_rest = np.asarray(self._score(rest_stats), np.float64)
+                scored = (part_stats, rest_stats, em_part, em_rest)
+            out.append((todo, scored))
+        return out
+
     def _added(self, stats: tuple, moved: tuple) -> np.ndarray:
         """(L (L - 1),) collapsed emission scores of ordered pairs (s, t): state t plus row s of ``moved``."""
         src, dst = self._ordered[:, 0], self._ordered[:, 1]
@@ -407,6 +430,7 @@ class SplitMerge:
         stats: tuple,
         em: np.ndarray,
         base: float,
+        parts: list | None = None,
     ) -> list[tuple[np.ndarray, float]]:
         """(labels, score gain) of moving either part of a split proposal of a state into another used state.
 
@@ -417,21 +441,12 @@ class SplitMerge:
         """
         if used.size < 2:
             return []
+        if parts is None:
+            parts = self._parts(labels, flat, props, stats)
         out = []
-        num = self.num
-        for kind in range(max((len(p) for p in props.values()), default=0)):
-            todo = {s: p[kind] for s, p in props.items() if len(p) > kind}
-            if not todo:
-                continue
+        for todo, scored in parts:
             if self.additive:
-                part = np.full(flat.size, num, np.int32)  # label ``num``: frames not in any moved part
-                for s, idx in todo.items():
-                    part[idx] = s
-                part_stats = self._stats(jnp.asarray(self._unflat(part, labels), jnp.int32), self.offset)
-                rest_stats = tuple(a - b for a, b in zip(stats, part_stats, strict=True))
-                with np.errstate(invalid="ignore"):
-                    em_part = np.asarray(self._score(part_stats), np.float64)
-                    em_rest = np.asarray(self._score(rest_stats), np.float64)
+                part_stats, rest_stats, em_part, em_rest = scored
                 # every ordered (source, target) pair at once: the source's part (or rest) added to the target
                 into = {"part": self._added(stats, part_stats), "rest": self._added(stats, rest_stats)}
             for s, idx in todo.items():
@@ -464,25 +479,18 @@ class SplitMerge:
         base: float,
         rng: np.random.Generator,
         props: dict[int, list[np.ndarray]] | None = None,
+        parts: list | None = None,
     ) -> list[tuple[np.ndarray, float]]:
-        """(labels, score gain) of every split proposal of every used state, the new state ``u``."""
-        if props is None:
-            props = self._proposals(flat, used, rng)
+        """(labels, score gain) of every split proposal of every used state, the new state ``u``.
+
+        ``props`` (:meth:`_proposals`) and ``parts`` (:meth:`_parts` of them) are computed here when not given.
+        """
+        if parts is None:
+            parts = self._parts(labels, flat, self._proposals(flat, used, rng) if props is None else props, stats)
         out = []
-        for kind in range(max((len(p) for p in props.values()), default=0)):
-            todo = {s: p[kind] for s, p in props.items() if len(p) > kind}
-            if not todo:
-                continue
+        for todo, scored in parts:
             if self.additive:
-                # All states' moved parts in one labelling (states' frames are disjoint); the rest to u.
-                part = np.full(flat.size, u, np.int32)
-                for s, idx in todo.items():
-                    part[idx] = s
-                part_stats = self._stats(jnp.asarray(self._unflat(part, labels), jnp.int32), self.offset)
-                rest_stats = tuple(a - b for a, b in zip(stats, part_stats, strict=True))
-                em_part = np.asarray(self._score(part_stats), np.float64)
-                with np.errstate(invalid="ignore"):
-                    em_rest = np.asarray(self._score(rest_stats), np.float64)
+                _, _, em_part, em_rest = scored
             for s, idx in todo.items():
                 cf = flat.copy()
                 cf[idx] = u

@@ -141,11 +141,7 @@ class PipelineConfig:
     name: str = "default"
     num_demos: int = 5
     slices: tuple[str, ...] = SLICE_NAMES
-    # max_duration 300 = 6 s at the built-in demos' 50 Hz: at 250 the placing slice's longest state
-    # (about 4.6 s) put 5 % of its duration law beyond D_max and the fit warned
-    hsmm: HSMMConfig = field(
-        default_factory=lambda: HSMMConfig(num_chains=2, num_warmup=100, num_samples=100, max_duration=300)
-    )
+    hsmm: HSMMConfig = field(default_factory=lambda: HSMMConfig(num_chains=2, num_warmup=100, num_samples=100))
     cnmp: CNMPConfig = field(default_factory=CNMPConfig)
     num_variants: int = 20
     score: str = "softmax"
@@ -169,7 +165,7 @@ class PipelineConfig:
         """A profile that runs end to end in about a minute (smoke tests, CI)."""
         return PipelineConfig(
             name=name,
-            hsmm=HSMMConfig(num_chains=1, num_warmup=30, num_samples=20, max_duration=300),
+            hsmm=HSMMConfig(num_chains=1, num_warmup=30, num_samples=20),
             cnmp=CNMPConfig(steps=300),
             num_variants=10,
             num_draws=8,

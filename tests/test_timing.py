@@ -65,7 +65,7 @@ def test_reference_duration_is_the_conjugate_posterior_of_the_reference_segments
     post = _posterior([40.0, 80.0, 20.0, 50.0, 50.0])  # the toy reference: states 0, 1, 2 of 3 samples each
     a, b = post.config.duration_shape, post.config.duration_rate
     assert [(g.state, g.stop - g.start) for g in post.reference] == [(0, 3), (1, 3), (2, 3)]
-    # rates near 2 samples: the truncation at D_max = 250 changes nothing at this tolerance
+    # rates near 2 samples: the truncation at D_max (the default 300) changes nothing at this tolerance
     assert duration_mean(post, 1) == pytest.approx((1 + (a + 2) / (b + 1)) * post.dt, rel=1e-4)
     # state 3 has no reference segment: the draws decide
     assert duration_mean(post, 3) == pytest.approx(duration_mean(post, 3, given="draws"))

@@ -29,7 +29,7 @@ def fit_command(
     warmup: int = typer.Option(100, "--warmup", help="Warm-up sweeps per chain."),
     samples: int = typer.Option(100, "--samples", help="Kept sweeps per chain."),
     max_states: int = typer.Option(20, "--max-states", help="Weak-limit truncation L."),
-    max_duration: int = typer.Option(250, "--max-duration", help="Longest segment D_max, samples."),
+    max_duration: int = typer.Option(300, "--max-duration", help="Longest segment D_max, samples."),
     parallel: bool = typer.Option(False, "--parallel", help="Run chains on both CPU cores (pmap)."),
     labels: str | None = typer.Option(
         None,

@@ -23,7 +23,9 @@ class HSMMConfig:
     Attributes:
         max_states: weak-limit truncation L (potential states).
         duration: duration family; ``"geometric"`` with ``kappa > 0`` is the sticky HDP-HMM.
-        max_duration: D_max, longest segment in samples.
+        max_duration: D_max, longest segment in samples. The default 300 holds a 6 s phase at 50 Hz and
+            a 12 s one at 25 Hz (``motion_features``' rate); at 250 the built-in demos' shake (about
+            245 samples with its blurred ends) was cut by the truncation (docs/segmenting.md).
         alpha, gamma: HDP concentrations (rows ~ Dir(alpha beta + kappa e_i), beta ~ Dir(gamma/L)).
         kappa: sticky self-transition bias (only meaningful for geometric durations).
         init_concentration: Dirichlet concentration of the initial-state distribution.
@@ -127,7 +129,7 @@ class HSMMConfig:
 
     max_states: int = 20
     duration: Literal["poisson", "negbin", "geometric"] = "poisson"
-    max_duration: int = 250
+    max_duration: int = 300
     alpha: float = 6.0
     gamma: float = 6.0
     kappa: float = 0.0

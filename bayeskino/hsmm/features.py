@@ -2,7 +2,7 @@
 
 :func:`motion_features` is the preparation the docs recommend for a user's own recordings
 (``docs/segmenting.md``): resample every recording uniformly to ``rate`` (default 25 Hz, so that
-the default ``HSMMConfig.max_duration = 250`` samples holds a 10 s phase) by linear
+the default ``HSMMConfig.max_duration = 300`` samples holds a 12 s phase) by linear
 interpolation, then append the velocities by central differences at that rate. The HSMM
 standardises the features itself.
 """

@@ -87,7 +87,12 @@ def test_bartender_states_and_shake(bartender_fits):
 @pytest.mark.xdist_group("pipeline")
 @pytest.mark.xfail(
     strict=True,
-    reason="goal 0.95 not met. With the warm-up's transfer moves and slowest-cut split proposal (2026-12-25, fourth "
+    reason="goal 0.95 not met. With max_duration 300 as the library default (2026-12-25, fifth session; this "
+    "fixture already used it) 2 chains x (100 + 100) on demo seeds 0-2 give pick 0.96-0.98, place 0.93-0.94, reset "
+    "0.94-0.95: the cuts sit 3-15 frames off the labelled onsets and stops of the minimum-jerk movements, whose "
+    "first and last frames look like rest (docs/segmenting.md, 'what is still wrong'); up to 10 moves per warm-up "
+    "call give this fixture place 0.826 (4 states). "
+    "With the warm-up's transfer moves and slowest-cut split proposal (2026-12-25, fourth "
     "session) this fixture is unchanged (pick 0.968 / place 0.814 (6 states) / reset 0.935: its one chain gets two "
     "move calls); 2 chains x (100 + 100) on seed 0's placing slice, keys 0-2: 0.938 / 0.944 / 0.823 (before: 0.938 / "
     "0.693 / 0.761). With the offsets' variance learnt (InvGamma(1, 1), 2026-12-25, third session) this "

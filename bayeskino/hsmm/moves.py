@@ -362,14 +362,17 @@ class SplitMerge:
                     if d > best:
                         best, kind, best_labels = d, "merge", np.where(labels == j, i, labels).astype(np.int32)
             props = self._proposals(flat, used, rng)
-            parts = self._parts(labels, flat, props, stats)  # splits and transfers move the same parts
+            parts = None  # the moved parts' scores, shared by splits and transfers; only if either is tried
             free = np.setdiff1d(np.arange(self.num), used)
             if free.size:
                 u = int(free[0])
-                for cand, d in self._split_candidates(labels, flat, used, u, stats, em, base, rng, props, parts):
+                parts = self._parts(labels, flat, props, stats)
+                for cand, d in self._split_candidates(labels, flat, u, em, base, parts):
                     if d > best:
                         best, kind, best_labels = d, "split", cand
             if self.transfers and best_labels is None:  # only where no merge or split raises the score
+                if parts is None:
+                    parts = self._parts(labels, flat, props, stats)
                 for cand, d in self._transfer_candidates(labels, flat, used, props, stats, em, base, parts):
                     if d > best:
                         best, kind, best_labels = d, "transfer", cand
@@ -472,21 +475,15 @@ class SplitMerge:
         self,
         labels: np.ndarray,
         flat: np.ndarray,
-        used: np.ndarray,
         u: int,
-        stats: tuple,
         em: np.ndarray,
         base: float,
-        rng: np.random.Generator,
-        props: dict[int, list[np.ndarray]] | None = None,
-        parts: list | None = None,
+        parts: list,
     ) -> list[tuple[np.ndarray, float]]:
         """(labels, score gain) of every split proposal of every used state, the new state ``u``.
 
-        ``props`` (:meth:`_proposals`) and ``parts`` (:meth:`_parts` of them) are computed here when not given.
+        ``parts``: :meth:`_parts` of the proposals (:meth:`_proposals`).
         """
-        if parts is None:
-            parts = self._parts(labels, flat, self._proposals(flat, used, rng) if props is None else props, stats)
         out = []
         for todo, scored in parts:
             if self.additive:

@@ -55,3 +55,17 @@ def test_fit_reads_labels_from_an_npz_and_refuses_a_wrong_one(demo_file, tmp_pat
     assert res.exit_code != 0
     assert "must hold" in res.output and "integer labels (demonstration 0)" in res.output
     assert not (tmp_path / "q.npz").exists()
+
+
+def test_fit_options_default_to_the_configs_defaults():
+    """The options' literal defaults (the CLI does not import the containers at start-up) equal HSMMConfig's."""
+    import inspect
+
+    from bayeskino.cli.fit import fit_command
+    from bayeskino.containers.hsmm import HSMMConfig
+
+    params = inspect.signature(fit_command).parameters
+    cfg = HSMMConfig()
+    for option, field in (("chains", "num_chains"), ("warmup", "num_warmup"), ("samples", "num_samples"),
+                          ("max_states", "max_states"), ("max_duration", "max_duration")):  # fmt: skip
+        assert params[option].default.default == getattr(cfg, field), (option, field)

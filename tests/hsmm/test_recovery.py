@@ -87,7 +87,10 @@ def test_bartender_states_and_shake(bartender_fits):
 @pytest.mark.xdist_group("pipeline")
 @pytest.mark.xfail(
     strict=True,
-    reason="goal 0.95 not met. With max_duration 300 as the library default (2026-12-25, fifth session; this "
+    reason="goal 0.95 not met. Accelerations as features or a smoothed speed for the boundary prior (2026-12-25, "
+    "sixth session; 2 chains x (100 + 100), seed 0) give pick / place / reset 0.959 / 0.911 / 0.638 and 0.958 / "
+    "0.937 / 0.954: neither reaches 0.95 on every slice (docs/segmenting.md). "
+    "With max_duration 300 as the library default (2026-12-25, fifth session; this "
     "fixture already used it) 2 chains x (100 + 100) on demo seeds 0-2 give pick 0.96-0.98, place 0.93-0.94, reset "
     "0.94-0.95: the cuts sit 3-15 frames off the labelled onsets and stops of the minimum-jerk movements, whose "
     "first and last frames look like rest (docs/segmenting.md, 'what is still wrong'); up to 10 moves per warm-up "

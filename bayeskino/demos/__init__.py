@@ -19,6 +19,7 @@ from bayeskino.demos.loaders import hermite_resample as hermite_resample
 from bayeskino.demos.loaders import load_demos as load_demos
 from bayeskino.demos.loaders import read_demos as read_demos
 from bayeskino.demos.loaders import save_demos as save_demos
+from bayeskino.demos.loaders import unwrap_angles as unwrap_angles
 from bayeskino.demos.loaders import write_csv as write_csv
 from bayeskino.demos.slicing import guess_goals as guess_goals
 from bayeskino.demos.slicing import slice_by_goals as slice_by_goals
@@ -49,5 +50,6 @@ __all__ = [
     "save_demos",
     "slice_by_goals",
     "tool_pose",
+    "unwrap_angles",
     "write_csv",
 ]

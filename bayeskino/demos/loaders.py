@@ -23,6 +23,7 @@ data row and the column (name or index) where it was found.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import tempfile
 import zipfile
@@ -40,7 +41,7 @@ from bayeskino.io import load as _load_artifact
 from bayeskino.io import save as _save_artifact
 from bayeskino.kinematics import gen3_spec
 
-__all__ = ["hermite_resample", "load_demos", "read_demos", "save_demos", "write_csv"]
+__all__ = ["hermite_resample", "load_demos", "read_demos", "save_demos", "unwrap_angles", "write_csv"]
 
 _TIME_NAMES = ("t", "time", "time_s", "timestamp")
 Source = str | os.PathLike[str] | Mapping[str, Any] | np.ndarray
@@ -321,6 +322,33 @@ def hermite_resample(t: np.ndarray, q: np.ndarray, qd: np.ndarray, t_new: np.nda
     return q_new, qd_new
 
 
+def unwrap_angles(q: np.ndarray, spec: RobotSpec) -> np.ndarray:
+    """Joint angles as one continuous path: (T, J) recorded angles, rad -> (T, J), rad.
+
+    Continuous joints (``spec.continuous``) are unwrapped along time (a step of more than pi is a
+    wrap of the recorder's angle range, not a motion; the first sample is put in (-pi, pi]); a
+    limited joint whose limits lie within [-pi, pi] reads an angle in (pi, 2 pi) as that angle less
+    2 pi (recorders such as Kinova's Kortex report every joint in [0, 360) degrees); other angles
+    out of its range are left for the limit check. Angles already in range are returned unchanged,
+    bit for bit.
+    """
+    q = np.array(q, dtype=np.float64)
+    if q.shape[0] == 0:
+        return q
+    wrap = lambda a: np.pi - np.mod(np.pi - a, 2 * np.pi)  # noqa: E731  (-pi, pi]
+    for j in range(q.shape[1]):
+        if spec.continuous[j]:
+            path = np.unwrap(q[:, j])
+            if not -np.pi < path[0] <= np.pi:
+                path = path + (wrap(path[0]) - path[0])
+            q[:, j] = path
+        elif -np.pi <= spec.q_min[j] and spec.q_max[j] <= np.pi:
+            # only (pi, 2 pi): anything else out of range stays for the limit check (angles in degrees
+            # read as radians, a wrong joint order)
+            q[:, j] = np.where((q[:, j] > np.pi) & (q[:, j] < 2 * np.pi), q[:, j] - 2 * np.pi, q[:, j])
+    return q
+
+
 def _to_demo(raw: _Raw, rate_hz: float, demo_id: str) -> Demonstration:
     t = raw.t - raw.t[0]
     q = raw.q
@@ -355,7 +383,9 @@ def load_demos(
 ) -> DemoSet:
     """Load recordings into a validated, uniformly sampled :class:`DemoSet`.
 
-    Time stamps are shifted to start at 0. Missing velocities are derived from the angles
+    Time stamps are shifted to start at 0. Angles are read as one continuous path
+    (:func:`unwrap_angles`: no 2 pi jumps in continuous joints, angles recorded in [0, 360) degrees
+    read in (-180, 180]). Missing velocities are derived from the angles
     (second-order finite differences on the recorded time stamps). Recordings whose time
     stamps are not uniform at ``rate_hz`` are resampled by cubic Hermite interpolation
     (positions and velocities stay consistent); phase labels take the last recorded label.
@@ -408,6 +438,8 @@ def load_demos(
         if scale != 1.0:
             qd = None if raw.qd is None else raw.qd * scale
             raw = _Raw(raw.where, raw.t, raw.q * scale, qd, raw.phase, raw.columns, raw.lines)
+        if len(names) == spec.num_joints and np.all(np.isfinite(raw.q)):  # else the validator names the bad value
+            raw = dataclasses.replace(raw, q=unwrap_angles(raw.q, spec))
         _validate(raw, limit_spec, min_samples=min_samples, limit_tol=limit_tolerance)
         raws.append(raw)
     rate = (

@@ -266,3 +266,32 @@ def test_bad_arguments(table):
         load_demos([])
     with pytest.raises(ConfigError, match="joint names"):
         load_demos(table, joint_names=["a", "b"])
+
+
+def test_angles_in_0_360_degrees_and_wraps_of_continuous_joints_read_as_one_path(table):
+    # catches: a Kortex export ([0, 360) degrees for every joint) refused as "outside the joint limits",
+    # a continuous joint's wrap kept as a 2 pi jump (a huge derived velocity, an HSMM state of its own)
+    from bayeskino.demos import unwrap_angles
+    from bayeskino.kinematics import fk, wrap_continuous
+
+    t, q = table[:, 0], table[:, 1:].copy()
+    q[:, 0] = np.linspace(2.9, 3.4, t.size)  # joint_1 (continuous) turns through +-180 degrees
+    q[:, 1] = np.linspace(-0.2, 0.2, t.size)  # joint_2 (limited) passes 0
+    q[:, 4] = np.linspace(-0.3, 0.3, t.size)  # joint_5 (continuous) passes 0
+    ref = load_demos(np.column_stack([t, q])).demos[0]
+    wrapped = wrap_continuous(SPEC, q)  # a recorder reporting (-pi, pi]: joint_1 jumps by 2 pi
+    kortex = np.degrees(np.mod(q, 2 * np.pi))  # every joint in [0, 360): joints 2 and 5 jump at 0
+    for rec, unit in ((wrapped, "rad"), (kortex, "deg")):
+        assert np.max(np.abs(np.diff(rec, axis=0))) > 6.0 * (1 if unit == "rad" else 180 / np.pi)
+        got = load_demos(np.column_stack([t, rec]), angle_unit=unit).demos[0]
+        assert np.max(np.abs(np.diff(got.q, axis=0))) < 0.05  # one continuous path
+        turns = (got.q - ref.q) / (2 * np.pi)  # a continuous joint may differ by whole turns, a limited one not
+        np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
+        assert np.all(np.round(turns[:, ~SPEC.continuous]) == 0)
+        np.testing.assert_allclose(fk(SPEC, got.q), fk(SPEC, ref.q), atol=1e-9)
+        np.testing.assert_allclose(got.qd, ref.qd, atol=1e-6)  # derived velocities without the jump's spike
+    # angles already in range are returned bit for bit
+    np.testing.assert_array_equal(unwrap_angles(ref.q, SPEC), ref.q)
+    # degrees read as radians are still refused, not wrapped into range
+    with pytest.raises(DemoFileError, match="outside the joint limits"):
+        load_demos(np.column_stack([t, np.degrees(q)]))

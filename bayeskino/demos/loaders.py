@@ -383,9 +383,10 @@ def load_demos(
 ) -> DemoSet:
     """Load recordings into a validated, uniformly sampled :class:`DemoSet`.
 
-    Time stamps are shifted to start at 0. Angles are read as one continuous path
-    (:func:`unwrap_angles`: no 2 pi jumps in continuous joints, angles recorded in [0, 360) degrees
-    read in (-180, 180]). Missing velocities are derived from the angles
+    Time stamps are shifted to start at 0. With ``check_limits`` the angles are read as one
+    continuous path of ``spec``'s joints (:func:`unwrap_angles`: no 2 pi jumps in continuous joints,
+    limited joints recorded in [0, 360) degrees read in (-180, 180]); with ``check_limits=False``
+    (angles of another robot) they are kept as recorded. Missing velocities are derived from the angles
     (second-order finite differences on the recorded time stamps). Recordings whose time
     stamps are not uniform at ``rate_hz`` are resampled by cubic Hermite interpolation
     (positions and velocities stay consistent); phase labels take the last recorded label.
@@ -398,7 +399,7 @@ def load_demos(
         spec: robot whose joint limits are checked (default :func:`bayeskino.kinematics.gen3_spec`).
         angle_unit: ``"rad"`` or ``"deg"`` (angles and velocities are converted to rad).
         min_samples: fewest samples a recording may have.
-        check_limits: reject angles outside the joint limits of ``spec``.
+        check_limits: reject angles outside the joint limits of ``spec`` (and unwrap them first, above).
         limit_tolerance: slack on the joint limits, rad.
         phase_names: names of the phase labels, if the recordings carry some.
 
@@ -438,7 +439,8 @@ def load_demos(
         if scale != 1.0:
             qd = None if raw.qd is None else raw.qd * scale
             raw = _Raw(raw.where, raw.t, raw.q * scale, qd, raw.phase, raw.columns, raw.lines)
-        if len(names) == spec.num_joints and np.all(np.isfinite(raw.q)):  # else the validator names the bad value
+        # with the limits checked the angles are the spec's robot's; non-finite ones the validator names
+        if limit_spec is not None and np.all(np.isfinite(raw.q)):
             raw = dataclasses.replace(raw, q=unwrap_angles(raw.q, spec))
         _validate(raw, limit_spec, min_samples=min_samples, limit_tol=limit_tolerance)
         raws.append(raw)

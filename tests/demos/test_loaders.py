@@ -295,3 +295,6 @@ def test_angles_in_0_360_degrees_and_wraps_of_continuous_joints_read_as_one_path
     # degrees read as radians are still refused, not wrapped into range
     with pytest.raises(DemoFileError, match="outside the joint limits"):
         load_demos(np.column_stack([t, np.degrees(q)]))
+    # without the limit check (angles of another robot) the angles are kept as recorded
+    other = load_demos(np.column_stack([t, wrapped]), check_limits=False).demos[0]
+    np.testing.assert_array_equal(other.q, wrapped)

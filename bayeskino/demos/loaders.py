@@ -39,7 +39,7 @@ from bayeskino.containers.robot import RobotSpec
 from bayeskino.errors import ArtifactError, ConfigError, DemoFileError
 from bayeskino.io import load as _load_artifact
 from bayeskino.io import save as _save_artifact
-from bayeskino.kinematics import gen3_spec
+from bayeskino.kinematics import gen3_spec, wrap_continuous
 
 __all__ = ["hermite_resample", "load_demos", "read_demos", "save_demos", "unwrap_angles", "write_csv"]
 
@@ -335,18 +335,15 @@ def unwrap_angles(q: np.ndarray, spec: RobotSpec) -> np.ndarray:
     q = np.array(q, dtype=np.float64)
     if q.shape[0] == 0:
         return q
-    wrap = lambda a: np.pi - np.mod(np.pi - a, 2 * np.pi)  # noqa: E731  (-pi, pi]
-    for j in range(q.shape[1]):
-        if spec.continuous[j]:
-            path = np.unwrap(q[:, j])
-            if not -np.pi < path[0] <= np.pi:
-                path = path + (wrap(path[0]) - path[0])
-            q[:, j] = path
-        elif -np.pi <= spec.q_min[j] and spec.q_max[j] <= np.pi:
-            # only (pi, 2 pi): anything else out of range stays for the limit check (angles in degrees
-            # read as radians, a wrong joint order)
-            q[:, j] = np.where((q[:, j] > np.pi) & (q[:, j] < 2 * np.pi), q[:, j] - 2 * np.pi, q[:, j])
-    return q
+    cont = np.asarray(spec.continuous, bool)
+    q[:, cont] = np.unwrap(q[:, cont], axis=0)
+    first = q[0]
+    outside = cont & ~((-np.pi < first) & (first <= np.pi))
+    q += np.where(outside, wrap_continuous(spec, first) - first, 0.0)  # whole turns, only where needed
+    # limited joints: only (pi, 2 pi); anything else out of range stays for the limit check (angles in
+    # degrees read as radians, a wrong joint order)
+    limited = ~cont & (spec.q_min >= -np.pi) & (spec.q_max <= np.pi)
+    return np.where(limited & (q > np.pi) & (q < 2 * np.pi), q - 2 * np.pi, q)
 
 
 def _to_demo(raw: _Raw, rate_hz: float, demo_id: str) -> Demonstration:
